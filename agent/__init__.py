@@ -1,0 +1,1 @@
+"""The per-drone companion agent: composition root, CLI and fleet simulation."""

@@ -1,0 +1,1 @@
+"""The `pvswarm` command line: one subcommand module per capability."""

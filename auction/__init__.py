@@ -1,0 +1,1 @@
+"""The Auction Behavior: distributed allocation of waypoints to drones."""

@@ -1,0 +1,1 @@
+"""Deployment assets: systemd units, install script, example configs."""

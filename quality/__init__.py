@@ -1,0 +1,1 @@
+"""Onboard capture scoring: blur, glare and exposure."""

@@ -1,0 +1,1 @@
+"""SwarmLink: register/forward inter-agent messaging over Zenoh."""

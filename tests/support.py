@@ -1,0 +1,116 @@
+"""Test support: free loopback ports and child processes that are always reaped."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+_handed_out: set[int] = set()
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    """A loopback port that is free now for both TCP and UDP and not yet handed out here."""
+    for _ in range(200):
+        with socket.socket(socket.AF_INET, kind) as s:
+            s.bind(("127.0.0.1", 0))
+            port = int(s.getsockname()[1])
+        other = socket.SOCK_DGRAM if kind == socket.SOCK_STREAM else socket.SOCK_STREAM
+        try:
+            with socket.socket(socket.AF_INET, other) as s:
+                s.bind(("127.0.0.1", port))
+        except OSError:
+            continue
+        if port not in _handed_out:
+            _handed_out.add(port)
+            return port
+    raise RuntimeError("no free loopback port found")
+
+
+def free_port_block(count: int) -> int:
+    """First of `count` consecutive loopback ports that are free (TCP and UDP)."""
+    for _ in range(200):
+        base = free_port()
+        ok = True
+        for port in range(base + 1, base + count):
+            for kind in (socket.SOCK_STREAM, socket.SOCK_DGRAM):
+                try:
+                    with socket.socket(socket.AF_INET, kind) as s:
+                        s.bind(("127.0.0.1", port))
+                except OSError:
+                    ok = False
+        if ok and not (_handed_out & set(range(base + 1, base + count))):
+            _handed_out.update(range(base, base + count))
+            return base
+    raise RuntimeError(f"no block of {count} free loopback ports found")
+
+
+class ProcessGroup:
+    """Starts child processes in their own sessions and kills every one of them on exit."""
+
+    def __init__(self) -> None:
+        self.procs: list[subprocess.Popen[bytes]] = []
+
+    def start(
+        self,
+        args: Sequence[str],
+        *,
+        env: dict[str, str] | None = None,
+        cwd: Path | None = None,
+        stdout: int | None = subprocess.PIPE,
+        stderr: int | None = subprocess.PIPE,
+    ) -> subprocess.Popen[bytes]:
+        full_env = {**os.environ, **(env or {})}
+        proc = subprocess.Popen(
+            list(args), env=full_env, cwd=cwd, stdout=stdout, stderr=stderr,
+            start_new_session=True,
+        )
+        self.procs.append(proc)
+        return proc
+
+    def python(self, *args: str, **kwargs: object) -> subprocess.Popen[bytes]:
+        """Start `python args...` with this interpreter."""
+        return self.start([sys.executable, *args], **kwargs)  # type: ignore[arg-type]
+
+    def pvswarm(self, *args: str, **kwargs: object) -> subprocess.Popen[bytes]:
+        """Start the `pvswarm` command of this environment."""
+        return self.python("-m", "agent.cli.main", *args, **kwargs)
+
+    @staticmethod
+    def kill(proc: subprocess.Popen[bytes], sig: int = signal.SIGKILL) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, sig)
+
+    def close(self, grace_s: float = 3.0) -> None:
+        for proc in self.procs:
+            if proc.poll() is None:
+                self.kill(proc, signal.SIGTERM)
+        deadline = time.monotonic() + grace_s
+        for proc in self.procs:
+            remaining = max(0.0, deadline - time.monotonic())
+            try:
+                proc.wait(timeout=remaining)
+            except subprocess.TimeoutExpired:
+                self.kill(proc, signal.SIGKILL)
+                proc.wait(timeout=5)
+            # The child's session may still hold grandchildren: reap the whole group.
+            self.kill(proc, signal.SIGKILL)
+            for stream in (proc.stdout, proc.stderr):
+                if stream is not None:
+                    stream.close()
+
+
+@contextlib.contextmanager
+def process_group() -> Iterator[ProcessGroup]:
+    group = ProcessGroup()
+    try:
+        yield group
+    finally:
+        group.close()
