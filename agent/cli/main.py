@@ -4,14 +4,23 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import pkgutil
 import sys
 from collections.abc import Sequence
 
+import agent.cli
 from agent.logs import configure_logging
 
-# Each module defines `add_parser(subparsers)` and sets `handler` on its parser;
-# heavy imports (MAVSDK, Zenoh, OpenCV) happen inside the handlers.
-SUBCOMMAND_MODULES: tuple[str, ...] = ()
+
+def subcommand_modules() -> list[str]:
+    """Modules of `agent.cli` named `cmd_*`: each defines `add_parser(subparsers)`.
+
+    A module sets `handler` on its parser; heavy imports (MAVSDK, Zenoh, OpenCV)
+    happen inside the handlers so `pvswarm --help` stays fast.
+    """
+    return sorted(
+        m.name for m in pkgutil.iter_modules(agent.cli.__path__) if m.name.startswith("cmd_")
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -25,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in SUBCOMMAND_MODULES:
+    for name in subcommand_modules():
         importlib.import_module(f"agent.cli.{name}").add_parser(subparsers)
     return parser
 
