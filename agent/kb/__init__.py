@@ -1,0 +1,1 @@
+"""The knowledge base: mergeable mission state (pure) and its durable SQLite store."""

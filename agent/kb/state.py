@@ -1,0 +1,265 @@
+"""Mission state as a join-semilattice: two drones' states merge in any order to the same result.
+
+The state is a set of immutable facts (agent/kb/facts.py) under one mission.
+Inspections, rejections, failures, auction records and drone incarnations are
+grow-only sets; an assignment is a register per waypoint where the highest
+version wins. The join is therefore commutative, associative and idempotent,
+and nothing a drone learned — above all an accepted capture — is ever undone.
+A newer mission spec (operator re-issue) supersedes the older mission whole.
+
+Everything here is pure: no clock, no I/O. `merge` returns exactly the facts
+that were new, so callers persist and broadcast only what changed.
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import zlib
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import TypeVar
+
+import msgspec
+
+from agent.kb.facts import (
+    AssignmentFact,
+    AuctionRecord,
+    DroneFact,
+    Facts,
+    FailureFact,
+    InspectionFact,
+    MissionSpec,
+    RejectionFact,
+    Waypoint,
+    descending,
+)
+
+T = TypeVar("T")
+S = TypeVar("S", bound=msgspec.Struct)
+
+BUCKETS = 16
+META_BUCKET = "meta"
+
+
+class WaypointState(enum.StrEnum):
+    UNASSIGNED = "unassigned"
+    ASSIGNED = "assigned"
+    INSPECTED = "inspected"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True, slots=True)
+class WaypointStatus:
+    waypoint_id: str
+    state: WaypointState
+    drone_id: str | None = None
+    auction_id: str | None = None
+    inspected_by: tuple[str, ...] = ()
+    rejections: int = 0
+    reasons: tuple[str, ...] = ()
+
+
+def bucket_of(waypoint_id: str) -> str:
+    return str(zlib.crc32(waypoint_id.encode()) % BUCKETS)
+
+
+class MissionState:
+    """The merged knowledge of one mission."""
+
+    def __init__(self, spec: MissionSpec | None = None) -> None:
+        self._reset(spec)
+
+    def _reset(self, spec: MissionSpec | None) -> None:
+        self.spec = spec
+        self.waypoints: dict[str, Waypoint] = {w.id: w for w in spec.waypoints} if spec else {}
+        self._assignments: dict[str, AssignmentFact] = {}
+        self._inspections: dict[str, set[InspectionFact]] = {}
+        self._rejections: dict[str, set[RejectionFact]] = {}
+        self._failures: dict[str, set[FailureFact]] = {}
+        self._auctions: set[AuctionRecord] = set()
+        self._drones: set[DroneFact] = set()
+
+    @property
+    def mission_id(self) -> str:
+        return self.spec.mission_id if self.spec else ""
+
+    # -- the join ---------------------------------------------------------------------------
+
+    def merge(self, facts: Facts) -> Facts:
+        """Join `facts` into this state; returns the facts that changed it (empty if none)."""
+        new_spec: MissionSpec | None = None
+        if facts.spec is not None and facts.spec.is_newer_than(self.spec):
+            self._reset(facts.spec)
+            new_spec = facts.spec
+        if facts.mission_id != self.mission_id or self.spec is None:
+            return Facts(mission_id=self.mission_id, spec=new_spec)
+        known = self.waypoints
+        assignments = [a for a in facts.assignments if a.waypoint_id in known and self._assign(a)]
+        inspections = [
+            f for f in facts.inspections
+            if f.waypoint_id in known and _add(self._inspections, f.waypoint_id, f)
+        ]
+        rejections = [
+            f for f in facts.rejections
+            if f.waypoint_id in known and _add(self._rejections, f.waypoint_id, f)
+        ]
+        failures = [
+            f for f in facts.failures
+            if f.waypoint_id in known and _add(self._failures, f.waypoint_id, f)
+        ]
+        auctions = [a for a in facts.auctions if _add_to_set(self._auctions, a)]
+        drones = [d for d in facts.drones if _add_to_set(self._drones, d)]
+        return Facts(
+            mission_id=self.mission_id, spec=new_spec,
+            assignments=tuple(assignments), inspections=tuple(inspections),
+            rejections=tuple(rejections), failures=tuple(failures),
+            auctions=tuple(auctions), drones=tuple(drones),
+        )
+
+    def _assign(self, fact: AssignmentFact) -> bool:
+        current = self._assignments.get(fact.waypoint_id)
+        if current is not None and current.version() >= fact.version():
+            return False
+        self._assignments[fact.waypoint_id] = fact
+        return True
+
+    # -- reading it back --------------------------------------------------------------------
+
+    def facts(self, buckets: Iterable[str] | None = None) -> Facts:
+        """All facts (or those of the named anti-entropy buckets), in canonical order."""
+        wanted = None if buckets is None else set(buckets)
+
+        def keep(waypoint_id: str) -> bool:
+            return wanted is None or bucket_of(waypoint_id) in wanted
+
+        meta = wanted is None or META_BUCKET in wanted
+        return Facts(
+            mission_id=self.mission_id,
+            spec=self.spec if meta else None,
+            assignments=tuple(sorted(
+                (a for w, a in self._assignments.items() if keep(w)), key=_canon)),
+            inspections=_sorted_values(self._inspections, keep),
+            rejections=_sorted_values(self._rejections, keep),
+            failures=_sorted_values(self._failures, keep),
+            auctions=tuple(sorted(self._auctions, key=_canon)) if meta else (),
+            drones=tuple(sorted(self._drones, key=_canon)) if meta else (),
+        )
+
+    def digest(self) -> str:
+        """A digest of the whole state: equal digests mean equal knowledge."""
+        return hashlib.sha256(msgspec.msgpack.encode(self.facts())).hexdigest()[:32]
+
+    def bucket_digests(self) -> dict[str, str]:
+        """Digest per anti-entropy bucket, so peers exchange only the buckets that differ."""
+        names = [META_BUCKET, *(str(i) for i in range(BUCKETS))]
+        return {
+            name: hashlib.sha256(msgspec.msgpack.encode(self.facts([name]))).hexdigest()[:16]
+            for name in names
+        }
+
+    def status(self, waypoint_id: str, max_attempts: int) -> WaypointStatus:
+        """Where one waypoint stands; `max_attempts` rejections make it failed."""
+        inspections = self._inspections.get(waypoint_id, set())
+        rejections = self._rejections.get(waypoint_id, set())
+        failures = self._failures.get(waypoint_id, set())
+        assignment = self._assignments.get(waypoint_id)
+        if inspections:
+            state = WaypointState.INSPECTED
+        elif failures or len(rejections) >= max_attempts:
+            state = WaypointState.FAILED
+        elif assignment is not None:
+            state = WaypointState.ASSIGNED
+        else:
+            state = WaypointState.UNASSIGNED
+        reasons = {r for f in rejections for r in f.reasons} | {f.reason for f in failures}
+        return WaypointStatus(
+            waypoint_id=waypoint_id,
+            state=state,
+            drone_id=assignment.drone_id if assignment else None,
+            auction_id=assignment.auction_id if assignment else None,
+            inspected_by=tuple(sorted({i.drone_id for i in inspections})),
+            rejections=len(rejections),
+            reasons=tuple(sorted(reasons)),
+        )
+
+    def statuses(self, max_attempts: int) -> list[WaypointStatus]:
+        """Every waypoint's status, in mission order."""
+        return [self.status(w, max_attempts) for w in self.waypoints]
+
+    def is_done(self, waypoint_id: str, max_attempts: int) -> bool:
+        """Inspected with an accepted capture, or given up on."""
+        return self.status(waypoint_id, max_attempts).state in (
+            WaypointState.INSPECTED, WaypointState.FAILED
+        )
+
+    def remaining(self, max_attempts: int) -> list[str]:
+        """Waypoints still to inspect, in mission order."""
+        return [w for w in self.waypoints if not self.is_done(w, max_attempts)]
+
+    def assignment(self, waypoint_id: str) -> AssignmentFact | None:
+        return self._assignments.get(waypoint_id)
+
+    def route_of(self, drone_id: str, max_attempts: int) -> list[str]:
+        """The drone's waypoints still to do, in the order its auctions gave them."""
+        mine = [
+            a for w, a in self._assignments.items()
+            if a.drone_id == drone_id and not self.is_done(w, max_attempts)
+        ]
+        mine.sort(key=lambda a: (a.epoch, descending(a.initiator), a.seq))
+        return [a.waypoint_id for a in mine]
+
+    def inspections(self, waypoint_id: str) -> frozenset[InspectionFact]:
+        return frozenset(self._inspections.get(waypoint_id, ()))
+
+    def rejections(self, waypoint_id: str) -> frozenset[RejectionFact]:
+        return frozenset(self._rejections.get(waypoint_id, ()))
+
+    def auctions(self) -> frozenset[AuctionRecord]:
+        return frozenset(self._auctions)
+
+    def max_epoch(self) -> int:
+        """The highest auction epoch known: a new auction takes the next one."""
+        epochs = [a.epoch for a in self._auctions] + [a.epoch for a in self._assignments.values()]
+        return max(epochs, default=0)
+
+    def incarnation(self, drone_id: str) -> int:
+        """The latest incarnation of the drone seen in this mission (-1: never seen)."""
+        return max((d.incarnation for d in self._drones if d.drone_id == drone_id), default=-1)
+
+    def retired(self, drone_id: str) -> str:
+        """Why the drone's latest incarnation left the mission; empty while it is active."""
+        latest = self.incarnation(drone_id)
+        reasons = sorted(
+            d.retired for d in self._drones
+            if d.drone_id == drone_id and d.incarnation == latest and d.retired
+        )
+        return reasons[0] if reasons else ""
+
+    def drones(self) -> list[str]:
+        return sorted({d.drone_id for d in self._drones})
+
+
+def _canon(fact: msgspec.Struct) -> bytes:
+    return msgspec.msgpack.encode(fact)
+
+
+def _add(index: dict[str, set[T]], key: str, fact: T) -> bool:
+    bucket = index.setdefault(key, set())
+    if fact in bucket:
+        return False
+    bucket.add(fact)
+    return True
+
+
+def _add_to_set(items: set[T], fact: T) -> bool:
+    if fact in items:
+        return False
+    items.add(fact)
+    return True
+
+
+def _sorted_values(
+    index: dict[str, set[S]], keep: Callable[[str], bool]
+) -> tuple[S, ...]:
+    return tuple(sorted((f for w, fs in index.items() if keep(w) for f in fs), key=_canon))
