@@ -1,0 +1,239 @@
+"""The drone's autopilot through MAVSDK 4 (in process): commands with retries and a telemetry cache.
+
+Flying is done waypoint by waypoint with `goto` (MAVLink DO_REPOSITION) rather
+than by uploading the route as a PX4 mission: a re-auction can change the route
+at any moment, and a new goto takes effect at once, mid-leg, where a mission
+would have to be cleared and re-uploaded (seconds over a slow telemetry link,
+with a window where the vehicle holds). The agent decides arrival from the
+telemetry position, which it needs anyway to geotag captures.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import pymap3d
+import structlog
+from mavsdk.asyncio import Configuration, Mavsdk, MavsdkConnectionError
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.plugins.action import ActionError, ActionResult
+
+log = structlog.get_logger(__name__)
+
+# Results worth a retry: the link dropped a message or the vehicle was momentarily busy.
+RETRYABLE = {ActionResult.TIMEOUT, ActionResult.BUSY, ActionResult.CONNECTION_ERROR,
+             ActionResult.UNKNOWN}
+
+
+class AutopilotError(Exception):
+    """A command the autopilot did not carry out, after retries; the message says why."""
+
+
+@dataclass
+class Telemetry:
+    """The latest telemetry; NaN until the first sample arrives."""
+
+    connected: bool = False
+    lat: float = math.nan
+    lon: float = math.nan
+    abs_alt_m: float = math.nan
+    rel_alt_m: float = math.nan
+    home_lat: float = math.nan
+    home_lon: float = math.nan
+    home_abs_alt_m: float = math.nan
+    battery_pct: float = math.nan
+    battery_v: float = math.nan
+    in_air: bool = False
+    armed: bool = False
+    flight_mode: str = "UNKNOWN"
+    health_ok: bool = False
+    updated_at: float = field(default_factory=time.monotonic)
+
+    @property
+    def has_position(self) -> bool:
+        return math.isfinite(self.lat) and math.isfinite(self.lon)
+
+    @property
+    def has_home(self) -> bool:
+        return math.isfinite(self.home_lat) and math.isfinite(self.home_abs_alt_m)
+
+    def distance_to(self, lat: float, lon: float, rel_alt_m: float | None = None) -> float:
+        """Metres from the vehicle to a point (horizontal, or 3-D with an altitude)."""
+        e, n, _ = pymap3d.geodetic2enu(lat, lon, 0.0, self.lat, self.lon, 0.0)
+        if rel_alt_m is None:
+            return float(math.hypot(e, n))
+        return float(math.sqrt(e * e + n * n + (rel_alt_m - self.rel_alt_m) ** 2))
+
+
+class Autopilot:
+    """One vehicle: connect, fly, land; `telemetry` is kept current by owned tasks."""
+
+    def __init__(
+        self, url: str, *, sysid: int = 245, compid: int = 190, command_retries: int = 2,
+        drone_id: str = "",
+    ) -> None:
+        self.url = url
+        self.sysid = sysid
+        self.compid = compid
+        self.command_retries = command_retries
+        self.telemetry = Telemetry()
+        self._log = log.bind(drone_id=drone_id, autopilot=url)
+        self._mavsdk: Mavsdk | None = None
+        self._action: ActionAsync | None = None
+        self._tasks: set[asyncio.Task[None]] = set()
+        self._changed = asyncio.Condition()
+        self._listeners: list[Callable[[Telemetry], None]] = []
+
+    # -- lifecycle --------------------------------------------------------------------------
+
+    async def connect(self, timeout_s: float) -> None:
+        """Open the link and wait for the autopilot; raises AutopilotError on timeout."""
+        config = Configuration.create_manual(self.sysid, self.compid, True)
+        self._mavsdk = Mavsdk(config)
+        try:
+            await self._mavsdk.add_any_connection(self.url)
+        except MavsdkConnectionError as exc:
+            raise AutopilotError(f"cannot open autopilot link {self.url}: {exc}") from None
+        system = await self._mavsdk.first_autopilot(timeout_s=timeout_s)
+        if system is None:
+            raise AutopilotError(f"no autopilot answered on {self.url} within {timeout_s:.0f} s")
+        self._action = ActionAsync(system)
+        telemetry = TelemetryAsync(system)
+        self.telemetry.connected = True
+        self._own(self._follow(system.is_connected_state(), self._on_connected))
+        self._own(self._follow(telemetry.subscribe_position(), self._on_position))
+        self._own(self._follow(telemetry.subscribe_home(), self._on_home))
+        self._own(self._follow(telemetry.subscribe_battery(), self._on_battery))
+        self._own(self._follow(telemetry.subscribe_in_air(), self._on_in_air))
+        self._own(self._follow(telemetry.subscribe_armed(), self._on_armed))
+        self._own(self._follow(telemetry.subscribe_flight_mode(), self._on_flight_mode))
+        self._own(self._follow(telemetry.subscribe_health_all_ok(), self._on_health))
+        self._log.info("autopilot_connected")
+
+    async def close(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        self._tasks.clear()
+        if self._mavsdk is not None:
+            mavsdk, self._mavsdk = self._mavsdk, None
+            await asyncio.get_running_loop().run_in_executor(None, mavsdk.destroy)
+
+    def on_update(self, listener: Callable[[Telemetry], None]) -> None:
+        """Call `listener` (on the event loop) after every telemetry update."""
+        self._listeners.append(listener)
+
+    # -- waiting on telemetry ---------------------------------------------------------------
+
+    async def wait_for(self, predicate: Callable[[Telemetry], bool], timeout_s: float) -> bool:
+        """Wait until `predicate(telemetry)` holds; False on timeout."""
+        async with self._changed:
+            try:
+                await asyncio.wait_for(
+                    self._changed.wait_for(lambda: predicate(self.telemetry)), timeout_s
+                )
+            except TimeoutError:
+                return False
+        return True
+
+    async def wait_healthy(self, timeout_s: float) -> None:
+        ok = await self.wait_for(lambda t: t.health_ok and t.has_home and t.has_position, timeout_s)
+        if not ok:
+            raise AutopilotError(f"autopilot not healthy (GPS, home, sensors) after {timeout_s} s")
+
+    # -- commands ---------------------------------------------------------------------------
+
+    async def arm(self) -> None:
+        await self._command("arm", lambda a: a.arm())
+
+    async def takeoff(self, rel_alt_m: float) -> None:
+        await self._command("set_takeoff_altitude", lambda a: a.set_takeoff_altitude(rel_alt_m))
+        await self._command("takeoff", lambda a: a.takeoff())
+
+    async def goto(self, lat: float, lon: float, rel_alt_m: float) -> None:
+        """Fly to a point at `rel_alt_m` above home (MAVSDK wants AMSL; home gives the offset)."""
+        amsl = self.telemetry.home_abs_alt_m + rel_alt_m
+        await self._command("goto", lambda a: a.goto_location(lat, lon, amsl, math.nan))
+
+    async def hold(self) -> None:
+        await self._command("hold", lambda a: a.hold())
+
+    async def land(self) -> None:
+        await self._command("land", lambda a: a.land())
+
+    async def return_to_launch(self) -> None:
+        await self._command("return_to_launch", lambda a: a.return_to_launch())
+
+    async def _command(self, name: str, call: Callable[[ActionAsync], Awaitable[Any]]) -> None:
+        if self._action is None:
+            raise AutopilotError(f"{name}: autopilot not connected")
+        for attempt in range(self.command_retries + 1):
+            try:
+                await call(self._action)
+                return
+            except ActionError as exc:
+                retry = exc.result in RETRYABLE and attempt < self.command_retries
+                self._log.warning("autopilot_command_failed", command=name,
+                                  result=exc.result.name, attempt=attempt + 1, retry=retry)
+                if not retry:
+                    raise AutopilotError(f"{name}: {exc.result.name}") from None
+                await asyncio.sleep(0.2 * (attempt + 1))
+
+    # -- telemetry plumbing -----------------------------------------------------------------
+
+    def _own(self, coro: Awaitable[None]) -> None:
+        task = asyncio.ensure_future(coro)
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+
+    async def _follow(self, stream: AsyncIterator[Any], apply: Callable[[Any], None]) -> None:
+        try:
+            async for sample in stream:
+                apply(sample)
+                self.telemetry.updated_at = time.monotonic()
+                for listener in self._listeners:
+                    listener(self.telemetry)
+                async with self._changed:
+                    self._changed.notify_all()
+        finally:
+            with contextlib.suppress(Exception):
+                await stream.aclose()  # type: ignore[attr-defined]
+
+    def _on_connected(self, connected: bool) -> None:
+        if connected != self.telemetry.connected:
+            self._log.warning("autopilot_link", connected=connected)
+        self.telemetry.connected = bool(connected)
+
+    def _on_position(self, p: Any) -> None:
+        t = self.telemetry
+        t.lat, t.lon = p.latitude_deg, p.longitude_deg
+        t.abs_alt_m, t.rel_alt_m = p.absolute_altitude_m, p.relative_altitude_m
+
+    def _on_home(self, h: Any) -> None:
+        t = self.telemetry
+        t.home_lat, t.home_lon, t.home_abs_alt_m = (
+            h.latitude_deg, h.longitude_deg, h.absolute_altitude_m
+        )
+
+    def _on_battery(self, b: Any) -> None:
+        self.telemetry.battery_pct = float(b.remaining_percent)
+        self.telemetry.battery_v = float(b.voltage_v)
+
+    def _on_in_air(self, in_air: bool) -> None:
+        self.telemetry.in_air = bool(in_air)
+
+    def _on_armed(self, armed: bool) -> None:
+        self.telemetry.armed = bool(armed)
+
+    def _on_flight_mode(self, mode: Any) -> None:
+        self.telemetry.flight_mode = getattr(mode, "name", str(mode))
+
+    def _on_health(self, ok: bool) -> None:
+        self.telemetry.health_ok = bool(ok)

@@ -1,0 +1,96 @@
+"""The agent's SwarmLink messages: mission commands, shared facts, status and anti-entropy.
+
+Who sends what:
+- `MissionStart`, `MissionAbort`: the operator (`pvswarm mission start|abort`), to every drone.
+- `FactsUpdate`: a drone, to every peer, with the facts its own events produced
+  (captures accepted or rejected, assignments it converged on, its retirement).
+- `DroneStatus`: every drone, about once a second; read by `pvswarm mission status`,
+  the fleet simulation and peers' fleet views.
+- `StateDigest` / `FactsRequest` / `FactsReply`: anti-entropy between drones, so two
+  knowledge bases that diverged (missed message, restart, partition) converge again.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import msgspec
+
+from agent.kb.facts import Facts, MissionSpec
+from swarmlink.messages import Message
+
+
+class MissionStart(Message, frozen=True):
+    TYPE = "mission.start"
+    VERSION = 1
+    spec: MissionSpec
+
+    def check(self) -> None:
+        self.spec.check()
+
+
+class MissionAbort(Message, frozen=True):
+    TYPE = "mission.abort"
+    VERSION = 1
+    mission_id: str
+    reason: str = "operator abort"
+
+
+class FactsUpdate(Message, frozen=True):
+    TYPE = "mission.facts"
+    VERSION = 1
+    facts: Facts
+
+    def check(self) -> None:
+        self.facts.check()
+
+
+class DroneStatus(Message, frozen=True):
+    """What a drone is doing now; positions are WGS84, altitude relative to home."""
+
+    TYPE = "mission.status"
+    VERSION = 1
+    drone_id: str
+    incarnation: int
+    mission_id: str
+    state: str
+    battery_pct: float
+    lat: float
+    lon: float
+    rel_alt_m: float
+    in_air: bool
+    assigned: int
+    inspected: int
+    rejected: int
+    distance_m: float
+    digest: str
+    sent_at: float
+
+
+class StateDigest(Message, frozen=True):
+    TYPE = "mission.digest"
+    VERSION = 1
+    mission_id: str
+    digest: str
+    buckets: dict[str, str]
+
+
+class FactsRequest(Message, frozen=True):
+    TYPE = "mission.facts_request"
+    VERSION = 1
+    mission_id: str
+    buckets: Annotated[list[str], msgspec.Meta(max_length=64)]
+
+
+class FactsReply(Message, frozen=True):
+    TYPE = "mission.facts_reply"
+    VERSION = 1
+    facts: Facts
+
+    def check(self) -> None:
+        self.facts.check()
+
+
+AGENT_MESSAGES: tuple[type[Message], ...] = (
+    MissionStart, MissionAbort, FactsUpdate, DroneStatus, StateDigest, FactsRequest, FactsReply,
+)
