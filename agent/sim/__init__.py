@@ -1,0 +1,1 @@
+"""Local fleet simulation: stub autopilots and agents as separate processes on loopback."""
