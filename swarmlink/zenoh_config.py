@@ -1,0 +1,43 @@
+"""Turn a SwarmLinkConfig into a zenoh.Config: an optional json5 file, then our keys on top."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import zenoh
+
+from swarmlink.config import SwarmLinkConfig
+
+
+def build_zenoh_config(config: SwarmLinkConfig) -> Any:
+    """A Zenoh peer configuration; raises ValueError for an unreadable file or bad endpoint.
+
+    Keys always set: `mode` (peer), `scouting/multicast/enabled` and the link
+    lease. Endpoints and the multicast interface are set only when given, so a
+    json5 file can supply e.g. TLS endpoints and certificates.
+    """
+    if config.zenoh_config is not None:
+        try:
+            zconf = zenoh.Config.from_file(str(config.zenoh_config))
+        except (zenoh.ZError, OSError) as exc:
+            raise ValueError(f"zenoh config file {config.zenoh_config}: {exc}") from None
+    else:
+        zconf = zenoh.Config()
+    settings: list[tuple[str, Any]] = [
+        ("mode", "peer"),
+        ("scouting/multicast/enabled", config.multicast_scouting),
+        ("transport/link/tx/lease", config.lease_ms),
+    ]
+    if config.multicast_interface:
+        settings.append(("scouting/multicast/interface", config.multicast_interface))
+    if config.listen:
+        settings.append(("listen/endpoints", list(config.listen)))
+    if config.connect:
+        settings.append(("connect/endpoints", list(config.connect)))
+    for key, value in settings:
+        try:
+            zconf.insert_json5(key, json.dumps(value))
+        except zenoh.ZError as exc:
+            raise ValueError(f"zenoh config {key}={value!r}: {exc}") from None
+    return zconf

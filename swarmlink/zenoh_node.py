@@ -1,0 +1,222 @@
+"""SwarmLinkNode: one Zenoh peer session per drone, carrying every frame of that node.
+
+Wiring, and why:
+* One publisher per node, on `<prefix>/<fleet>/msg/<drone>`, carries every
+  frame the node sends, broadcast or directed (the envelope names the
+  receivers; the others skip the frame after checking it). One reliable stream
+  per sender is what makes per-sender order hold across message types and
+  across broadcast and directed sends, and lets sequence numbers reveal gaps.
+* Congestion control is BLOCK: under a burst Zenoh waits for queue space
+  rather than dropping. A blocking put must never stall the event loop, so
+  frames go, in order, through one sender thread that does the puts.
+* Zenoh runs callbacks on its own threads. They only copy the bytes into an
+  inbox; the inbox is drained on the event loop (woken with
+  `call_soon_threadsafe`, in bounded batches so a burst cannot starve other
+  work), where all checking and every behaviour callback happen.
+* Liveliness: a drone declares one token (see `membership`) and watches the
+  fleet's tokens with history, so a late joiner sees who is there. The link
+  lease is set from `lease_ms`: a frozen node is seen lost after the lease it
+  announces itself.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import contextlib
+import queue
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from swarmlink.config import SwarmLinkConfig
+from swarmlink.core import NodeCore
+from swarmlink.membership import fleet_prefix, token_key, token_selector
+from swarmlink.node import BaseNode
+from swarmlink.zenoh_config import build_zenoh_config
+
+_DRAIN_BATCH = 256
+_FLUSH_TIMEOUT_S = 2.0
+_Item = tuple[str, bytes | bool, str]
+
+
+class _SendThread(threading.Thread):
+    """Puts frames on the publisher one after another, in submission order."""
+
+    def __init__(self, publisher: Any, on_error: Callable[[BaseException], None]) -> None:
+        super().__init__(name="swarmlink-send", daemon=True)
+        self._publisher = publisher
+        self._on_error = on_error
+        self._queue: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
+
+    def submit(self, frame: bytes) -> None:
+        self._queue.put(frame)
+
+    def depth(self) -> int:
+        return self._queue.qsize()
+
+    def run(self) -> None:
+        while (frame := self._queue.get()) is not None:
+            try:
+                self._publisher.put(frame)
+            except Exception as exc:  # a failed put costs that frame, not the thread
+                self._on_error(exc)
+
+    def close(self, timeout_s: float) -> None:
+        """Send what is queued (within `timeout_s`), then stop."""
+        self._queue.put(None)
+        self.join(timeout_s)
+
+
+class SwarmLinkNode(BaseNode):
+    """The Zenoh transport: `async with SwarmLinkNode(config) as node:`."""
+
+    def __init__(self, config: SwarmLinkConfig, *, clock: Callable[[], float] = time.time) -> None:
+        super().__init__(NodeCore(config, self._transmit, clock=clock))
+        self._prefix = fleet_prefix(config)
+        self._msg_head = f"{self._prefix}/msg/"
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._session: Any = None
+        self._entities: list[Any] = []
+        self._sender: _SendThread | None = None
+        self._inbox: collections.deque[_Item] = collections.deque()
+        self._lock = threading.Lock()
+        self._drain_scheduled = False
+        self._accepting = False
+
+    @property
+    def send_queue_depth(self) -> int:
+        return 0 if self._sender is None else self._sender.depth()
+
+    def stats(self) -> dict[str, Any]:
+        snapshot = super().stats()
+        snapshot["send_queue"] = self.send_queue_depth
+        snapshot["inbox"] = len(self._inbox)
+        return snapshot
+
+    async def start(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        zconf = build_zenoh_config(self.config)
+        self._core.start()
+        self._session = await asyncio.to_thread(zenoh.open, zconf)
+        try:
+            self._declare()
+        except BaseException:
+            await self.stop()
+            raise
+        self._core.log.info(
+            "swarmlink.started", incarnation=self.incarnation, role=self.config.role,
+            listen=list(self.config.listen), connect=list(self.config.connect),
+        )
+
+    def _declare(self) -> None:
+        session = self._session
+        publisher = session.declare_publisher(
+            f"{self._msg_head}{self.self_id}",
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            express=self.config.express,
+            allowed_destination=zenoh.Locality.REMOTE,
+        )
+        self._entities.append(publisher)
+        self._sender = _SendThread(publisher, self._send_failed)
+        self._sender.start()
+        self._accepting = True
+        self._entities.append(
+            session.declare_subscriber(
+                f"{self._msg_head}*", self._on_sample, allowed_origin=zenoh.Locality.REMOTE
+            )
+        )
+        self._entities.append(
+            session.liveliness().declare_subscriber(
+                token_selector(self.config), self._on_token, history=True
+            )
+        )
+        token = self._core.own_token
+        if token is not None:
+            self._entities.append(
+                session.liveliness().declare_token(token_key(self.config, token))
+            )
+
+    async def stop(self) -> None:
+        """Flush queued frames, withdraw the token, close the session, cancel callbacks."""
+        await self._core.close()
+        if self._sender is not None:
+            await asyncio.to_thread(self._sender.close, _FLUSH_TIMEOUT_S)
+            self._sender = None
+        with self._lock:
+            self._accepting = False
+            self._inbox.clear()
+        entities, self._entities = self._entities, []
+        session, self._session = self._session, None
+        if session is not None:
+            await asyncio.to_thread(self._close_session, session, entities)
+            self._core.log.info("swarmlink.stopped")
+
+    @staticmethod
+    def _close_session(session: Any, entities: list[Any]) -> None:
+        for entity in reversed(entities):
+            with contextlib.suppress(zenoh.ZError):
+                entity.undeclare()
+        session.close()
+
+    def _transmit(self, frame: bytes) -> None:
+        if self._sender is not None:
+            self._sender.submit(frame)
+
+    def _send_failed(self, exc: BaseException) -> None:
+        """Runs on the sender thread."""
+        self._call_on_loop(self._count_send_error, repr(exc))
+
+    def _count_send_error(self, error: str) -> None:
+        self.metrics.send_errors += 1
+        self._core.log.warning("swarmlink.send_failed", error=error)
+
+    def _call_on_loop(self, callback: Callable[..., None], *args: Any) -> None:
+        loop = self._loop
+        if loop is None:
+            return
+        with contextlib.suppress(RuntimeError):  # a closed loop: the node is gone
+            loop.call_soon_threadsafe(callback, *args)
+
+    # -- Zenoh threads ----------------------------------------------------------------------
+
+    def _on_sample(self, sample: Any) -> None:
+        self._hand_over(("frame", sample.payload.to_bytes(), str(sample.key_expr)))
+
+    def _on_token(self, sample: Any) -> None:
+        alive = sample.kind == zenoh.SampleKind.PUT
+        self._hand_over(("token", alive, str(sample.key_expr)))
+
+    def _hand_over(self, item: _Item) -> None:
+        with self._lock:
+            if not self._accepting:
+                return
+            self._inbox.append(item)
+            if self._drain_scheduled:
+                return
+            self._drain_scheduled = True
+        self._call_on_loop(self._drain)
+
+    # -- event loop -------------------------------------------------------------------------
+
+    def _drain(self) -> None:
+        with self._lock:
+            count = min(len(self._inbox), _DRAIN_BATCH)
+            batch = [self._inbox.popleft() for _ in range(count)]
+            more = bool(self._inbox)
+            if not more:
+                self._drain_scheduled = False
+        core = self._core
+        head = self._msg_head
+        for kind, value, key in batch:
+            if kind == "frame":
+                assert isinstance(value, bytes)
+                sender = key[len(head):] if key.startswith(head) else ""
+                core.receive_frame(value, sender)
+            else:
+                core.token_changed(bool(value), key)
+        if more and self._loop is not None:
+            self._loop.call_soon(self._drain)
