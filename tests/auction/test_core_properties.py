@@ -1,0 +1,145 @@
+"""Property tests of the sans-IO core over a simulated fleet: random instances, random
+interleavings across senders, random kills (the initiator too) at random rounds with the
+dying drone's traffic cut at random points, and concurrent or superseding starts."""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from auction.costs import EuclideanCost
+from auction.events import StartLocal
+from auction.model import Assignment, sort_drones
+from auction.registry import COSTS, PLUGINS
+from auction.sga import greedy_reference
+from auction.spec import prepare
+from tests.auction.instances import drones, waypoints
+from tests.auction.simnet import SimNet
+
+AFTER_AGREEMENT = 10**9  # a kill "round" meaning: once the victim has agreed
+
+
+@dataclass(frozen=True)
+class Scenario:
+    n: int
+    m: int
+    seed: int
+    spread: bool
+    kills: tuple[tuple[int, int], ...]      # (drone index, round at which it dies; -1 = at once)
+    starters: tuple[int, ...]               # drones that start the first auction together
+    late_start: tuple[int, int] | None      # (drone index, round of d1's run) for a newer start
+
+
+@st.composite
+def scenarios(draw: st.DrawFn, max_n: int = 20, max_m: int = 500, budget: int = 1500) -> Scenario:
+    n = draw(st.integers(1, max_n))
+    m = draw(st.integers(0, min(max_m, max(budget // n, 1))))
+    victims = draw(st.lists(st.integers(0, n - 1), unique=True, max_size=min(3, n - 1)))
+    rounds = st.one_of(st.just(-1), st.integers(0, m + 1), st.just(AFTER_AGREEMENT))
+    kills = tuple((v, draw(rounds)) for v in victims)
+    starters = tuple(draw(st.lists(st.integers(0, n - 1), unique=True, min_size=1, max_size=3)))
+    late = draw(st.none() | st.tuples(st.integers(0, n - 1), st.integers(0, max(m, 1))))
+    return Scenario(n, m, draw(st.integers(0, 2**32 - 1)), draw(st.booleans()), kills,
+                    starters, late)
+
+
+def simulate(sc: Scenario) -> SimNet:
+    rng = random.Random(sc.seed)
+    wps = waypoints(rng, sc.m)
+    parts = drones(rng, sc.n, spread=sc.spread)
+    ids = [p.id for p in parts]
+    net = SimNet(ids, rng)
+    for s in sc.starters:
+        net.start(ids[s], StartLocal(net.now, wps, parts, reason="initial"))
+    pending = [(ids[v], r) for v, r in sc.kills]
+    for victim in [v for v, r in pending if r == -1]:
+        net.kill(victim)
+    pending = [k for k in pending if k[1] != -1]
+    late = sc.late_start
+
+    def trigger(net: SimNet) -> None:
+        nonlocal pending, late
+        for victim, r in list(pending):
+            run = net.cores[victim].current
+            if run is None:
+                continue
+            agreed = run.phase == "agreed"
+            if (r == AFTER_AGREEMENT and agreed) or (r != AFTER_AGREEMENT and (
+                    run.round >= r or run.phase != "bidding")):
+                net.kill(victim)
+                pending.remove((victim, r))
+        if late is not None:
+            who, at = late
+            run = net.cores[ids[0]].current
+            if ids[who] in net.alive and run is not None and run.round >= at:
+                subset = wps[: max(1, len(wps) // 2)] if wps else wps
+                net.start(ids[who], StartLocal(net.now, subset, parts, reason="late"))
+                late = None
+
+    net.run(before_step=trigger)
+    return net
+
+
+def check_assignment_covers(a: Assignment, waypoint_ids: tuple[str, ...]) -> None:
+    assigned = [w for r in a.routes.values() for w in r]
+    assert len(assigned) == len(set(assigned)), "a waypoint is in two routes"
+    assert not set(assigned) & set(a.unassigned)
+    assert sorted(assigned + list(a.unassigned)) == sorted(waypoint_ids)
+    assert a.unassigned == (), "euclidean cost never leaves a waypoint unassigned"
+
+
+def check(net: SimNet) -> None:
+    survivors = net.survivors()
+    adopted = [s for i in survivors for s in net.logs[i].started()]
+    if not adopted:
+        return  # every start died with its initiator before reaching anyone
+    best = adopted[0].auction_id
+    for s in adopted:
+        if s.auction_id.supersedes(best):
+            best = s.auction_id
+    finals = net.final_assignments()
+    for i, a in finals.items():
+        assert a is not None, f"{i} never converged: {net.logs[i].ended()}"
+        assert a.auction_id == best, f"{i} ended on {a.auction_id}, not {best}"
+    digests = {a.digest for a in finals.values() if a is not None}
+    assert len(digests) == 1, "survivors disagree"
+    final = next(a for a in finals.values() if a is not None)
+    run = net.cores[survivors[0]].current
+    assert run is not None and run.id == best
+    check_assignment_covers(final, run.spec.waypoint_ids)
+    # A dead drone may keep a route only if every survivor had agreed before it heard of it.
+    for dead in set(final.members) - set(survivors):
+        for i in survivors:
+            first = min(t for t, a in net.logs[i].converged() if a.digest == final.digest)
+            assert first <= net.logs[i].lost_seen[dead], f"{i} knew {dead} was lost yet kept it"
+    # The result is the paper's rule over the final members, computed centrally.
+    spec = prepare(run.spec.start, survivors[0], None, PLUGINS, COSTS)
+    ref = greedy_reference({m: spec.states[m] for m in final.members}, spec.enu, EuclideanCost())
+    ids = spec.waypoint_ids
+    assert {m: tuple(ids[i] for i in r) for m, r in ref.routes.items()} == dict(final.routes)
+    assert final.members == sort_drones(final.members)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_survivors_agree_on_an_exactly_once_allocation(sc: Scenario) -> None:
+    check(simulate(sc))
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(max_n=20, max_m=500, budget=10_000).filter(lambda s: s.n * s.m >= 2000))
+def test_large_fleets_agree_too(sc: Scenario) -> None:
+    check(simulate(sc))
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(max_n=8, max_m=60))
+def test_same_inputs_give_same_outputs(sc: Scenario) -> None:
+    a, b = simulate(sc), simulate(sc)
+    assert a.final_assignments() == b.final_assignments()
+    assert (a.sent, a.delivered, a.now) == (b.sent, b.delivered, b.now)
+    for i in a.ids:
+        assert a.logs[i].outputs == b.logs[i].outputs
