@@ -1,0 +1,423 @@
+"""COMMAND_LONG / COMMAND_INT handling with the answers PX4 gives (sans-IO).
+
+Every command addressed to the autopilot (or broadcast) gets a COMMAND_ACK; camera commands
+are answered by the camera component. Results follow PX4's commander: a refused mode or
+arming is MAV_RESULT_TEMPORARILY_REJECTED, a malformed request DENIED, an unknown command
+UNSUPPORTED. A few choices PX4 leaves to its navigator are made explicit here: a reposition
+outside [-90, 90] / [-180, 180] is DENIED, as is a negative or NaN speed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import structlog
+
+from mavlink_sim.camera import CAMERA_REQUESTS, LEGACY_CAMERA_REQUESTS, Camera
+from mavlink_sim.commander import FORCE_MAGIC, Commander
+from mavlink_sim.dialect import AUTOPILOT_COMPID, CAMERA_COMPID, MAVLinkMessage, mavlink
+from mavlink_sim.events import CRITICAL, INFO, CaptureRequested, Event, StatusText
+from mavlink_sim.geo import valid_lat_lon
+from mavlink_sim.mission import GLOBAL_FRAMES, RELATIVE_FRAMES
+from mavlink_sim.mission_runner import MissionRunner
+from mavlink_sim.modes import FlightMode, ModeRequest, decode_set_mode, pilot_mode_name
+from mavlink_sim.navigator import Navigator
+from mavlink_sim.streams import StreamSchedule
+from mavlink_sim.telemetry import Now, Telemetry
+from mavlink_sim.vehicle import Home, Vehicle
+
+M = mavlink
+log = structlog.get_logger()
+
+Outgoing = tuple[int, MAVLinkMessage]
+Output = Outgoing | Event
+
+# Requests MAVSDK sends on its own while connecting; the reject fault leaves them alone.
+HOUSEKEEPING = {
+    M.MAV_CMD_REQUEST_MESSAGE,
+    M.MAV_CMD_SET_MESSAGE_INTERVAL,
+    M.MAV_CMD_GET_MESSAGE_INTERVAL,
+    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+    M.MAV_CMD_REQUEST_PROTOCOL_VERSION,
+    *LEGACY_CAMERA_REQUESTS,
+}
+CAMERA_COMMANDS = {
+    M.MAV_CMD_IMAGE_START_CAPTURE,
+    M.MAV_CMD_IMAGE_STOP_CAPTURE,
+    M.MAV_CMD_SET_CAMERA_MODE,
+    *LEGACY_CAMERA_REQUESTS,
+}
+
+
+@dataclass(frozen=True)
+class Command:
+    """A decoded COMMAND_LONG or COMMAND_INT (positions in degrees, frame None for LONG)."""
+
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    frame: int | None
+    target_component: int
+    sender: tuple[int, int]
+
+    @classmethod
+    def from_message(cls, msg: MAVLinkMessage, sender: tuple[int, int]) -> Command:
+        if msg.get_type() == "COMMAND_INT":
+            x, y = float(msg.x), float(msg.y)
+            if msg.frame in GLOBAL_FRAMES:
+                x, y = (
+                    (math.nan if msg.x == 0x7FFFFFFF else x * 1e-7),
+                    (math.nan if msg.y == 0x7FFFFFFF else y * 1e-7),
+                )
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z)
+            return cls(msg.command, params, msg.frame, msg.target_component, sender)
+        params = (
+            msg.param1,
+            msg.param2,
+            msg.param3,
+            msg.param4,
+            msg.param5,
+            msg.param6,
+            msg.param7,
+        )
+        return cls(msg.command, params, None, msg.target_component, sender)
+
+    def p(self, index: int) -> float:
+        """Parameter `index` (1-based, like the MAVLink spec)."""
+        return float(self.params[index - 1])
+
+
+Result = tuple[int, list["Output | _After"]]
+
+
+class CommandHandler:
+    """Dispatch of one vehicle's commands to its commander, navigator, camera and streams."""
+
+    def __init__(
+        self,
+        *,
+        sysid: int,
+        vehicle: Vehicle,
+        navigator: Navigator,
+        commander: Commander,
+        runner: MissionRunner,
+        camera: Camera,
+        streams: StreamSchedule,
+        telemetry: Telemetry,
+    ) -> None:
+        self.sysid = sysid
+        self.vehicle = vehicle
+        self.navigator = navigator
+        self.commander = commander
+        self.runner = runner
+        self.camera = camera
+        self.streams = streams
+        self.telemetry = telemetry
+        self._handlers: dict[int, Callable[[Command, Now], Result]] = {
+            M.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
+            M.MAV_CMD_NAV_TAKEOFF: self._takeoff,
+            M.MAV_CMD_NAV_LAND: self._land,
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: self._rtl,
+            M.MAV_CMD_DO_SET_MODE: self._set_mode,
+            M.MAV_CMD_DO_REPOSITION: self._reposition,
+            M.MAV_CMD_DO_CHANGE_SPEED: self._change_speed,
+            M.MAV_CMD_MISSION_START: self._mission_start,
+            M.MAV_CMD_DO_SET_MISSION_CURRENT: self._set_mission_current,
+            M.MAV_CMD_DO_SET_HOME: self._set_home,
+            M.MAV_CMD_DO_FLIGHTTERMINATION: self._terminate,
+            M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._reboot,
+            M.MAV_CMD_REQUEST_MESSAGE: self._request_message,
+            M.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_message_interval,
+            M.MAV_CMD_GET_MESSAGE_INTERVAL: self._get_message_interval,
+            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._capabilities,
+            M.MAV_CMD_IMAGE_START_CAPTURE: self._image_start,
+            M.MAV_CMD_IMAGE_STOP_CAPTURE: self._image_stop,
+            M.MAV_CMD_DO_DIGICAM_CONTROL: self._digicam,
+            M.MAV_CMD_SET_CAMERA_MODE: self._camera_mode,
+            **{cmd: self._legacy_camera_request for cmd in LEGACY_CAMERA_REQUESTS},
+        }
+
+    def addressed_component(self, cmd: Command) -> int | None:
+        """The component that answers: autopilot, camera, or None (not for us)."""
+        if cmd.target_component == CAMERA_COMPID:
+            return CAMERA_COMPID
+        if cmd.target_component == 0:
+            if cmd.command in CAMERA_COMMANDS or (
+                cmd.command == M.MAV_CMD_REQUEST_MESSAGE
+                and int_or_none(cmd.p(1)) in CAMERA_REQUESTS
+            ):
+                return CAMERA_COMPID
+            return AUTOPILOT_COMPID
+        if cmd.target_component == AUTOPILOT_COMPID:
+            return AUTOPILOT_COMPID
+        return None
+
+    def handle(self, cmd: Command, now: Now, *, reject: bool = False) -> list[Output]:
+        """Answer one command; `reject` (fault injection) denies it without acting."""
+        compid = self.addressed_component(cmd)
+        if compid is None:
+            return []
+        if reject:
+            log.info("command_rejected_by_fault", command=cmd.command)
+            return [self._ack(compid, cmd, M.MAV_RESULT_DENIED)]
+        if compid == CAMERA_COMPID and cmd.command not in CAMERA_COMMANDS | {
+            M.MAV_CMD_REQUEST_MESSAGE
+        }:
+            return [self._ack(compid, cmd, M.MAV_RESULT_UNSUPPORTED)]
+        if compid == AUTOPILOT_COMPID and cmd.command in LEGACY_CAMERA_REQUESTS:
+            # PX4's autopilot component is no camera; MAVSDK probes it and expects a no.
+            return [self._ack(compid, cmd, M.MAV_RESULT_UNSUPPORTED)]
+        handler = self._handlers.get(cmd.command)
+        if handler is None:
+            log.warning("command_unsupported", command=cmd.command, sender=cmd.sender)
+            return [self._ack(compid, cmd, M.MAV_RESULT_UNSUPPORTED)]
+        if compid == CAMERA_COMPID and cmd.command == M.MAV_CMD_REQUEST_MESSAGE:
+            result, extra = self._camera_request_message(cmd, now)
+        else:
+            result, extra = handler(cmd, now)
+        if result != M.MAV_RESULT_ACCEPTED:
+            log.info("command_refused", command=cmd.command, result=result, params=cmd.params)
+        ack = self._ack(compid, cmd, result)
+        # Messages a request asked for go out before its ACK, as PX4 orders them.
+        before: list[Output] = [o for o in extra if isinstance(o, tuple)]
+        after: list[Output] = [
+            o.outgoing if isinstance(o, _After) else o for o in extra if not isinstance(o, tuple)
+        ]
+        return [*before, ack, *after]
+
+    def _ack(self, compid: int, cmd: Command, result: int) -> Outgoing:
+        return compid, M.MAVLink_command_ack_message(
+            cmd.command, result, 0, 0, cmd.sender[0], cmd.sender[1]
+        )
+
+    # --- flight -------------------------------------------------------------------------
+
+    def _arm_disarm(self, cmd: Command, now: Now) -> Result:
+        action, magic = int_or_none(cmd.p(1)), int_or_none(cmd.p(2))
+        forced = magic == FORCE_MAGIC
+        if action == 1:
+            return self.commander.arm(now.link, forced=forced)
+        if action == 0:
+            return self.commander.disarm(forced=forced)
+        return M.MAV_RESULT_UNSUPPORTED, [
+            StatusText(CRITICAL, f"Unsupported ARM_DISARM param: {cmd.p(1):.3f}")
+        ]
+
+    def _takeoff(self, cmd: Command, now: Now) -> Result:
+        alt = cmd.p(7)
+        ok, events = self.navigator.takeoff(alt if math.isfinite(alt) else None)
+        return _accepted(ok, events)
+
+    def _land(self, cmd: Command, now: Now) -> Result:
+        ok, events = self.navigator.set_mode(FlightMode.LAND)
+        if ok:
+            events.append(StatusText(INFO, "Landing at current position"))
+        return _accepted(ok, events)
+
+    def _rtl(self, cmd: Command, now: Now) -> Result:
+        ok, events = self.navigator.set_mode(FlightMode.RTL)
+        if ok:
+            events.insert(0, StatusText(INFO, "Returning to launch"))
+        return _accepted(ok, events)
+
+    def _set_mode(self, cmd: Command, now: Now) -> Result:
+        kind, mode = decode_set_mode(cmd.p(1), cmd.p(2), cmd.p(3))
+        if kind is ModeRequest.NEEDS_PILOT:
+            name = pilot_mode_name(cmd.p(2))
+            return M.MAV_RESULT_TEMPORARILY_REJECTED, [
+                StatusText(
+                    CRITICAL,
+                    f"Switching to {name} is currently not possible: no manual control input",
+                )
+            ]
+        if kind is ModeRequest.UNKNOWN or mode is None:
+            if all(math.isfinite(cmd.p(i)) and 0 <= cmd.p(i) <= 255 for i in (1, 2, 3)):
+                if int(cmd.p(2)) == 4:
+                    return M.MAV_RESULT_TEMPORARILY_REJECTED, [
+                        StatusText(CRITICAL, "Unsupported auto mode")
+                    ]
+                # PX4 leaves its mode unchanged and still ACKs an unknown main mode as accepted.
+                log.warning("set_mode_unknown", params=cmd.params[:3])
+                return M.MAV_RESULT_ACCEPTED, []
+            return M.MAV_RESULT_DENIED, []
+        ok, events = self.navigator.set_mode(mode)
+        if not ok:
+            return M.MAV_RESULT_TEMPORARILY_REJECTED, events
+        # PX4 acknowledges a mode change twice (commander and navigator both answer).
+        duplicate = (
+            AUTOPILOT_COMPID,
+            M.MAVLink_command_ack_message(
+                cmd.command, M.MAV_RESULT_ACCEPTED, 0, 0, cmd.sender[0], cmd.sender[1]
+            ),
+        )
+        return M.MAV_RESULT_ACCEPTED, [*events, _After(duplicate)]
+
+    def _reposition(self, cmd: Command, now: Now) -> Result:
+        flags = int_or_none(cmd.p(2))
+        if flags is None or flags & 1 == 0 or flags & ~1:
+            return M.MAV_RESULT_UNSUPPORTED, []
+        v = self.vehicle
+        lat, lon = cmd.p(5), cmd.p(6)
+        if math.isnan(lat) and math.isnan(lon):
+            lat, lon = v.lat_lon
+        if not valid_lat_lon(lat, lon):
+            return M.MAV_RESULT_DENIED, []
+        alt = cmd.p(7)
+        if not math.isfinite(alt):
+            alt = v.alt_amsl
+        elif cmd.frame in RELATIVE_FRAMES:
+            alt += v.home.alt
+        speed = cmd.p(1)
+        if math.isnan(speed) or (speed < 0 and speed != -1):
+            return M.MAV_RESULT_DENIED, []
+        yaw = math.radians(cmd.p(4)) if math.isfinite(cmd.p(4)) else None
+        north, east = v.local(lat, lon)
+        ok = self.navigator.reposition(
+            north, east, max(alt, v.ground_alt), speed if speed > 0 else None, yaw
+        )
+        return _accepted(ok, [])
+
+    def _change_speed(self, cmd: Command, now: Now) -> Result:
+        speed = cmd.p(2)
+        if speed in (-1.0, -2.0):
+            self.navigator.set_speed(self.navigator.params["MPC_XY_CRUISE"])
+            return M.MAV_RESULT_ACCEPTED, []
+        if not math.isfinite(speed) or speed <= 0:
+            return M.MAV_RESULT_DENIED, []
+        self.navigator.set_speed(min(speed, self.navigator.params["MPC_XY_VEL_MAX"]))
+        return M.MAV_RESULT_ACCEPTED, []
+
+    def _mission_start(self, cmd: Command, now: Now) -> Result:
+        if not self.runner.valid:
+            return M.MAV_RESULT_DENIED, [
+                StatusText(CRITICAL, "Mission start denied! No valid mission")
+            ]
+        first = cmd.p(1)
+        if not (math.isfinite(first) and -1 <= first < self.runner.plan.count):
+            return M.MAV_RESULT_DENIED, []
+        events: list[Output] = []
+        if first >= 0:
+            events.extend(self.runner.set_current(int(first)))
+        ok, mode_events = self.navigator.set_mode(FlightMode.MISSION)
+        events.extend(mode_events)
+        if not ok:
+            return M.MAV_RESULT_TEMPORARILY_REJECTED, events
+        result, arm_events = self.commander.arm(now.link)
+        events.extend(arm_events)
+        return (
+            M.MAV_RESULT_ACCEPTED
+            if result == M.MAV_RESULT_ACCEPTED
+            else M.MAV_RESULT_TEMPORARILY_REJECTED
+        ), events
+
+    def _set_mission_current(self, cmd: Command, now: Now) -> Result:
+        seq = cmd.p(1)
+        if seq == -1:
+            return M.MAV_RESULT_ACCEPTED, []
+        if not (math.isfinite(seq) and 0 <= seq < self.runner.plan.count):
+            return M.MAV_RESULT_DENIED, []
+        return M.MAV_RESULT_ACCEPTED, list(self.runner.set_current(int(seq)))
+
+    def _set_home(self, cmd: Command, now: Now) -> Result:
+        v = self.vehicle
+        if cmd.p(1) > 0.5:
+            lat, lon = v.lat_lon
+            v.set_home(Home(lat, lon, v.alt_amsl))
+            return M.MAV_RESULT_ACCEPTED, []
+        lat, lon, alt = cmd.p(5), cmd.p(6), cmd.p(7)
+        if not (valid_lat_lon(lat, lon) and math.isfinite(alt)):
+            return M.MAV_RESULT_DENIED, []
+        v.set_home(Home(lat, lon, alt))
+        return M.MAV_RESULT_ACCEPTED, []
+
+    def _terminate(self, cmd: Command, now: Now) -> Result:
+        if not (cmd.p(1) > 0.5) or not self.vehicle.armed:
+            return M.MAV_RESULT_DENIED, []
+        return self.commander.disarm(forced=True, reason="flight termination")
+
+    def _reboot(self, cmd: Command, now: Now) -> Result:
+        return (M.MAV_RESULT_ACCEPTED if cmd.p(1) == 0 else M.MAV_RESULT_DENIED), []
+
+    # --- messages and streams -----------------------------------------------------------
+
+    def _request_message(self, cmd: Command, now: Now) -> Result:
+        msg_id = int_or_none(cmd.p(1))
+        if msg_id is None or msg_id < 0:
+            return M.MAV_RESULT_DENIED, []
+        msg = self.telemetry.build(msg_id, now)
+        if msg is None:
+            return M.MAV_RESULT_UNSUPPORTED, []
+        return M.MAV_RESULT_ACCEPTED, [(AUTOPILOT_COMPID, msg)]
+
+    def _camera_request_message(self, cmd: Command, now: Now) -> Result:
+        name = CAMERA_REQUESTS.get(int_or_none(cmd.p(1)) or -1)
+        if name is None:
+            return M.MAV_RESULT_UNSUPPORTED, []
+        return M.MAV_RESULT_ACCEPTED, [(CAMERA_COMPID, getattr(self.camera, name)(now.boot_ms))]
+
+    def _legacy_camera_request(self, cmd: Command, now: Now) -> Result:
+        name = LEGACY_CAMERA_REQUESTS[cmd.command]
+        return M.MAV_RESULT_ACCEPTED, [(CAMERA_COMPID, getattr(self.camera, name)(now.boot_ms))]
+
+    def _set_message_interval(self, cmd: Command, now: Now) -> Result:
+        msg_id = int_or_none(cmd.p(1))
+        if msg_id is None:
+            return M.MAV_RESULT_DENIED, []
+        if not self.streams.knows(msg_id):
+            return M.MAV_RESULT_UNSUPPORTED, []
+        ok = self.streams.set_interval(msg_id, cmd.p(2), now.link)
+        return (M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED), []
+
+    def _get_message_interval(self, cmd: Command, now: Now) -> Result:
+        msg_id = int_or_none(cmd.p(1))
+        if msg_id is None:
+            return M.MAV_RESULT_DENIED, []
+        reply = M.MAVLink_message_interval_message(msg_id, self.streams.interval_us(msg_id))
+        return M.MAV_RESULT_ACCEPTED, [(AUTOPILOT_COMPID, reply)]
+
+    def _capabilities(self, cmd: Command, now: Now) -> Result:
+        return M.MAV_RESULT_ACCEPTED, [(AUTOPILOT_COMPID, self.telemetry.autopilot_version(now))]
+
+    # --- camera -------------------------------------------------------------------------
+
+    def _image_start(self, cmd: Command, now: Now) -> Result:
+        count = cmd.p(3)
+        if not math.isfinite(count) or count < 0 or count != int(count):
+            return M.MAV_RESULT_DENIED, []
+        if not self.camera.start(cmd.p(2) if math.isfinite(cmd.p(2)) else 0.0, int(count), now.sim):
+            return M.MAV_RESULT_DENIED, []
+        return M.MAV_RESULT_ACCEPTED, [CaptureRequested("command")] if int(count) == 1 else []
+
+    def _image_stop(self, cmd: Command, now: Now) -> Result:
+        self.camera.stop()
+        return M.MAV_RESULT_ACCEPTED, []
+
+    def _digicam(self, cmd: Command, now: Now) -> Result:
+        if cmd.p(5) == 1:
+            return M.MAV_RESULT_ACCEPTED, [CaptureRequested("digicam")]
+        return M.MAV_RESULT_ACCEPTED, []
+
+    def _camera_mode(self, cmd: Command, now: Now) -> Result:
+        return (
+            M.MAV_RESULT_ACCEPTED if cmd.p(2) == M.CAMERA_MODE_IMAGE else M.MAV_RESULT_DENIED
+        ), []
+
+
+@dataclass(frozen=True)
+class _After:
+    """A message that must follow the ACK (PX4's second ACK of a mode change)."""
+
+    outgoing: Outgoing
+
+
+def _accepted(ok: bool, events: list[Event]) -> Result:
+    outputs: list[Output | _After] = list(events)
+    return (M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_TEMPORARILY_REJECTED), outputs
+
+
+def int_or_none(value: float) -> int | None:
+    """A command parameter that encodes an integer, or None when it cannot be one."""
+    if not math.isfinite(value) or abs(value) > 2**31:
+        return None
+    return round(value)
