@@ -66,10 +66,11 @@ class ProcessGroup:
         cwd: Path | None = None,
         stdout: int | None = subprocess.PIPE,
         stderr: int | None = subprocess.PIPE,
+        stdin: int | None = None,
     ) -> subprocess.Popen[bytes]:
         full_env = {**os.environ, **(env or {})}
         proc = subprocess.Popen(
-            list(args), env=full_env, cwd=cwd, stdout=stdout, stderr=stderr,
+            list(args), env=full_env, cwd=cwd, stdout=stdout, stderr=stderr, stdin=stdin,
             start_new_session=True,
         )
         self.procs.append(proc)
@@ -102,7 +103,7 @@ class ProcessGroup:
                 proc.wait(timeout=5)
             # The child's session may still hold grandchildren: reap the whole group.
             self.kill(proc, signal.SIGKILL)
-            for stream in (proc.stdout, proc.stderr):
+            for stream in (proc.stdin, proc.stdout, proc.stderr):
                 if stream is not None:
                     stream.close()
 
