@@ -1,0 +1,54 @@
+"""A rogue Zenoh process without the fleet secret: captures every SwarmLink frame it can see
+and, on command, puts them all back on their original keys (a replay attack).
+
+Commands on stdin: {"cmd": "count", "id": K} and {"cmd": "replay", "id": K}; each answered by
+{"ev": "reply", "id": K, "data": N}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+
+import zenoh
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--fleet", default="testfleet")
+    parser.add_argument("--listen", required=True)
+    parser.add_argument("--connect", action="append", default=[])
+    args = parser.parse_args()
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps([args.listen]))
+    conf.insert_json5("connect/endpoints", json.dumps(args.connect))
+    captured: list[tuple[str, bytes]] = []
+    lock = threading.Lock()
+
+    def capture(sample: zenoh.Sample) -> None:
+        with lock:
+            captured.append((str(sample.key_expr), sample.payload.to_bytes()))
+
+    session = zenoh.open(conf)
+    subscriber = session.declare_subscriber(f"pvswarm/{args.fleet}/msg/*", capture)
+    sys.stdout.write(json.dumps({"ev": "ready"}) + "\n")
+    sys.stdout.flush()
+    for line in sys.stdin:
+        cmd = json.loads(line)
+        with lock:
+            frames = list(captured)
+        if cmd["cmd"] == "replay":
+            for key, frame in frames:
+                session.put(key, frame, congestion_control=zenoh.CongestionControl.BLOCK)
+        sys.stdout.write(json.dumps({"ev": "reply", "id": cmd["id"], "data": len(frames)}) + "\n")
+        sys.stdout.flush()
+    subscriber.undeclare()
+    session.close()
+
+
+if __name__ == "__main__":
+    main()
