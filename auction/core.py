@@ -2,7 +2,7 @@
 
 `AuctionCore.handle(input) -> [output]` is the whole interface (like h11: no sockets, no
 asyncio, no clock; `now` comes with every input). Inputs: StartLocal, Received(message),
-PeerJoined, PeerLost, Tick. Outputs: Send(message, to), AuctionStarted, AuctionConverged
+PeerJoined, PeerLost, Tick, Abort. Outputs: Send(message, to), AuctionStarted, AuctionConverged
 (the agreed Assignment), AuctionEnded. Same inputs, same outputs.
 
 Protocol
@@ -79,6 +79,7 @@ import math
 import structlog
 
 from auction.events import (
+    Abort,
     AuctionEnded,
     AuctionStarted,
     CoreInput,
@@ -156,6 +157,9 @@ class AuctionCore:
         elif isinstance(event, PeerJoined):
             self._reachable.add(event.peer)
             run_out = self._run.on_joined(event.peer) if self._run else []
+        elif isinstance(event, Abort):
+            run = self._run
+            run_out = run.fail(event.detail, event.now) if run is not None and run.active else []
         else:
             run_out = self._tick(event)
         return self._settle(run_out, event.now)

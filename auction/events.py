@@ -61,7 +61,15 @@ class Tick:
     now: float
 
 
-CoreInput = StartLocal | Received | PeerJoined | PeerLost | Tick
+@dataclass(frozen=True)
+class Abort:
+    """Give up the current auction here (e.g. its StartAuction could not be sent)."""
+
+    now: float
+    detail: str
+
+
+CoreInput = StartLocal | Received | PeerJoined | PeerLost | Tick | Abort
 
 # ---- outputs ------------------------------------------------------------------------------
 
