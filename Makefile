@@ -21,7 +21,7 @@ $(BENCH_STAMP): $(STAMP)
 	@touch $@
 
 demo: $(STAMP)
-	$(BIN)/pvswarm sim --drones 5 --waypoints 30 --kill 2@0.4 --out $(DEMO_OUT)
+	$(BIN)/pvswarm flight-check
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
