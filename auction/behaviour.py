@@ -119,6 +119,11 @@ class AuctionBehaviour:
             self._feed(PeerJoined(self._now(), peer))
 
     async def stop(self) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop at once (also from inside a callback): no more inputs, no timer, waiters
+        cancelled."""
         self._running = False
         if self._timer is not None:
             self._timer.cancel()

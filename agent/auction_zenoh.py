@@ -1,0 +1,257 @@
+"""Offline auctions over real Zenoh: one process per drone, each with its own SwarmLinkNode on
+loopback (multicast scouting off, tcp/127.0.0.1 on a free port, full mesh of connects).
+
+Parent and worker speak JSON lines: the parent writes commands on the worker's stdin
+(`go` with waypoints and participants, `exit`), the worker writes events on stdout (ready,
+converged, ended, lost, joined, metrics). A worker told to die at round R SIGKILLs itself on
+receiving a bid of round R, so a kill lands mid-round, with its own traffic half sent.
+Run a worker by hand with `python -m agent.auction_zenoh JOB.json`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import functools
+import json
+import os
+import shutil
+import signal
+import socket
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import msgspec
+
+from agent.auction_runner import Event, RunRequest, assignment_event, ended_event
+from auction.model import Participant, Waypoint
+
+_READY_TIMEOUT_S = 60.0
+_EXIT_TIMEOUT_S = 10.0
+
+
+def free_loopback_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class ZenohFleet:
+    """N worker processes, one SwarmLinkNode each; every process is killed on close()."""
+
+    def __init__(self, request: RunRequest) -> None:
+        self.request = request
+        self.events: asyncio.Queue[Event] = asyncio.Queue()
+        self.procs: dict[str, asyncio.subprocess.Process] = {}
+        self.exited: set[str] = set()
+        self._dir = Path(tempfile.mkdtemp(prefix="pvswarm-auction-"))
+        self._logs: list[IO[bytes]] = []
+        self._readers: list[asyncio.Task[None]] = []
+        self._ready: set[str] = set()
+        self._ready_event = asyncio.Event()
+
+    async def start(self) -> None:
+        req = self.request
+        ids = [d.id for d in req.drones]
+        ports = {d: free_loopback_port() for d in ids}
+        secret = os.urandom(32).hex()
+        fleet = f"auction-{os.getpid()}-{int(time.monotonic() * 1000) % 10**8}"
+        kills = dict(req.kills)
+        for i, d in enumerate(ids):
+            job = {
+                "drone": d, "fleet": fleet, "secret": secret, "lease_ms": req.lease_ms,
+                "listen": f"tcp/127.0.0.1:{ports[d]}",
+                "connect": [f"tcp/127.0.0.1:{ports[o]}" for o in ids[:i]],
+                "peers": len(ids) - 1, "kill_at": kills.get(d),
+                "core": msgspec.to_builtins(req.core), "plugin": req.plugin, "cost": req.cost,
+            }
+            path = self._dir / f"{d}.json"
+            path.write_text(json.dumps(job))
+            log = (self._dir / f"{d}.log").open("wb")
+            self._logs.append(log)
+            self.procs[d] = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "agent.auction_zenoh", str(path),
+                stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE, stderr=log,
+                start_new_session=True,
+            )
+            self._readers.append(asyncio.get_running_loop().create_task(self._read(d)))
+        try:
+            await asyncio.wait_for(self._ready_event.wait(), _READY_TIMEOUT_S)
+        except TimeoutError:
+            missing = sorted(set(ids) - self._ready)
+            raise RuntimeError(f"zenoh workers not ready: {missing}; logs in {self._dir}") from None
+
+    async def _read(self, drone: str) -> None:
+        proc = self.procs[drone]
+        assert proc.stdout is not None
+        while line := await proc.stdout.readline():
+            try:
+                ev = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if ev.get("e") == "ready":
+                self._ready.add(drone)
+                if len(self._ready) == len(self.procs):
+                    self._ready_event.set()
+                continue
+            self.events.put_nowait(ev)
+        rc = await proc.wait()
+        self.exited.add(drone)
+        self.events.put_nowait({"e": "exited", "d": drone, "rc": rc, "t": time.monotonic()})
+
+    def _command(self, drone: str, cmd: dict[str, Any]) -> None:
+        proc = self.procs[drone]
+        if drone in self.exited or proc.stdin is None or proc.returncode is not None:
+            return
+        with contextlib.suppress(ConnectionError, RuntimeError):
+            proc.stdin.write((json.dumps(cmd) + "\n").encode())
+
+    def go(self, drones: Sequence[str], waypoints: Sequence[Waypoint],
+           participants: Sequence[Participant], reason: str) -> None:
+        cmd = {"cmd": "go", "reason": reason, "waypoints": msgspec.to_builtins(list(waypoints)),
+               "participants": msgspec.to_builtins(list(participants))}
+        for d in drones:
+            self._command(d, cmd)
+
+    def alive(self) -> set[str]:
+        return set(self.procs) - self.exited
+
+    async def finish(self) -> dict[str, int]:
+        sent: dict[str, int] = {}
+        for d in self.alive():
+            self._command(d, {"cmd": "exit"})
+        deadline = time.monotonic() + _EXIT_TIMEOUT_S
+        while self.alive() and time.monotonic() < deadline:
+            try:
+                ev = await asyncio.wait_for(self.events.get(), deadline - time.monotonic())
+            except TimeoutError:
+                break
+            if ev.get("e") == "metrics":
+                sent[ev["d"]] = ev["sent"]
+        return sent
+
+    async def close(self) -> None:
+        for d, proc in self.procs.items():
+            if proc.returncode is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(proc.wait(), 5.0)
+            self.exited.add(d)
+        for task in self._readers:
+            task.cancel()
+        for task in self._readers:
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        for log in self._logs:
+            log.close()
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+
+# ---- the worker process -----------------------------------------------------------------
+
+
+def _emit(event: Event) -> None:
+    sys.stdout.write(json.dumps(event) + "\n")
+    sys.stdout.flush()
+
+
+def _die() -> None:
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+async def _worker(job: dict[str, Any]) -> None:
+    from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed
+    from auction.events import AuctionConverged, AuctionEnded
+    from auction.messages import Bid
+    from auction.run import CoreConfig
+    from swarmlink import MembershipEvent, SwarmLinkConfig, SwarmLinkNode
+
+    drone = job["drone"]
+    config = SwarmLinkConfig(
+        drone_id=drone, fleet_id=job["fleet"], fleet_secret=bytes.fromhex(job["secret"]),
+        listen=(job["listen"],), connect=tuple(job["connect"]), multicast_scouting=False,
+        lease_ms=job["lease_ms"],
+    )
+    kill_at = job["kill_at"]
+    loop = asyncio.get_running_loop()
+    tasks: set[asyncio.Task[None]] = set()
+    async with SwarmLinkNode(config) as node:
+        beh = AuctionBehaviour(node.client(), config=msgspec.convert(job["core"], CoreConfig))
+
+        def on_event(ev: AuctionEvent) -> None:
+            sent = beh.metrics.messages_sent
+            if isinstance(ev, AuctionConverged):
+                _emit(assignment_event(drone, ev.assignment, time.monotonic(), sent))
+                if kill_at == "agreed":
+                    _die()
+            elif isinstance(ev, AuctionEnded):
+                _emit(ended_event(drone, ev, time.monotonic(), sent))
+
+        def on_membership(ev: MembershipEvent) -> None:
+            _emit({"e": ev.kind, "d": drone, "peer": ev.peer, "t": time.monotonic()})
+
+        def on_bid(msg: Bid, _sender: str) -> None:
+            if isinstance(kill_at, int) and msg.round >= kill_at:
+                _die()
+
+        beh.subscribe(on_event)
+        node.client().on_membership(on_membership)
+        if isinstance(kill_at, int):
+            node.client().register(Bid, on_bid)
+        await beh.start()
+        all_seen = asyncio.Event()
+
+        def on_peer(_ev: MembershipEvent) -> None:
+            if len(node.peers) >= job["peers"]:
+                all_seen.set()
+
+        node.client().on_membership(on_peer)
+        on_peer(MembershipEvent("joined", drone))
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(all_seen.wait(), _READY_TIMEOUT_S)
+        _emit({"e": "ready", "d": drone, "peers": sorted(node.peers)})
+
+        async def go(cmd: dict[str, Any]) -> None:
+            try:
+                await beh.run_auction(
+                    msgspec.convert(cmd["waypoints"], list[Waypoint]),
+                    msgspec.convert(cmd["participants"], list[Participant]),
+                    cmd.get("reason", ""), plugin=job["plugin"], cost=job["cost"])
+            except (AuctionFailed, ValueError) as exc:
+                _emit({"e": "error", "d": drone, "error": str(exc)})
+
+        reader = asyncio.StreamReader()
+        await loop.connect_read_pipe(functools.partial(asyncio.StreamReaderProtocol, reader),
+                                     sys.stdin)
+        while line := await reader.readline():
+            cmd = json.loads(line)
+            if cmd["cmd"] == "go":
+                task = loop.create_task(go(cmd))
+                tasks.add(task)
+                task.add_done_callback(tasks.discard)
+            elif cmd["cmd"] == "exit":
+                break
+        for task in list(tasks):
+            task.cancel()
+        await beh.stop()
+        _emit({"e": "metrics", "d": drone, "sent": beh.metrics.messages_sent,
+               "by_type": dict(beh.metrics.sent), "received": dict(beh.metrics.received),
+               "swarmlink": node.stats()})
+
+
+def main(argv: list[str]) -> int:
+    from agent.logs import configure_logging
+
+    configure_logging("json", os.environ.get("PVSWARM_AUCTION_LOG", "WARNING"))
+    job = json.loads(Path(argv[0]).read_text())
+    asyncio.run(_worker(job))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,164 @@
+"""`pvswarm auction run`: run the real Auction Behavior offline for N simulated drones."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+
+def add_parser(subparsers: Any) -> None:
+    parser = subparsers.add_parser("auction", help="distributed auction tools",
+                                   description="Distributed auction tools.")
+    sub = parser.add_subparsers(dest="auction_command", metavar="ACTION", required=True)
+    run = sub.add_parser(
+        "run", help="allocate waypoints among N simulated drones with the real protocol",
+        description="Run the Auction Behavior for N simulated drones (in-process SwarmLink, or "
+                    "one Zenoh process per drone on loopback) and print the allocation.",
+    )
+    source = run.add_mutually_exclusive_group(required=True)
+    source.add_argument("--plan", metavar="FILE",
+                        help="GeoJSON (Points or LineStrings), CSV id,lat,lon[,alt_m] or "
+                             "QGroundControl .plan")
+    source.add_argument("--random", type=int, metavar="M",
+                        help="a PV-plant-like layout of M row waypoints")
+    run.add_argument("--drones", type=int, required=True, metavar="N")
+    run.add_argument("--seed", type=int, default=0, help="layout seed for --random")
+    run.add_argument("--launch", metavar="LAT,LON",
+                     help="where every drone starts (default: south-west corner of the waypoints)")
+    run.add_argument("--plugin", default="sga", help="allocation plugin (default: sga)")
+    run.add_argument("--cost", default="euclidean", help="cost function: euclidean or energy")
+    run.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc")
+    run.add_argument("--alt", type=float, default=20.0, metavar="M",
+                     help="altitude for waypoints that give none (default 20 m)")
+    run.add_argument("--starters", metavar="IDS",
+                     help="comma-separated drones that start the auction at once (default d1)")
+    run.add_argument("--kill", action="append", default=[], metavar="ID@ROUND",
+                     help="drone ID dies on receiving a bid of ROUND, or @agreed right after "
+                          "agreement (repeatable)")
+    run.add_argument("--scope", choices=["orphaned", "remaining"], default="orphaned",
+                     help="re-auction scope when a drone dies after agreement")
+    run.add_argument("--timeout", type=float, default=120.0, metavar="S")
+    run.add_argument("--plot", metavar="OUT.png", help="write the route map picture")
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--verbose", action="store_true",
+                     help="log every simulated drone's auction events (default: warnings only)")
+    run.set_defaults(handler=_run)
+
+
+def _fail(message: str) -> int:
+    sys.stderr.write(f"pvswarm auction run: error: {message}\n")
+    return 2
+
+
+def _parse_kills(specs: list[str], drones: int) -> list[tuple[str, int | str]]:
+    kills: list[tuple[str, int | str]] = []
+    ids = {f"d{i + 1}" for i in range(drones)}
+    for spec in specs:
+        who, sep, at = spec.partition("@")
+        if not sep or who not in ids:
+            raise ValueError(f"--kill {spec!r}: expected ID@ROUND with ID one of d1..d{drones}")
+        if at == "agreed":
+            kills.append((who, at))
+        elif at.isdigit():
+            kills.append((who, int(at)))
+        else:
+            raise ValueError(f"--kill {spec!r}: ROUND must be a number or 'agreed'")
+    return kills
+
+
+def _run(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from agent.auction_runner import RunRequest, fleet_at, run_auction_offline
+    from agent.logs import configure_logging
+    from agent.plan_file import PlanError, read_plan
+    from agent.pv_layout import pv_plant_layout
+    from auction.geo import south_west_corner
+    from auction.registry import COSTS, PLUGINS
+
+    if not args.verbose and str(args.log_level).upper() == "INFO":
+        configure_logging(args.log_format, "WARNING")
+    if not 1 <= args.drones <= 256:
+        return _fail("--drones must be in 1..256")
+    if args.plugin not in PLUGINS:
+        return _fail(f"unknown plugin {args.plugin!r}; known: {', '.join(sorted(PLUGINS))}")
+    if args.cost not in COSTS:
+        return _fail(f"unknown cost {args.cost!r}; known: {', '.join(sorted(COSTS))}")
+    try:
+        if args.plan:
+            points = read_plan(args.plan)
+        else:
+            if not 0 <= args.random <= 1500:
+                return _fail("--random must be in 0..1500")
+            points = pv_plant_layout(args.random, seed=args.seed)
+        kills = _parse_kills(args.kill, args.drones)
+    except (PlanError, ValueError) as exc:
+        return _fail(str(exc))
+    waypoints = tuple(p.to_auction(args.alt) for p in points)
+    if args.launch:
+        try:
+            lat_text, lon_text = args.launch.split(",")
+            launch = (float(lat_text), float(lon_text))
+            if not (-90 <= launch[0] <= 90 and -180 <= launch[1] <= 180):
+                raise ValueError
+        except ValueError:
+            return _fail(f"--launch {args.launch!r}: expected LAT,LON in degrees")
+    elif waypoints:
+        launch = south_west_corner((w.lat, w.lon) for w in waypoints)
+    else:
+        return _fail("no waypoints and no --launch")
+    drones = fleet_at(launch, args.drones)
+    starters = tuple(s.strip() for s in args.starters.split(",")) if args.starters else ()
+    unknown = [s for s in starters if s not in {d.id for d in drones}]
+    if unknown:
+        return _fail(f"--starters names unknown drones: {', '.join(unknown)}")
+    request = RunRequest(waypoints, drones, plugin=args.plugin, cost=args.cost,
+                         starters=starters, kills=tuple(kills),  # type: ignore[arg-type]
+                         scope=args.scope, timeout_s=args.timeout)
+    result = asyncio.run(run_auction_offline(request, args.transport))
+    if args.plot:
+        from agent.report_map import draw_routes
+
+        draw_routes(
+            args.plot, {w.id: (w.lat, w.lon) for w in waypoints}, result.routes,
+            starts={d.id: launch for d in drones if d.id not in result.killed},
+            unassigned=result.unassigned,
+            title=f"{args.plugin}: {args.drones} drones, {len(waypoints)} waypoints - makespan "
+                  f"{result.makespan_m:.0f} m, total {result.total_distance_m:.0f} m",
+        )
+    if args.json:
+        sys.stdout.write(json.dumps(result.to_json()) + "\n")
+    else:
+        _print_table(result)
+    return 0 if result.converged else 1
+
+
+def _print_table(result: Any) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    table = Table(title=f"auction {result.auction_id or '-'} ({result.plugin}, "
+                        f"{result.transport})")
+    table.add_column("drone")
+    table.add_column("waypoints", justify="right")
+    table.add_column("distance m", justify="right")
+    table.add_column("route")
+    for drone in result.drone_ids:
+        if drone in result.killed:
+            table.add_row(drone, "-", "-", "[red]killed[/red]")
+            continue
+        route = result.routes.get(drone, [])
+        shown = " ".join(route[:12]) + (f" … (+{len(route) - 12})" if len(route) > 12 else "")
+        table.add_row(drone, str(len(route)), f"{result.distances_m.get(drone, 0.0):.1f}", shown)
+    console.print(table)
+    status = "[green]converged[/green]" if result.converged else (
+        f"[red]not converged[/red] {result.detail}")
+    console.print(
+        f"{status}: {result.waypoints} waypoints, makespan {result.makespan_m:.1f} m, total "
+        f"{result.total_distance_m:.1f} m, {result.messages} messages, {result.rounds} rounds, "
+        f"{result.auctions} auction(s), {result.wall_s:.3f} s"
+        + (f", unassigned {len(result.unassigned)}" if result.unassigned else "")
+    )
