@@ -58,13 +58,14 @@ class SimNet:
         config: CoreConfig | None = None,
         loss_delay_s: tuple[float, float] = (0.0, 1.5),
         roundtrip: bool = True,
+        absent: Iterable[str] = (),
     ) -> None:
         self.ids = list(ids)
         self.rng = rng
         self.now = 0.0
         self.cores = {i: AuctionCore(i, config=config) for i in self.ids}
         self.logs = {i: NodeLog() for i in self.ids}
-        self.alive = set(self.ids)
+        self.alive = set(self.ids) - set(absent)
         self.killed_at: dict[str, float] = {}
         self.links: dict[tuple[str, str], deque[AuctionMessage]] = {}
         self.timers: list[tuple[float, str, CoreInput]] = []
@@ -75,8 +76,8 @@ class SimNet:
         for t in MESSAGE_TYPES:
             self.registry.add(t)
         self.roundtrip = roundtrip
-        for a in self.ids:
-            for b in self.ids:
+        for a in self.alive:
+            for b in self.alive:
                 if a != b:
                     self.feed(a, PeerJoined(self.now, b))
 
@@ -103,8 +104,9 @@ class SimNet:
             if dst in self.alive and dst != src:
                 self.links.setdefault((src, dst), deque()).append(send.message)
 
-    def kill(self, node: str) -> None:
-        """`node` dies; each of its links keeps a random prefix of what was in flight."""
+    def kill(self, node: str, *, cut: bool = True) -> None:
+        """`node` dies; each of its links keeps a random prefix of what was in flight (all of
+        it when not `cut`)."""
         if node not in self.alive:
             return
         self.alive.discard(node)
@@ -112,7 +114,7 @@ class SimNet:
         for (src, dst), q in list(self.links.items()):
             if dst == node:
                 del self.links[(src, dst)]
-            elif src == node:
+            elif src == node and cut:
                 keep = self.rng.randint(0, len(q))
                 while len(q) > keep:
                     q.pop()
@@ -168,6 +170,18 @@ class SimNet:
         raise AssertionError(f"no quiescence after {max_steps} steps (t={self.now:.2f}s)")
 
     # ---- views for assertions --------------------------------------------------------------
+
+    def step_until(self, predicate: Callable[[SimNet], bool], max_steps: int = 1_000_000) -> None:
+        for _ in range(max_steps):
+            if predicate(self):
+                return
+            if not self.step():
+                break
+        if not predicate(self):
+            raise AssertionError("the awaited situation never came")
+
+    def queued(self, src: str, dst: str) -> deque[AuctionMessage]:
+        return self.links.setdefault((src, dst), deque())
 
     def survivors(self) -> list[str]:
         return [i for i in self.ids if i in self.alive]

@@ -11,7 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from auction.costs import EuclideanCost
-from auction.events import StartLocal
+from auction.events import Send, StartLocal
+from auction.messages import AuctionDigest
 from auction.model import Assignment, sort_drones
 from auction.registry import COSTS, PLUGINS
 from auction.sga import greedy_reference
@@ -91,7 +92,22 @@ def check_assignment_covers(a: Assignment, waypoint_ids: tuple[str, ...]) -> Non
     assert a.unassigned == (), "euclidean cost never leaves a waypoint unassigned"
 
 
+def check_outputs_were_checked(net: SimNet) -> None:
+    """No drone outputs an assignment before every member of its view sent that digest."""
+    sent_at: dict[tuple[str, str], float] = {}
+    for i in net.ids:
+        for t, out in net.logs[i].outputs:
+            if isinstance(out, Send) and isinstance(out.message, AuctionDigest):
+                sent_at.setdefault((i, out.message.digest), t)
+    for i in net.ids:
+        for t, a in net.logs[i].converged():
+            for m in a.members:
+                assert sent_at.get((m, a.digest), float("inf")) <= t, (
+                    f"{i} output {a.auction_id} before {m} sent its digest")
+
+
 def check(net: SimNet) -> None:
+    check_outputs_were_checked(net)
     survivors = net.survivors()
     adopted = [s for i in survivors for s in net.logs[i].started()]
     if not adopted:
