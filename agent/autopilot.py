@@ -20,6 +20,7 @@ from typing import Any
 
 import pymap3d
 import structlog
+from mavsdk import LogLevel, log_subscribe
 from mavsdk.asyncio import Configuration, Mavsdk, MavsdkConnectionError
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
@@ -30,6 +31,22 @@ log = structlog.get_logger(__name__)
 # Results worth a retry: the link dropped a message or the vehicle was momentarily busy.
 RETRYABLE = {ActionResult.TIMEOUT, ActionResult.BUSY, ActionResult.CONNECTION_ERROR,
              ActionResult.UNKNOWN}
+
+
+def route_mavsdk_logs() -> None:
+    """Send MAVSDK's own log lines (C++, any thread) through structlog instead of stdout."""
+    mavsdk_log = structlog.get_logger("mavsdk")
+
+    def forward(level: LogLevel, message: str, file: str | None, line: int) -> bool:
+        if message.startswith("MAVLink: "):  # the autopilot's STATUSTEXT
+            mavsdk_log.info("autopilot_says", text=message.removeprefix("MAVLink: ").strip())
+        elif level >= LogLevel.WARN:
+            mavsdk_log.warning("mavsdk", text=message, where=f"{file}:{line}")
+        else:
+            mavsdk_log.debug("mavsdk", text=message)
+        return True
+
+    log_subscribe(forward)
 
 
 class AutopilotError(Exception):
