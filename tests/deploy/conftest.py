@@ -1,0 +1,125 @@
+"""Fixtures for the deployment tests: a pvswarm wheel built offline and install.sh runs.
+
+install.sh installs the real wheel into a real virtualenv with pip, offline. Its
+dependencies (MAVSDK, Zenoh, OpenCV, ...) are not downloaded: the test environment offers
+the ones of this checkout's .venv on PYTHONPATH (without pip, setuptools or pvswarm itself),
+so pip finds them satisfied and the release's `pvswarm --help` smoke check can run.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sysconfig
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from tests.support import REPO_ROOT
+
+INSTALL_SH = REPO_ROOT / "deploy" / "install.sh"
+SYSTEM_PYTHON = Path("/usr/bin/python3")
+PACKAGES = ("agent", "swarmlink", "auction", "quality", "mavlink_sim", "deploy")
+NOT_DEPENDENCIES = ("pip", "setuptools", "pkg_resources", "_distutils_hack", "wheel", "pvswarm")
+
+InstallRunner = Callable[..., subprocess.CompletedProcess[str]]
+
+
+def build_wheel(out_dir: Path, tweak: str = "") -> Path:
+    """A pvswarm wheel of this checkout, built offline by the system interpreter."""
+    src = out_dir / "src"
+    src.mkdir(parents=True)
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(REPO_ROOT / name, src / name)
+    for package in PACKAGES:
+        shutil.copytree(
+            REPO_ROOT / package, src / package,
+            ignore=shutil.ignore_patterns("__pycache__", "*.pyc"),
+        )
+    if tweak:
+        with (src / "deploy" / "__init__.py").open("a") as f:
+            f.write(f"# {tweak}\n")
+    subprocess.run(
+        [str(SYSTEM_PYTHON), "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-index",
+         "--no-build-isolation", "--wheel-dir", str(out_dir / "dist"), str(src)],
+        check=True, capture_output=True, text=True,
+    )
+    (wheel,) = (out_dir / "dist").glob("pvswarm-*.whl")
+    return wheel
+
+
+@pytest.fixture(scope="session")
+def wheel_builder(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], Path]:
+    probe = subprocess.run(
+        [str(SYSTEM_PYTHON), "-c", "import setuptools, wheel, pip, venv, ensurepip"],
+        check=False, capture_output=True,
+    )
+    if probe.returncode != 0:
+        pytest.skip(
+            f"{SYSTEM_PYTHON} cannot build wheels or venvs offline "
+            "(apt-get install python3-pip python3-setuptools python3-wheel python3-venv)"
+        )
+
+    built: dict[str, Path] = {}
+
+    def build(tweak: str = "") -> Path:
+        if tweak not in built:
+            built[tweak] = build_wheel(tmp_path_factory.mktemp("wheel"), tweak)
+        return built[tweak]
+
+    return build
+
+
+@pytest.fixture(scope="session")
+def pvswarm_wheel(wheel_builder: Callable[[str], Path]) -> Path:
+    return wheel_builder("")
+
+
+@pytest.fixture(scope="session")
+def dependency_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """This environment's installed dependencies, minus pip and pvswarm, as one sys.path dir."""
+    site = Path(sysconfig.get_paths()["purelib"])
+    farm = tmp_path_factory.mktemp("deps")
+    for entry in site.iterdir():
+        name = entry.name
+        if (
+            name.startswith(NOT_DEPENDENCIES) or name.startswith("__editable__")
+            or name.endswith(".pth") or name == "__pycache__" or name in PACKAGES
+        ):
+            continue
+        (farm / name).symlink_to(entry)
+    return farm
+
+
+@pytest.fixture
+def run_install(dependency_path: Path, tmp_path: Path) -> InstallRunner:
+    """Runs deploy/install.sh with the given arguments; never touches the network."""
+
+    def run(*args: str | Path, check: bool = True) -> subprocess.CompletedProcess[str]:
+        env = {
+            "PATH": os.environ.get("PATH", "/usr/bin:/bin"),
+            "HOME": str(tmp_path),
+            "TMPDIR": str(tmp_path),
+            "PYTHONPATH": str(dependency_path),
+            "PIP_NO_INDEX": "1",
+            "PIP_NO_CACHE_DIR": "1",
+            "PIP_DISABLE_PIP_VERSION_CHECK": "1",
+        }
+        proc = subprocess.run(
+            ["bash", str(INSTALL_SH), *map(str, args)],
+            check=False, env=env, capture_output=True, text=True, timeout=600,
+        )
+        if check and proc.returncode != 0:
+            raise AssertionError(
+                f"install.sh {' '.join(map(str, args))} exited {proc.returncode}\n"
+                f"stdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
+            )
+        return proc
+
+    return run
+
+
+def requires_root() -> pytest.MarkDecorator:
+    return pytest.mark.skipif(os.geteuid() != 0, reason="needs root to set file owners")
