@@ -27,6 +27,8 @@ class SwarmLinkConfig:
     the receiver's clock) a message's send time may be; it is the replay window
     for receivers that have never seen the sender. `incarnation` overrides the
     default (wall-clock microseconds at start), e.g. with a persisted counter.
+    `express` sends each frame at once instead of letting Zenoh batch; batching
+    measured as fast for lone messages and twice the throughput in bursts.
     """
 
     drone_id: str
@@ -42,7 +44,7 @@ class SwarmLinkConfig:
     max_payload: int = 64 * 1024
     staleness_s: float = 30.0
     incarnation: int | None = None
-    express: bool = True
+    express: bool = False
     key_prefix: str = "pvswarm"
 
     def __post_init__(self) -> None:

@@ -15,7 +15,9 @@ def build_zenoh_config(config: SwarmLinkConfig) -> Any:
 
     Keys always set: `mode` (peer), `scouting/multicast/enabled` and the link
     lease. Endpoints and the multicast interface are set only when given, so a
-    json5 file can supply e.g. TLS endpoints and certificates.
+    json5 file can supply e.g. TLS endpoints and certificates. `scouting/delay`
+    (how long `open` waits for scouting; 500 ms by default) becomes 0 unless the
+    file sets it: membership is event-driven, so nothing needs to wait.
     """
     if config.zenoh_config is not None:
         try:
@@ -29,6 +31,8 @@ def build_zenoh_config(config: SwarmLinkConfig) -> Any:
         ("scouting/multicast/enabled", config.multicast_scouting),
         ("transport/link/tx/lease", config.lease_ms),
     ]
+    if json.loads(str(zconf)).get("scouting", {}).get("delay") is None:
+        settings.append(("scouting/delay", 0))
     if config.multicast_interface:
         settings.append(("scouting/multicast/interface", config.multicast_interface))
     if config.listen:

@@ -7,8 +7,9 @@ Wiring, and why:
   per sender is what makes per-sender order hold across message types and
   across broadcast and directed sends, and lets sequence numbers reveal gaps.
 * Congestion control is BLOCK: under a burst Zenoh waits for queue space
-  rather than dropping. A blocking put must never stall the event loop, so
-  frames go, in order, through one sender thread that does the puts.
+  rather than dropping. A blocking put must not stall the event loop, so
+  frames go, in order, through a sender thread; only a lone frame that cannot
+  wait behind anything is put directly (see `sender`).
 * Zenoh runs callbacks on its own threads. They only copy the bytes into an
   inbox; the inbox is drained on the event loop (woken with
   `call_soon_threadsafe`, in bounded batches so a burst cannot starve other
@@ -24,7 +25,6 @@ from __future__ import annotations
 import asyncio
 import collections
 import contextlib
-import queue
 import threading
 import time
 from collections.abc import Callable
@@ -36,6 +36,7 @@ from swarmlink.config import SwarmLinkConfig
 from swarmlink.core import NodeCore
 from swarmlink.membership import fleet_prefix, token_key, token_selector
 from swarmlink.node import BaseNode
+from swarmlink.sender import FrameSender
 from swarmlink.zenoh_config import build_zenoh_config
 
 _DRAIN_BATCH = 256
@@ -43,45 +44,25 @@ _FLUSH_TIMEOUT_S = 2.0
 _Item = tuple[str, bytes | bool, str]
 
 
-class _SendThread(threading.Thread):
-    """Puts frames on the publisher one after another, in submission order."""
-
-    def __init__(self, publisher: Any, on_error: Callable[[BaseException], None]) -> None:
-        super().__init__(name="swarmlink-send", daemon=True)
-        self._publisher = publisher
-        self._on_error = on_error
-        self._queue: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
-
-    def submit(self, frame: bytes) -> None:
-        self._queue.put(frame)
-
-    def depth(self) -> int:
-        return self._queue.qsize()
-
-    def run(self) -> None:
-        while (frame := self._queue.get()) is not None:
-            try:
-                self._publisher.put(frame)
-            except Exception as exc:  # a failed put costs that frame, not the thread
-                self._on_error(exc)
-
-    def close(self, timeout_s: float) -> None:
-        """Send what is queued (within `timeout_s`), then stop."""
-        self._queue.put(None)
-        self.join(timeout_s)
-
-
 class SwarmLinkNode(BaseNode):
     """The Zenoh transport: `async with SwarmLinkNode(config) as node:`."""
 
-    def __init__(self, config: SwarmLinkConfig, *, clock: Callable[[], float] = time.time) -> None:
+    def __init__(
+        self,
+        config: SwarmLinkConfig,
+        *,
+        clock: Callable[[], float] = time.time,
+        direct_send: bool = True,
+    ) -> None:
+        """`direct_send=False` sends every frame through the sender thread (for measurements)."""
         super().__init__(NodeCore(config, self._transmit, clock=clock))
+        self._direct_send = direct_send
         self._prefix = fleet_prefix(config)
         self._msg_head = f"{self._prefix}/msg/"
         self._loop: asyncio.AbstractEventLoop | None = None
         self._session: Any = None
         self._entities: list[Any] = []
-        self._sender: _SendThread | None = None
+        self._sender: FrameSender | None = None
         self._inbox: collections.deque[_Item] = collections.deque()
         self._lock = threading.Lock()
         self._drain_scheduled = False
@@ -94,6 +75,10 @@ class SwarmLinkNode(BaseNode):
     def stats(self) -> dict[str, Any]:
         snapshot = super().stats()
         snapshot["send_queue"] = self.send_queue_depth
+        if self._sender is not None:
+            snapshot["direct_puts"] = self._sender.direct_puts
+            snapshot["threaded_puts"] = self._sender.threaded_puts
+            snapshot["slow_direct_puts"] = self._sender.slow_direct_puts
         snapshot["inbox"] = len(self._inbox)
         return snapshot
 
@@ -121,8 +106,10 @@ class SwarmLinkNode(BaseNode):
             allowed_destination=zenoh.Locality.REMOTE,
         )
         self._entities.append(publisher)
-        self._sender = _SendThread(publisher, self._send_failed)
-        self._sender.start()
+        self._sender = FrameSender(
+            publisher.put, self._send_failed, drain_s=self.config.lease_ms / 1000,
+            direct=self._direct_send, on_slow_put=self._slow_put,
+        )
         self._accepting = True
         self._entities.append(
             session.declare_subscriber(
@@ -164,11 +151,14 @@ class SwarmLinkNode(BaseNode):
 
     def _transmit(self, frame: bytes) -> None:
         if self._sender is not None:
-            self._sender.submit(frame)
+            self._sender.send(frame)
 
     def _send_failed(self, exc: BaseException) -> None:
         """Runs on the sender thread."""
         self._call_on_loop(self._count_send_error, repr(exc))
+
+    def _slow_put(self, seconds: float) -> None:
+        self._core.log.warning("swarmlink.slow_put", seconds=round(seconds, 4))
 
     def _count_send_error(self, error: str) -> None:
         self.metrics.send_errors += 1
