@@ -269,13 +269,13 @@ class CommandHandler:
         elif cmd.frame in RELATIVE_FRAMES:
             alt += v.home.alt
         speed = cmd.p(1)
-        if math.isnan(speed) or (speed < 0 and speed != -1):
+        if speed < 0 and speed != -1:
             return M.MAV_RESULT_DENIED, []
-        yaw = math.radians(cmd.p(4)) if math.isfinite(cmd.p(4)) else None
+        speed = speed if math.isfinite(speed) and speed > 0 else None  # NaN, -1: default speed
+        # PX4 (and MAVSDK, which sends it) take this yaw in radians, unlike the MAVLink text.
+        yaw = cmd.p(4) if math.isfinite(cmd.p(4)) else None
         north, east = v.local(lat, lon)
-        ok = self.navigator.reposition(
-            north, east, max(alt, v.ground_alt), speed if speed > 0 else None, yaw
-        )
+        ok = self.navigator.reposition(north, east, max(alt, v.ground_alt), speed, yaw)
         return _accepted(ok, [])
 
     def _change_speed(self, cmd: Command, now: Now) -> Result:

@@ -29,8 +29,7 @@ class VehicleEndpoint(asyncio.DatagramProtocol):
         self.autopilot = autopilot
         self.remote = (LOOPBACK, remote_port)
         self._now = now
-        self._rx = mavlink.MAVLink(None)
-        self._rx.robust_parsing = True
+        self._rx = _parser()
         self._tx = {
             compid: mavlink.MAVLink(None, srcSystem=autopilot.sysid, srcComponent=compid)
             for compid in (AUTOPILOT_COMPID, CAMERA_COMPID)
@@ -55,9 +54,12 @@ class VehicleEndpoint(asyncio.DatagramProtocol):
             messages = self._rx.parse_buffer(data) or []
         except Exception as exc:  # a malformed frame must never take the vehicle down
             self.autopilot.note_bad_frame(f"{type(exc).__name__}: {exc}")
-            self._rx = mavlink.MAVLink(None)
-            self._rx.robust_parsing = True
-            return
+            messages = []
+        if self._rx.buf_index < len(self._rx.buf):
+            # A datagram holds whole frames: a partial one left over is junk, not a prefix
+            # of the next datagram (which would otherwise be swallowed into it).
+            self.autopilot.note_bad_frame("truncated frame")
+            self._rx = _parser()
         now = self._now()
         for msg in messages:
             self.received += 1
@@ -89,3 +91,9 @@ class VehicleEndpoint(asyncio.DatagramProtocol):
         # Nobody listening on the remote port yet (ICMP port unreachable): expected before
         # the ground station starts, exactly as with PX4 SITL.
         log.debug("udp_error", error=str(exc))
+
+
+def _parser() -> mavlink.MAVLink:
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return parser

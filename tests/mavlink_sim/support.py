@@ -1,0 +1,160 @@
+"""Helpers for the stub-autopilot tests: a stub on free ports, MAVSDK connected to it."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+from mavsdk.asyncio import Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mission import MissionAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+from mavlink_sim import StubConfig, StubFleet
+from tests.support import ProcessGroup, free_port_block
+
+T = TypeVar("T")
+WAIT_S = 20.0  # generous: the machine is shared and MAVSDK's commands wait on threads
+
+
+async def first(
+    stream: AsyncIterator[T],
+    accept: Callable[[T], bool] = lambda _: True,
+    timeout_s: float = WAIT_S,
+) -> T:
+    """The first value of a MAVSDK stream that passes `accept`; the stream is closed after."""
+
+    async def scan() -> T:
+        async with contextlib.aclosing(stream):  # type: ignore[type-var]
+            async for value in stream:
+                if accept(value):
+                    return value
+        raise AssertionError("stream ended")
+
+    return await asyncio.wait_for(scan(), timeout_s)
+
+
+class Recorder:
+    """Collects every value of a MAVSDK stream in a background task."""
+
+    def __init__(self, stream: AsyncIterator[Any]) -> None:
+        self.values: list[Any] = []
+        self._stream = stream
+        self._task = asyncio.create_task(self._run())
+
+    async def _run(self) -> None:
+        async with contextlib.aclosing(self._stream):  # type: ignore[type-var]
+            async for value in self._stream:
+                self.values.append(value)
+
+    async def wait_for(self, accept: Callable[[Any], bool], timeout_s: float = WAIT_S) -> Any:
+        async def poll() -> Any:
+            while True:
+                for value in self.values:
+                    if accept(value):
+                        return value
+                await asyncio.sleep(0.02)
+
+        return await asyncio.wait_for(poll(), timeout_s)
+
+    async def stop(self) -> None:
+        self._task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await self._task
+
+
+@dataclass
+class Drone:
+    """One MAVSDK connection and its plugins."""
+
+    mavsdk: Mavsdk
+    system: Any
+    telemetry: TelemetryAsync
+    action: ActionAsync
+    mission: MissionAsync
+
+
+async def connect(
+    port: int, *, sysid: int = 245, compid: int = 190, cleanup: list[Mavsdk]
+) -> Drone:
+    """MAVSDK listening on udpin://127.0.0.1:port, returned once the autopilot is there."""
+    mavsdk = Mavsdk(Configuration.create_manual(sysid, compid, True))
+    cleanup.append(mavsdk)
+    await mavsdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+    system = await mavsdk.first_autopilot(timeout_s=WAIT_S)
+    assert system is not None, f"no autopilot on udp port {port}"
+    return Drone(mavsdk, system, TelemetryAsync(system), ActionAsync(system), MissionAsync(system))
+
+
+async def healthy(drone: Drone) -> None:
+    await first(drone.telemetry.subscribe_health_all_ok(), bool)
+
+
+@dataclass
+class Stub:
+    fleet: StubFleet
+    port: int  # MAVSDK's port for the first vehicle
+    control: str
+
+    def state(self, k: int = 0) -> dict[str, Any]:
+        return self.fleet.autopilots[k].snapshot(self.fleet.clock.now())
+
+    def inject(self, spec: str) -> dict[str, Any]:
+        return self.fleet.control({"cmd": "fault", "spec": spec})
+
+
+def short_tempdir() -> str:
+    """A directory short enough for Unix socket paths (pytest's tmp_path can be too long)."""
+    return tempfile.mkdtemp(prefix="ms-")
+
+
+StubFactory = Callable[..., Awaitable[Stub]]
+
+
+@contextlib.asynccontextmanager
+async def stub_factory() -> AsyncIterator[StubFactory]:
+    fleets: list[StubFleet] = []
+    dirs: list[str] = []
+
+    async def start(**overrides: Any) -> Stub:
+        count = overrides.get("count", 1)
+        port = free_port_block(count)
+        d = short_tempdir()
+        dirs.append(d)
+        settings: dict[str, Any] = {
+            "mavlink_port": port,
+            "local_port": 0,
+            "speedup": 20.0,
+            "control_path": os.path.join(d, "ctl.sock"),
+        }
+        settings.update(overrides)
+        fleet = StubFleet(StubConfig(**settings))
+        await fleet.__aenter__()
+        fleets.append(fleet)
+        return Stub(fleet, port, settings["control_path"])
+
+    try:
+        yield start
+    finally:
+        for fleet in fleets:
+            await fleet.close()
+        for d in dirs:
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def start_stub_process(procs: ProcessGroup, *args: str) -> tuple[Any, dict[str, Any]]:
+    """`pvswarm stub-autopilot ARGS` as a child process; returns it and its ready line."""
+    proc = procs.pvswarm("--log-format", "json", "stub-autopilot", *args)
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    if not line:
+        err = proc.stderr.read().decode() if proc.stderr else ""
+        raise AssertionError(f"stub did not start: {err[-2000:]}")
+    return proc, json.loads(line)

@@ -1,0 +1,262 @@
+"""The sans-IO core without sockets: modes, kinematics, battery, streams, faults, timers."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pytest
+
+from mavlink_sim import geo
+from mavlink_sim.autopilot import Autopilot
+from mavlink_sim.battery import Battery, ChargeState, Thresholds, cell_ocv
+from mavlink_sim.dialect import mavlink as M
+from mavlink_sim.faults import FaultSpec, parse_fault
+from mavlink_sim.kinematics import Limits, PointMass
+from mavlink_sim.modes import FlightMode
+from mavlink_sim.runner import DEFAULT_HOME
+from mavlink_sim.streams import PX4_RATES_HZ, StreamSchedule, wall_rate
+from mavlink_sim.telemetry import Now
+
+NAN = math.nan
+GCS = (245, 190)
+
+
+class Sim:
+    """An Autopilot driven by a hand-held clock: `speedup` sim seconds per link second."""
+
+    def __init__(self, speedup: float = 1.0, **kwargs: Any) -> None:
+        self.ap = Autopilot(0, DEFAULT_HOME, speedup=speedup, **kwargs)
+        self.speedup = speedup
+        self.link = 0.0
+        self.sent: list[Any] = []
+        self.ap.tick(self.now())
+
+    def now(self) -> Now:
+        return Now(self.link * self.speedup, self.link, 1.8e9 + self.link)
+
+    def run(self, link_s: float, step: float = 0.05) -> list[Any]:
+        out = []
+        for _ in range(round(link_s / step)):
+            self.link += step
+            out += [m for _, m in self.ap.tick(self.now())]
+        self.sent += out
+        return out
+
+    def send(self, msg: Any) -> list[Any]:
+        return [m for _, m in self.ap.receive(msg, GCS, self.now())]
+
+    def command(self, command: int, *params: float) -> int:
+        p = list(params) + [NAN] * (7 - len(params))
+        out = self.send(M.MAVLink_command_long_message(1, 1, command, 0, *p))
+        return next(m.result for m in out if m.get_type() == "COMMAND_ACK")
+
+    def texts(self) -> list[str]:
+        return [m.text.rstrip("\t") for m in self.sent if m.get_type() == "STATUSTEXT"]
+
+
+def test_heartbeat_custom_mode_encodes_main_and_sub_mode_as_px4():
+    # The values PX4 v1.16 sent in the recorded SITL session.
+    assert FlightMode.HOLD.custom_mode == 0x03040000
+    assert FlightMode.TAKEOFF.custom_mode == 0x02040000
+    assert FlightMode.MISSION.custom_mode == 0x04040000
+    assert FlightMode.LAND.custom_mode == 0x06040000
+    assert FlightMode.RTL.custom_mode == 0x05040000
+
+
+def test_heartbeat_carries_armed_flag_and_active_state_once_armed():
+    sim = Sim()
+    hb = sim.ap.telemetry.heartbeat(sim.now())
+    assert (hb.type, hb.autopilot, hb.base_mode, hb.system_status) == (2, 12, 0x1D, 3)
+    assert sim.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    hb = sim.ap.telemetry.heartbeat(sim.now())
+    assert (hb.base_mode, hb.system_status) == (0x9D, 4)
+
+
+def test_point_mass_reaches_its_setpoint_within_limits_without_overshoot():
+    body = PointMass()
+    limits = Limits(speed_h=8.0, speed_up=3.0, speed_down=1.5)
+    farthest, fastest = 0.0, 0.0
+    for _ in range(400):
+        body.step_toward(100.0, 0.0, 30.0, limits, 0.1)
+        farthest, fastest = max(farthest, body.north), max(fastest, body.h_speed)
+    assert (body.north, body.east, body.alt) == (100.0, 0.0, 30.0)
+    assert farthest <= 100.0 and fastest <= 8.0 + 1e-9
+
+
+def test_battery_drains_by_load_and_voltage_follows_the_lipo_curve():
+    battery = Battery()
+    full_v = battery.voltage
+    battery.drain(60.0, battery.load_current(armed=True, in_air=True, h_speed=0.0, climb_rate=0.0))
+    assert battery.remaining == pytest.approx(1 - 11.5 * 60 / 3.6 / 5000)
+    assert battery.voltage < full_v
+    assert cell_ocv(1.0) == 4.05 and cell_ocv(0.0) == 3.5
+    battery.set_remaining(0.10)
+    assert battery.charge_state(Thresholds()) is ChargeState.LOW
+
+
+@pytest.mark.parametrize(
+    ("base", "speedup", "wall"),
+    [
+        (50.0, 20.0, 50.0),
+        (100.0, 10.0, 100.0),
+        (1.0, 1.0, 1.0),
+        (1.0, 10.0, 10.0),
+        (1.0, 50.0, 20.0),
+        (5.0, 10.0, 20.0),
+        (0.5, 20.0, 10.0),
+    ],
+)
+def test_slow_streams_speed_up_with_the_simulation_up_to_20_hz_fast_ones_keep_px4_rate(
+    base, speedup, wall
+):
+    assert wall_rate(base, speedup) == wall
+
+
+def test_stream_schedule_honours_set_message_interval():
+    schedule = StreamSchedule(PX4_RATES_HZ, speedup=1.0)
+    hud = M.MAVLINK_MSG_ID_VFR_HUD
+    assert schedule.set_interval(hud, -1, 0.0)
+    assert all(hud not in schedule.due(t / 100) for t in range(200))
+    assert schedule.set_interval(hud, 500_000, 2.0)  # 2 Hz
+    assert sum(hud in schedule.due(2.0 + t / 100) for t in range(100)) == 2
+    assert not schedule.set_interval(hud, -5, 3.0) and not schedule.set_interval(9999, 1000, 3.0)
+
+
+@pytest.mark.parametrize(
+    ("text", "spec"),
+    [
+        ("crash", FaultSpec("crash")),
+        ("battery:30@t=20", FaultSpec("battery", 30.0, "t", 20.0)),
+        ("i2:link-loss:4.5", FaultSpec("link-loss", 4.5, instance=2)),
+        ("gps-loss", FaultSpec("gps-loss")),
+        ("gps-loss:12@airborne=5", FaultSpec("gps-loss", 12.0, "airborne", 5.0)),
+        ("reject:3", FaultSpec("reject", 3.0)),
+        ("motor-failure@t=0", FaultSpec("motor-failure", None, "t", 0.0)),
+    ],
+)
+def test_fault_plan_syntax(text, spec):
+    assert parse_fault(text) == spec
+    assert parse_fault(spec.describe()) == spec
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "",
+        "crash:1",
+        "battery",
+        "battery:-1",
+        "reject:0",
+        "link-loss:0",
+        "gps-loss:x",
+        "crash@when=3",
+        "crash@t=-1",
+        "i:crash",
+        "motor",
+    ],
+)
+def test_bad_fault_specs_are_refused_with_the_reason(text):
+    with pytest.raises(ValueError, match="bad fault"):
+        parse_fault(text)
+
+
+def test_preflight_auto_disarm_waits_link_time_not_simulated_time():
+    sim = Sim(speedup=50.0)
+    sim.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    sim.run(5.0)  # 250 simulated seconds, but only 5 s for the ground station to act
+    assert sim.ap.vehicle.armed
+    sim.run(5.5)
+    assert not sim.ap.vehicle.armed
+    assert "Disarmed by auto preflight disarming" in sim.texts()
+
+
+def test_landing_auto_disarms_after_com_disarm_land_simulated_seconds():
+    sim = Sim(speedup=10.0)
+    sim.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    sim.command(M.MAV_CMD_NAV_TAKEOFF)
+    sim.run(2.0)
+    sim.command(M.MAV_CMD_NAV_LAND)
+    sim.run(3.0)
+    texts = sim.texts()
+    assert texts.index("Landing detected") < texts.index("Disarmed by landing")
+    assert sim.ap.navigator.mode is FlightMode.HOLD  # PX4 falls back to HOLD once disarmed
+
+
+def test_datalink_loss_triggers_the_configured_failsafe_after_com_dl_loss_t():
+    sim = Sim(speedup=10.0, params={"NAV_DLL_ACT": 2, "COM_DL_LOSS_T": 5})
+    sim.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    sim.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    sim.command(M.MAV_CMD_NAV_TAKEOFF)
+    sim.run(4.5)
+    assert sim.ap.navigator.mode is FlightMode.TAKEOFF
+    sim.run(1.0)
+    assert sim.ap.navigator.mode is FlightMode.RTL
+    assert "Connection to ground station lost" in sim.texts()
+
+
+def test_mission_item_reached_is_repeated_at_the_mission_current_rate_ten_times():
+    sim = Sim(speedup=10.0)
+    lat, lon = geo.offset(DEFAULT_HOME.lat, DEFAULT_HOME.lon, 20.0, 0.0)
+    for msg in (
+        M.MAVLink_mission_count_message(1, 1, 1, 0),
+        M.MAVLink_mission_item_int_message(
+            1, 1, 0, 6, 16, 1, 1, 0, 2, 0, NAN, round(lat * 1e7), round(lon * 1e7), 10.0, 0
+        ),
+    ):
+        sim.send(msg)
+    sim.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    sim.command(M.MAV_CMD_MISSION_START, 0, 0)
+    sim.run(10.0)
+    reached = [m.seq for m in sim.sent if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached == [0] * 11  # once when reached, then PX4's ten repeats
+    assert "Mission finished, loitering" in sim.texts()
+
+
+def test_do_jump_repeats_its_target_the_given_number_of_times():
+    sim = Sim(speedup=20.0)
+    lat, lon = geo.offset(DEFAULT_HOME.lat, DEFAULT_HOME.lon, 10.0, 0.0)
+    wp = [
+        M.MAVLink_mission_item_int_message(
+            1, 1, s, 6, 16, 0, 1, 0, 2, 0, NAN, round(la * 1e7), round(lo * 1e7), 10.0, 0
+        )
+        for s, (la, lo) in enumerate([(lat, lon), (DEFAULT_HOME.lat, DEFAULT_HOME.lon)])
+    ]
+    jump = M.MAVLink_mission_item_int_message(
+        1, 1, 2, 2, M.MAV_CMD_DO_JUMP, 0, 1, 0, 2, 0, 0, 0, 0, NAN, 0
+    )
+    sim.send(M.MAVLink_mission_count_message(1, 1, 3, 0))
+    for msg in [*wp, jump]:
+        sim.send(msg)
+    sim.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    sim.command(M.MAV_CMD_MISSION_START, 0, 0)
+    sim.run(15.0)
+    changes = [m.seq for m in sim.sent if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert [s for i, s in enumerate(changes) if i == 0 or s != changes[i - 1]] == [
+        0,
+        1,
+        2,
+        0,
+        1,
+        2,
+        0,
+        1,
+        2,
+    ]
+    assert sim.ap.runner.finished
+
+
+def test_a_crashed_vehicle_sends_nothing_and_ignores_commands():
+    sim = Sim()
+    sim.ap.inject(parse_fault("crash"), sim.now())
+    assert sim.run(2.0) == []
+    assert sim.send(M.MAVLink_command_long_message(1, 1, 400, 0, 1, *[NAN] * 6)) == []
+
+
+def test_link_loss_drops_traffic_both_ways_for_wall_seconds_only():
+    sim = Sim(speedup=20.0)
+    sim.ap.inject(parse_fault("link-loss:2"), sim.now())
+    assert sim.run(1.9) == []
+    assert sim.send(M.MAVLink_command_long_message(1, 1, 400, 0, 1, *[NAN] * 6)) == []
+    assert not sim.ap.vehicle.armed
+    assert sim.run(0.2)  # back after two link seconds (40 simulated ones)

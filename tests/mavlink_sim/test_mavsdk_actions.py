@@ -1,0 +1,99 @@
+"""MAVSDK's Action plugin flies the stub: arm, takeoff altitude, takeoff, goto, land, RTL."""
+
+from __future__ import annotations
+
+import math
+
+from mavsdk.plugins.telemetry import FlightMode
+
+from mavlink_sim import geo
+from tests.mavlink_sim.support import Recorder, first, healthy
+
+
+async def airborne(drone, altitude_m: float = 10.0) -> None:
+    await healthy(drone)
+    await drone.action.set_takeoff_altitude(altitude_m)
+    await drone.action.arm()
+    await drone.action.takeoff()
+    await first(
+        drone.telemetry.subscribe_position(), lambda p: p.relative_altitude_m > altitude_m - 0.5
+    )
+
+
+async def test_takeoff_altitude_set_is_read_back_and_used_as_mis_takeoff_alt(start_stub, mavsdk_to):
+    stub = await start_stub()
+    drone = await mavsdk_to(stub.port)
+    await drone.action.set_takeoff_altitude(17.5)
+    assert await drone.action.get_takeoff_altitude() == 17.5
+    assert stub.fleet.autopilots[0].params["MIS_TAKEOFF_ALT"] == 17.5
+
+
+async def test_arm_then_takeoff_climbs_to_the_takeoff_altitude_and_hovers(start_stub, mavsdk_to):
+    stub = await start_stub()
+    drone = await mavsdk_to(stub.port)
+    await healthy(drone)
+    await drone.action.set_takeoff_altitude(12.0)
+    await drone.action.arm()
+    assert await first(drone.telemetry.subscribe_armed(), bool)
+    await drone.action.takeoff()
+    assert await first(drone.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.TAKEOFF)
+    assert await first(drone.telemetry.subscribe_in_air(), bool)
+    top = await first(drone.telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 11.9)
+    assert top.relative_altitude_m < 12.5
+    assert stub.state()["landed_state"] == 3  # MAV_LANDED_STATE_TAKEOFF while hovering, as PX4
+
+
+async def test_goto_location_flies_to_the_point_and_holds_there(start_stub, mavsdk_to):
+    stub = await start_stub()
+    drone = await mavsdk_to(stub.port)
+    await airborne(drone)
+    home = await first(drone.telemetry.subscribe_home())
+    lat, lon = geo.offset(home.latitude_deg, home.longitude_deg, 60.0, -30.0)
+    await drone.action.goto_location(lat, lon, home.absolute_altitude_m + 25.0, 90.0)
+    assert await first(drone.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD)
+    there = await first(
+        drone.telemetry.subscribe_position(),
+        lambda p: geo.distance_m(p.latitude_deg, p.longitude_deg, lat, lon) < 0.5,
+    )
+    assert abs(there.relative_altitude_m - 25.0) < 0.5
+    heading = await first(drone.telemetry.subscribe_heading())
+    assert abs(heading.heading_deg - 90.0) < 2.0
+
+
+async def test_land_descends_lands_and_auto_disarms(start_stub, mavsdk_to):
+    stub = await start_stub()
+    drone = await mavsdk_to(stub.port)
+    await airborne(drone)
+    await drone.action.land()
+    assert await first(drone.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.LAND)
+    assert await first(drone.telemetry.subscribe_in_air(), lambda air: not air) is False
+    assert await first(drone.telemetry.subscribe_armed(), lambda armed: not armed) is False
+    position = await first(drone.telemetry.subscribe_position())
+    assert abs(position.relative_altitude_m) < 0.1
+
+
+async def test_return_to_launch_climbs_flies_home_and_lands(start_stub, mavsdk_to):
+    stub = await start_stub(speedup=40.0, params={"RTL_RETURN_ALT": 30.0, "RTL_DESCEND_ALT": 15.0})
+    drone = await mavsdk_to(stub.port)
+    await airborne(drone)
+    home = await first(drone.telemetry.subscribe_home())
+    lat, lon = geo.offset(home.latitude_deg, home.longitude_deg, -80.0, 40.0)
+    await drone.action.goto_location(lat, lon, home.absolute_altitude_m + 10.0, math.nan)
+    await first(
+        drone.telemetry.subscribe_position(),
+        lambda p: geo.distance_m(p.latitude_deg, p.longitude_deg, lat, lon) < 1.0,
+    )
+    track = Recorder(drone.telemetry.subscribe_position())
+    await drone.action.return_to_launch()
+    assert await first(
+        drone.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.RETURN_TO_LAUNCH
+    )
+    await first(drone.telemetry.subscribe_armed(), lambda armed: not armed, timeout_s=40)
+    await track.stop()
+    assert max(p.relative_altitude_m for p in track.values) > 29.0  # climbed to RTL_RETURN_ALT
+    last = track.values[-1]
+    assert (
+        geo.distance_m(last.latitude_deg, last.longitude_deg, home.latitude_deg, home.longitude_deg)
+        < 2.5
+    )
+    assert abs(last.relative_altitude_m) < 0.2
