@@ -346,3 +346,33 @@ def test_install_script_is_shellcheck_clean() -> None:
         [shellcheck, str(INSTALL_SH)], check=False, capture_output=True, text=True
     )
     assert proc.returncode == 0, proc.stdout
+
+
+@requires_root()
+def test_first_boot_of_a_staged_image_creates_the_user_and_fixes_owners(
+    staged: Path,
+) -> None:
+    """What systemd-sysusers and systemd-tmpfiles do at the first boot of the image."""
+    tools = [shutil.which("systemd-sysusers"), shutil.which("systemd-tmpfiles")]
+    if None in tools:
+        pytest.skip("systemd-sysusers/systemd-tmpfiles are not installed (apt-get install systemd)")
+    secret = staged / "etc/pvswarm/fleet.key"
+    assert secret.stat().st_uid == 0  # no user yet when it was staged
+    minimal = staged.parent / "minimal"
+    minimal_etc(minimal)
+    for name in ("passwd", "group", "shadow", "gshadow"):
+        shutil.copy2(minimal / "etc" / name, staged / "etc" / name)
+    subprocess.run([tools[0], f"--root={staged}",
+                    str(staged / "usr/local/lib/sysusers.d/pvswarm.conf")],
+                   check=True, capture_output=True)
+    subprocess.run([tools[1], f"--root={staged}", "--create",
+                    str(staged / "usr/local/lib/tmpfiles.d/pvswarm.conf")],
+                   check=True, capture_output=True)
+    user = account(staged, "passwd", "pvswarm")
+    assert user is not None
+    uid, gid = int(user[2]), int(user[3])
+    assert (secret.stat().st_uid, secret.stat().st_gid, mode(secret)) == (uid, gid, 0o600)
+    config = (staged / "etc/pvswarm/agent.toml").stat()
+    assert (config.st_uid, config.st_gid) == (0, gid)
+    state = staged / "var/lib/pvswarm"
+    assert (state.stat().st_uid, mode(state)) == (uid, 0o750)
