@@ -138,7 +138,7 @@ class Fleet(Protocol):
     async def start(self) -> None: ...
 
     def go(self, drones: Sequence[str], waypoints: Sequence[Waypoint],
-           participants: Sequence[Participant], reason: str) -> None: ...
+           participants: Sequence[Participant], reason: str, epoch: int) -> None: ...
 
     def alive(self) -> set[str]: ...
 
@@ -205,21 +205,21 @@ class InProcFleet:
         self.events.put_nowait({"e": "exited", "d": who, "t": time.monotonic()})
 
     def go(self, drones: Sequence[str], waypoints: Sequence[Waypoint],
-           participants: Sequence[Participant], reason: str) -> None:
+           participants: Sequence[Participant], reason: str, epoch: int) -> None:
         for d in drones:
             if d in self.killed:
                 continue
             task = asyncio.get_running_loop().create_task(
-                self._run(d, list(waypoints), list(participants), reason))
+                self._run(d, list(waypoints), list(participants), reason, epoch))
             self._tasks.add(task)
             task.add_done_callback(self._tasks.discard)
 
     async def _run(self, d: str, waypoints: list[Waypoint], participants: list[Participant],
-                   reason: str) -> None:
+                   reason: str, epoch: int) -> None:
         try:
             await self.behaviours[d].run_auction(waypoints, participants, reason,
                                                  plugin=self.request.plugin,
-                                                 cost=self.request.cost)
+                                                 cost=self.request.cost, epoch=epoch)
         except (AuctionFailed, ValueError) as exc:
             self.events.put_nowait({"e": "error", "d": d, "error": str(exc)})
 
@@ -307,7 +307,7 @@ async def run_with_fleet(request: RunRequest, fleet: Fleet, transport: str) -> R
     await fleet.start()
     began = time.monotonic()
     deadline = began + request.timeout_s
-    fleet.go(request.first_starters, request.waypoints, request.drones, "initial")
+    fleet.go(request.first_starters, request.waypoints, request.drones, "initial", 1)
     first = await _await_agreement(fleet, request, deadline, None)
     auctions, result = 1, first
     final = first.final
@@ -319,7 +319,8 @@ async def run_with_fleet(request: RunRequest, fleet: Fleet, transport: str) -> R
         if orphaned:
             survivors = [starts[d] for d in ids if d in fleet.alive()]
             plan = plan_reauction(request.scope, request.waypoints, routes, survivors, orphaned)
-            fleet.go([d.id for d in survivors], plan.waypoints, plan.participants, "peer-lost")
+            fleet.go([d.id for d in survivors], plan.waypoints, plan.participants, "peer-lost",
+                     final["epoch"] + 1)
             result = await _await_agreement(fleet, request, deadline, final)
             auctions += 1
             if result.final is not None:

@@ -111,8 +111,9 @@ class ZenohFleet:
             proc.stdin.write((json.dumps(cmd) + "\n").encode())
 
     def go(self, drones: Sequence[str], waypoints: Sequence[Waypoint],
-           participants: Sequence[Participant], reason: str) -> None:
-        cmd = {"cmd": "go", "reason": reason, "waypoints": msgspec.to_builtins(list(waypoints)),
+           participants: Sequence[Participant], reason: str, epoch: int) -> None:
+        cmd = {"cmd": "go", "reason": reason, "epoch": epoch,
+               "waypoints": msgspec.to_builtins(list(waypoints)),
                "participants": msgspec.to_builtins(list(participants))}
         for d in drones:
             self._command(d, cmd)
@@ -221,7 +222,8 @@ async def _worker(job: dict[str, Any]) -> None:
                 await beh.run_auction(
                     msgspec.convert(cmd["waypoints"], list[Waypoint]),
                     msgspec.convert(cmd["participants"], list[Participant]),
-                    cmd.get("reason", ""), plugin=job["plugin"], cost=job["cost"])
+                    cmd.get("reason", ""), plugin=job["plugin"], cost=job["cost"],
+                    epoch=cmd.get("epoch"))
             except (AuctionFailed, ValueError) as exc:
                 _emit({"e": "error", "d": drone, "error": str(exc)})
 

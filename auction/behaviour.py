@@ -161,36 +161,47 @@ class AuctionBehaviour:
         plugin: str = DEFAULT_PLUGIN,
         cost: str = DEFAULT_COST,
         origin: tuple[float, float, float] | None = None,
+        epoch: int | None = None,
     ) -> Assignment:
         """Start an auction over `waypoints` among `participants` (with their current positions
         and batteries) and return the agreed assignment.
 
         If a concurrent auction wins (same epoch, lower initiator id) or a newer one supersedes
         this one, its assignment is returned: compare `assignment.auction_id` and
-        `assignment.waypoint_ids` with what was asked. Raises ValueError for a bad request and
-        AuctionFailed when the auction ends without agreement.
+        `assignment.waypoint_ids` with what was asked. `epoch`: see StartLocal (default: newer
+        than any seen). Raises ValueError for a bad request and AuctionFailed when the auction
+        ends without agreement.
         """
         if not self._running:
             raise RuntimeError("the auction behaviour is not started")
         loop = asyncio.get_running_loop()
         out = self.core.handle(StartLocal(
             self._now(), waypoints, participants, reason=reason, plugin=plugin, cost=cost,
-            origin=origin, stamp=self._wall_ms(),
+            origin=origin, stamp=self._wall_ms(), epoch=epoch,
         ))
-        first = out[0]
-        assert isinstance(first, Send) and isinstance(first.message, StartAuction)
-        aid = first.message.auction
-        waiter = _Waiter(aid, loop.create_future())
+        first, rest = out[0], out[1:]
+        if isinstance(first, AuctionEnded):  # an auction that takes precedence is on already
+            assert first.superseded_by is not None
+            target = first.superseded_by
+            current = self.core.current
+            if current is not None and current.id == target:
+                if current.phase == "agreed" and current.assignment is not None:
+                    return current.assignment
+                if current.phase == "failed":
+                    raise AuctionFailed(AuctionEnded(target, "failed", "it already failed"))
+        else:
+            assert isinstance(first, Send) and isinstance(first.message, StartAuction)
+            target = first.message.auction
+            try:
+                self.client.forward(StartAuction, first.message)
+            except (ValueError, RuntimeError) as exc:
+                self._dispatch(rest + self.core.handle(Abort(self._now(), f"not sent: {exc}")))
+                raise ValueError(f"cannot send the auction: {exc}") from exc
+            self.metrics.sent[StartAuction.TYPE] += 1
+        waiter = _Waiter(target, loop.create_future())
         self._waiters.append(waiter)
         try:
-            self.client.forward(StartAuction, first.message)
-            self.metrics.sent[StartAuction.TYPE] += 1
-        except (ValueError, RuntimeError) as exc:
-            self._waiters.remove(waiter)
-            self._dispatch(out[1:] + self.core.handle(Abort(self._now(), f"not sent: {exc}")))
-            raise ValueError(f"cannot send the auction: {exc}") from exc
-        self._dispatch(out[1:])
-        try:
+            self._dispatch(rest)
             return await waiter.future
         finally:
             if waiter in self._waiters:

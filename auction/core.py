@@ -182,12 +182,18 @@ class AuctionCore:
             raise ValueError(f"unknown auction plugin {ev.plugin!r} (known: {known})")
         if ev.cost not in self._costs:
             raise ValueError(f"unknown cost function {ev.cost!r} (known: {sorted(self._costs)})")
+        epoch = self.max_epoch + 1 if ev.epoch is None else ev.epoch
         start = validated(StartAuction(
-            auction=AuctionId(self.max_epoch + 1, self.self_id, ev.stamp),
+            auction=AuctionId(epoch, self.self_id, ev.stamp),
             reason=ev.reason, plugin=ev.plugin, cost=ev.cost,
             origin=ev.origin or default_origin(ev.waypoints, ev.participants),
             waypoints=list(ev.waypoints), participants=list(ev.participants),
         ))
+        run = self._run
+        if run is not None and not start.auction.supersedes(run.id):
+            self.log.info("auction_start_yields", auction_id=str(start.auction), to=str(run.id))
+            return [AuctionEnded(start.auction, "superseded", f"{run.id} takes precedence",
+                                 run.id)]
         return [Send(start), *self._adopt(start, None, ev.now, None)]
 
     def _adopt(

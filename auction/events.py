@@ -18,7 +18,10 @@ class StartLocal:
     """This drone starts an auction (initial allocation or re-auction).
 
     `origin` defaults to the south-west corner of all points; `stamp` should be the wall clock
-    in ms (it only tells apart two starts of this drone in one epoch).
+    in ms (it only tells apart two starts of this drone in one epoch). `epoch` defaults to one
+    more than the newest this drone has seen; drones reacting to one event should pass the
+    same epoch (last agreed epoch + 1) so their starts collapse into the lower initiator's
+    even when one of them hears of the other's first.
     """
 
     now: float
@@ -29,6 +32,7 @@ class StartLocal:
     cost: str = "euclidean"
     origin: tuple[float, float, float] | None = None
     stamp: int = 0
+    epoch: int | None = None
 
 
 @dataclass(frozen=True)

@@ -186,3 +186,14 @@ async def test_a_bad_request_is_a_value_error_before_anything_is_sent(fleet: Fle
     with pytest.raises(ValueError, match="unknown auction plugin"):
         await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "x", plugin="nope")
     assert fleet.behaviours["d1"].metrics.messages_sent == 0
+
+
+async def test_same_event_starts_collapse_to_the_lower_id_even_when_one_hears_first(
+        fleet: Fleet) -> None:
+    await start_all(fleet)
+    first = await fleet.behaviours["d4"].run_auction(fleet.wps, fleet.parts, "x", epoch=1)
+    late = await fleet.behaviours["d5"].run_auction(fleet.wps, fleet.parts, "x", epoch=1)
+    assert late == first and fleet.behaviours["d5"].metrics.sent["auction.start"] == 0
+    lower = await fleet.behaviours["d2"].run_auction(fleet.wps, fleet.parts, "x", epoch=1)
+    assert lower.auction_id.epoch == 1 and lower.auction_id.initiator == "d2"
+    assert await fleet.settled() == lower

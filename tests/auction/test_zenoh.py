@@ -80,5 +80,5 @@ async def test_two_simultaneous_starts_collapse_into_one_auction() -> None:
     request = RunRequest(WAYPOINTS, DRONES, starters=("d4", "d2"), timeout_s=60.0)
     result = await run_auction_offline(request, "zenoh")
     assert_exactly_once(result)
-    assert result.auction_id.split("/")[:2] == ["1", "d2"]
+    assert result.auction_id.split("/")[:2] == ["1", "d2"], "same epoch: the lower id wins"
     assert result.routes == sga_over([d.id for d in DRONES])
