@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Iterable, Mapping
@@ -20,6 +21,7 @@ Percent = Annotated[float, msgspec.Meta(ge=0.0, le=100.0)]
 _NUMBER_RUN = re.compile(r"(\d+)")
 
 
+@functools.lru_cache(maxsize=4096)
 def drone_order_key(drone_id: str) -> tuple[tuple[int, int, str], ...]:
     """Total order on drone ids, numbers compared as numbers ("d2" before "d10").
 

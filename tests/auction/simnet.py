@@ -68,6 +68,7 @@ class SimNet:
         self.alive = set(self.ids) - set(absent)
         self.killed_at: dict[str, float] = {}
         self.links: dict[tuple[str, str], deque[AuctionMessage]] = {}
+        self._busy: list[tuple[str, str]] = []  # links with something in flight
         self.timers: list[tuple[float, str, CoreInput]] = []
         self.loss_delay_s = loss_delay_s
         self.sent = 0
@@ -102,7 +103,10 @@ class SimNet:
         targets = send.to if send.to is not None else self.alive - {src}
         for dst in sorted(targets):
             if dst in self.alive and dst != src:
-                self.links.setdefault((src, dst), deque()).append(send.message)
+                q = self.links.setdefault((src, dst), deque())
+                if not q:
+                    self._busy.append((src, dst))
+                q.append(send.message)
 
     def kill(self, node: str, *, cut: bool = True) -> None:
         """`node` dies; each of its links keeps a random prefix of what was in flight (all of
@@ -126,14 +130,23 @@ class SimNet:
 
     def step(self) -> bool:
         """Deliver one message, or advance time to the next timer; False when nothing is left."""
-        busy = [k for k, q in self.links.items() if q]
         due = [t for t in self.timers if t[0] <= self.now]
         if due:
             self._fire(min(due, key=lambda t: t[0]))
             return True
-        if busy:
-            src, dst = busy[self.rng.randrange(len(busy))]
-            msg = self.links[(src, dst)].popleft()
+        busy = self._busy
+        while busy:
+            k = self.rng.randrange(len(busy))
+            src, dst = busy[k]
+            q = self.links.get((src, dst))
+            if not q:  # emptied by a kill or by hand
+                busy[k] = busy[-1]
+                busy.pop()
+                continue
+            msg = q.popleft()
+            if not q:
+                busy[k] = busy[-1]
+                busy.pop()
             if self.roundtrip:
                 msg = self.registry.decode(msg.TYPE, msg.VERSION, self.registry.encode(msg))  # type: ignore[assignment]
             self.now += DELIVERY_S
@@ -181,6 +194,9 @@ class SimNet:
             raise AssertionError("the awaited situation never came")
 
     def queued(self, src: str, dst: str) -> deque[AuctionMessage]:
+        """The messages in flight from src to dst (edit in place to drop or alter them)."""
+        if (src, dst) not in self._busy:
+            self._busy.append((src, dst))
         return self.links.setdefault((src, dst), deque())
 
     def survivors(self) -> list[str]:
