@@ -13,9 +13,12 @@ from swarmlink.config import SwarmLinkConfig
 def build_zenoh_config(config: SwarmLinkConfig) -> Any:
     """A Zenoh peer configuration; raises ValueError for an unreadable file or bad endpoint.
 
-    Keys always set: `mode` (peer), `scouting/multicast/enabled` and the link
-    lease. Endpoints and the multicast interface are set only when given, so a
-    json5 file can supply e.g. TLS endpoints and certificates. `scouting/delay`
+    Keys always set: `mode` (peer), `scouting/multicast/enabled`, the link
+    lease, and the largest message Zenoh will reassemble (1 GiB by default; a
+    few times `max_payload` here, so nobody can make a node buffer a huge one).
+    Endpoints and the multicast interface are set only when given, so a json5
+    file can supply e.g. TLS endpoints and certificates (docs/zenoh-tls.json5).
+    With no `listen` anywhere Zenoh's default applies: every interface, any port. `scouting/delay`
     (how long `open` waits for scouting; 500 ms by default) becomes 0 unless the
     file sets it: membership is event-driven, so nothing needs to wait.
     """
@@ -30,6 +33,7 @@ def build_zenoh_config(config: SwarmLinkConfig) -> Any:
         ("mode", "peer"),
         ("scouting/multicast/enabled", config.multicast_scouting),
         ("transport/link/tx/lease", config.lease_ms),
+        ("transport/link/rx/max_message_size", max(2**20, 2 * config.max_payload + 8192)),
     ]
     if json.loads(str(zconf)).get("scouting", {}).get("delay") is None:
         settings.append(("scouting/delay", 0))

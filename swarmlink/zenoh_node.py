@@ -83,14 +83,17 @@ class SwarmLinkNode(BaseNode):
         return snapshot
 
     async def start(self) -> None:
+        """Open the session and declare everything; raises ConnectionError if Zenoh refuses."""
         self._loop = asyncio.get_running_loop()
         zconf = build_zenoh_config(self.config)
         self._core.start()
-        self._session = await asyncio.to_thread(zenoh.open, zconf)
         try:
+            self._session = await asyncio.to_thread(zenoh.open, zconf)
             self._declare()
-        except BaseException:
+        except BaseException as exc:
             await self.stop()
+            if isinstance(exc, zenoh.ZError):
+                raise ConnectionError(f"swarmlink {self.self_id}: Zenoh: {exc}") from None
             raise
         self._core.log.info(
             "swarmlink.started", incarnation=self.incarnation, role=self.config.role,
