@@ -13,9 +13,9 @@ Contract for the agent (what to call, and when):
    `notifier.start_watchdog()` ... `await notifier.stop_watchdog()`). Pings then come from a
    task on the agent's own event loop at half of WatchdogSec, so a loop blocked for longer
    than WatchdogSec stops them and systemd kills (SIGABRT) and restarts the agent. Never ping
-   from another thread. Enable `faulthandler` so that SIGABRT prints every thread's stack to
-   the journal. An optional `healthy` callable withholds pings while it returns False (e.g.
-   a supervisor task of the mission runtime has died).
+   from another thread. (The unit sets PYTHONFAULTHANDLER=1, so the SIGABRT prints every
+   thread's stack to the journal.) An optional `healthy` callable withholds pings while it
+   returns False (e.g. a supervisor task of the mission runtime has died).
 2. While starting, report progress with `status("connecting to autopilot")`,
    `status("joining swarm")`. TimeoutStartSec in the unit bounds how long this may take.
 3. Call `ready()` exactly once, and only when the autopilot is connected and healthy (MAVSDK

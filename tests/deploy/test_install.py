@@ -80,7 +80,9 @@ def test_root_install_lays_out_every_file_with_its_mode(staged: Path) -> None:
     assert (release / ".complete").exists()
     entry = release / "bin/pvswarm"
     assert mode(entry) & 0o111
-    assert entry.read_text().splitlines()[0] == f"#!/opt/pvswarm/{target}/bin/python"
+    # pip writes `#!PYTHON`, or a /bin/sh `exec PYTHON` preamble when the path is long.
+    preamble = "\n".join(entry.read_text().splitlines()[:3])
+    assert f"/opt/pvswarm/{target}/bin/python" in preamble
     for script in (release / "bin").iterdir():
         if script.is_file() and not script.is_symlink():
             assert str(staged) not in script.read_text(errors="replace"), script
@@ -376,3 +378,18 @@ def test_first_boot_of_a_staged_image_creates_the_user_and_fixes_owners(
     assert (config.st_uid, config.st_gid) == (0, gid)
     state = staged / "var/lib/pvswarm"
     assert (state.stat().st_uid, mode(state)) == (uid, 0o750)
+
+
+def test_dry_run_on_a_live_host_plans_user_units_and_start(
+    run_install: InstallRunner, pvswarm_wheel: Path
+) -> None:
+    existed = Path("/opt/pvswarm").exists()
+    proc = run_install("--wheel", pvswarm_wheel, "--dry-run")
+    for action in ("systemd-sysusers /usr/local/lib/sysusers.d/pvswarm.conf",
+                   "systemd-tmpfiles --create /usr/local/lib/tmpfiles.d/pvswarm.conf",
+                   "systemctl daemon-reload", "systemctl --quiet enable pvswarm-agent.service"):
+        assert action in proc.stdout, action
+    assert "systemctl start pvswarm-agent.service" in proc.stdout or (
+        "systemctl restart pvswarm-agent.service" in proc.stdout
+    )
+    assert Path("/opt/pvswarm").exists() == existed
