@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 from typing import Annotated
 
 import msgspec
+
+from auction.model import drone_order_key
 
 Id = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
 Latitude = Annotated[float, msgspec.Meta(ge=-90.0, le=90.0)]
@@ -67,16 +70,33 @@ class MissionSpec(Fact, frozen=True):
                 raise ValueError(f"waypoint {w.id}: alt_m {w.alt_m} outside (0, 120]")
 
 
-def descending(text: str) -> tuple[int, ...]:
-    """Sort key under which a lexicographically lower string ranks higher."""
-    return (*(-ord(c) for c in text), 1)
+@functools.total_ordering
+class _LowerFirst:
+    """Wraps a drone id so that the lower id (in the auction's natural order) ranks higher."""
+
+    __slots__ = ("key",)
+
+    def __init__(self, drone_id: str) -> None:
+        self.key = drone_order_key(drone_id)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _LowerFirst) and self.key == other.key
+
+    def __lt__(self, other: _LowerFirst) -> bool:
+        return self.key > other.key
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+
+AuctionOrder = tuple[int, _LowerFirst, int]
 
 
 class AssignmentFact(Fact, frozen=True):
     """Waypoint given to a drone by an auction; the highest version per waypoint is current.
 
-    Versions order by epoch, then the lower initiator id (the rule that collapses
-    concurrent auctions), then drone and route position so the order is total.
+    Auctions order as the auction layer orders them (newer epoch, then lower initiator id,
+    then newer stamp); within one auction, drone and route position make the order total.
     """
 
     waypoint_id: Id
@@ -84,10 +104,14 @@ class AssignmentFact(Fact, frozen=True):
     auction_id: Id
     epoch: Annotated[int, msgspec.Meta(ge=0)]
     initiator: Id
+    stamp: Annotated[int, msgspec.Meta(ge=0)]
     seq: Annotated[int, msgspec.Meta(ge=0)]
 
-    def version(self) -> tuple[int, tuple[int, ...], str, int, str]:
-        return (self.epoch, descending(self.initiator), self.auction_id, -self.seq, self.drone_id)
+    def auction_order(self) -> AuctionOrder:
+        return (self.epoch, _LowerFirst(self.initiator), self.stamp)
+
+    def version(self) -> tuple[AuctionOrder, str, _LowerFirst, int]:
+        return (self.auction_order(), self.auction_id, _LowerFirst(self.drone_id), -self.seq)
 
 
 class InspectionFact(Fact, frozen=True):

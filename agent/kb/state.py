@@ -32,7 +32,6 @@ from agent.kb.facts import (
     MissionSpec,
     RejectionFact,
     Waypoint,
-    descending,
 )
 
 T = TypeVar("T")
@@ -206,7 +205,7 @@ class MissionState:
             a for w, a in self._assignments.items()
             if a.drone_id == drone_id and not self.is_done(w, max_attempts)
         ]
-        mine.sort(key=lambda a: (a.epoch, descending(a.initiator), a.seq))
+        mine.sort(key=lambda a: (a.auction_order(), a.seq))
         return [a.waypoint_id for a in mine]
 
     def inspections(self, waypoint_id: str) -> frozenset[InspectionFact]:

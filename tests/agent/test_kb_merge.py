@@ -29,7 +29,7 @@ times = st.floats(0, 1e4, allow_nan=False)
 assignments = st.builds(
     AssignmentFact, waypoint_id=wp_ids, drone_id=drones,
     auction_id=st.sampled_from(["a1", "a2", "a3"]), epoch=st.integers(0, 4),
-    initiator=drones, seq=st.integers(0, 5),
+    initiator=drones, stamp=st.integers(0, 2), seq=st.integers(0, 5),
 )
 inspections = st.builds(
     InspectionFact, waypoint_id=wp_ids, drone_id=drones,
@@ -119,10 +119,9 @@ def test_merge_returns_exactly_the_new_facts(a: Facts) -> None:
 
 
 def test_highest_auction_version_owns_the_waypoint() -> None:
-    old = AssignmentFact("w0", "1", "a1", epoch=1, initiator="1", seq=0)
-    newer = AssignmentFact("w0", "2", "a2", epoch=2, initiator="3", seq=4)
-    same_epoch_lower_initiator = AssignmentFact("w0", "3", "a3", epoch=2, initiator="2", seq=0)
-    lower = same_epoch_lower_initiator
+    old = AssignmentFact("w0", "1", "a1", epoch=1, initiator="10", stamp=0, seq=0)
+    newer = AssignmentFact("w0", "2", "a2", epoch=2, initiator="10", stamp=0, seq=4)
+    lower = AssignmentFact("w0", "3", "a3", epoch=2, initiator="2", stamp=0, seq=0)
     for order in ([old, newer, lower], [lower, old, newer]):
         state = state_of(Facts(SPEC.mission_id, assignments=tuple(order)))
         current = state.assignment("w0")
@@ -155,10 +154,10 @@ def test_route_follows_auction_order_and_skips_done_work() -> None:
     facts = Facts(
         SPEC.mission_id,
         assignments=(
-            AssignmentFact("w3", "1", "a1", 1, "1", seq=1),
-            AssignmentFact("w2", "1", "a1", 1, "1", seq=0),
-            AssignmentFact("w5", "1", "a2", 2, "2", seq=0),
-            AssignmentFact("w4", "2", "a1", 1, "1", seq=2),
+            AssignmentFact("w3", "1", "a1", 1, "1", 0, seq=1),
+            AssignmentFact("w2", "1", "a1", 1, "1", 0, seq=0),
+            AssignmentFact("w5", "1", "a2", 2, "2", 0, seq=0),
+            AssignmentFact("w4", "2", "a1", 1, "1", 0, seq=2),
         ),
         inspections=(InspectionFact("w2", "1", "c1", 5.0),),
     )

@@ -18,12 +18,12 @@ async def test_committed_facts_survive_a_reopen(tmp_path: Path) -> None:
     await kb.apply(Facts(SPEC.mission_id, spec=SPEC))
     new = await kb.apply(Facts(
         SPEC.mission_id,
-        assignments=(AssignmentFact("w0", "1", "a1", 1, "1", 0),
-                     AssignmentFact("w1", "1", "a1", 1, "1", 1)),
+        assignments=(AssignmentFact("w0", "1", "a1", 1, "1", 0, 0),
+                     AssignmentFact("w1", "1", "a1", 1, "1", 0, 1)),
         inspections=(InspectionFact("w0", "1", "cap-1", 10.0, (("sharpness", 0.9),)),),
     ))
     assert len(new.assignments) == 2 and len(new.inspections) == 1
-    moved = AssignmentFact("w1", "2", "a2", 2, "2", 0)
+    moved = AssignmentFact("w1", "2", "a2", 2, "2", 0, 0)
     await kb.apply(Facts(SPEC.mission_id, assignments=(moved,)))
     digest = kb.state.digest()
     await kb.set_local("incarnation", b"3")
