@@ -11,6 +11,7 @@ The peers are child processes of this module (`python -m bench.bench_swarmlink R
 
 from __future__ import annotations
 
+import abc
 import argparse
 import asyncio
 import contextlib
@@ -35,6 +36,7 @@ SECRET = b"bench-fleet-secret-0123456789"
 FLEET = "bench"
 RTT_ROUNDS = 2000
 RTT_WARMUP = 200
+RTT_BLOCKS = 5
 BURST = 20_000
 DETECTION_TRIALS = 20
 VIEW_PEERS = 4
@@ -173,102 +175,154 @@ def ready() -> None:
 # -- round trip ---------------------------------------------------------------------------------
 
 
-def rtt_raw(port: int, express: bool) -> list[float]:
+class Pinger(abc.ABC):
+    """Sends a 64-byte ping and waits for its echo; `rounds(n)` returns the round-trip times."""
+
+    body = b"x" * 64
+
+    @abc.abstractmethod
+    async def open(self) -> None: ...
+
+    @abc.abstractmethod
+    async def rounds(self, count: int) -> list[float]: ...
+
+    @abc.abstractmethod
+    async def close(self) -> None: ...
+
+
+class RawPinger(Pinger):
     """Raw zenoh-python: put, the echo's callback puts back, a threading.Event wakes us."""
-    session: Any = zenoh.open(raw_config([], [endpoint(port)]))
-    try:
-        got = threading.Event()
-        sub = session.declare_subscriber("bench/pong", lambda _s: got.set())
-        pub = session.declare_publisher(
-            "bench/ping", congestion_control=zenoh.CongestionControl.BLOCK, express=express
+
+    def __init__(self, port: int, express: bool) -> None:
+        self.port, self.express = port, express
+        self.got = threading.Event()
+
+    async def open(self) -> None:
+        self.session: Any = await asyncio.to_thread(
+            zenoh.open, raw_config([], [endpoint(self.port)])
         )
-        time.sleep(0.3)
-        body = b"x" * 64
+        self.session.declare_subscriber("bench/pong", lambda _s: self.got.set())
+        self.pub = self.session.declare_publisher(
+            "bench/ping", congestion_control=zenoh.CongestionControl.BLOCK, express=self.express
+        )
+
+    def _rounds(self, count: int) -> list[float]:
         samples: list[float] = []
-        for i in range(RTT_WARMUP + RTT_ROUNDS):
-            got.clear()
+        for _ in range(count):
+            self.got.clear()
             t0 = time.perf_counter()
-            pub.put(body)
-            if not got.wait(5):
+            self.pub.put(self.body)
+            if not self.got.wait(5):
                 raise RuntimeError("raw echo lost a ping")
-            if i >= RTT_WARMUP:
-                samples.append(time.perf_counter() - t0)
-        sub.undeclare()
-        pub.undeclare()
+            samples.append(time.perf_counter() - t0)
         return samples
-    finally:
-        session.close()
+
+    async def rounds(self, count: int) -> list[float]:
+        return await asyncio.to_thread(self._rounds, count)
+
+    async def close(self) -> None:
+        await asyncio.to_thread(self.session.close)
 
 
-async def rtt_raw_asyncio(port: int, express: bool) -> list[float]:
-    """Raw Zenoh with the hand-over an asyncio program needs: callback -> loop -> put."""
-    loop = asyncio.get_running_loop()
-    session: Any = await asyncio.to_thread(zenoh.open, raw_config([], [endpoint(port)]))
-    try:
-        waiter: list[asyncio.Future[None]] = []
+class AsyncRawPinger(Pinger):
+    """Raw Zenoh with the hand-over any asyncio program needs: callback -> loop -> put."""
 
-        def on_pong(_sample: Any) -> None:
-            loop.call_soon_threadsafe(resolve, waiter[0])
+    def __init__(self, port: int, express: bool) -> None:
+        self.port, self.express = port, express
 
-        sub = session.declare_subscriber("bench/apong", on_pong)
-        pub = session.declare_publisher(
-            "bench/aping", congestion_control=zenoh.CongestionControl.BLOCK, express=express
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        self.waiter: asyncio.Future[None] = loop.create_future()
+        self.session: Any = await asyncio.to_thread(
+            zenoh.open, raw_config([], [endpoint(self.port)])
         )
-        await asyncio.sleep(0.3)
-        body = b"x" * 64
+        self.session.declare_subscriber(
+            "bench/apong", lambda _s: loop.call_soon_threadsafe(resolve, self.waiter)
+        )
+        self.pub = self.session.declare_publisher(
+            "bench/aping", congestion_control=zenoh.CongestionControl.BLOCK, express=self.express
+        )
+
+    async def rounds(self, count: int) -> list[float]:
+        loop = asyncio.get_running_loop()
         samples: list[float] = []
-        for i in range(RTT_WARMUP + RTT_ROUNDS):
-            waiter[:] = [loop.create_future()]
+        for _ in range(count):
+            self.waiter = loop.create_future()
             t0 = time.perf_counter()
-            pub.put(body)
-            await asyncio.wait_for(waiter[0], 5)
-            if i >= RTT_WARMUP:
-                samples.append(time.perf_counter() - t0)
-        sub.undeclare()
-        pub.undeclare()
+            self.pub.put(self.body)
+            await asyncio.wait_for(self.waiter, 5)
+            samples.append(time.perf_counter() - t0)
         return samples
-    finally:
-        await asyncio.to_thread(session.close)
+
+    async def close(self) -> None:
+        await asyncio.to_thread(self.session.close)
 
 
-async def rtt_swarmlink(
-    port: int, echo_port: int, express: bool, direct_send: bool = True
-) -> list[float]:
-    node = SwarmLinkNode(
-        node_config("pinger", port, [echo_port], express=express), direct_send=direct_send
-    )
-    client = node.client()
-    loop = asyncio.get_running_loop()
-    waiter: list[asyncio.Future[None]] = [loop.create_future()]
-    client.register(Pong, lambda _m, _s: resolve(waiter[0]))
-    async with node:
-        await until(lambda: "echo" in client.peers, "echo peer")
-        await asyncio.sleep(0.3)
-        body = b"x" * 64
+class SwarmPinger(Pinger):
+    """A SwarmLink node forwarding Ping to the echo node and awaiting its Pong."""
+
+    def __init__(self, echo: tuple[str, int], express: bool, direct_send: bool) -> None:
+        self.echo_id, echo_port = echo
+        self.node = SwarmLinkNode(
+            node_config(f"pinger{free_port()}", free_port(), [echo_port], express=express),
+            direct_send=direct_send,
+        )
+        self.client = self.node.client()
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        self.waiter: asyncio.Future[None] = loop.create_future()
+        self.client.register(Pong, lambda _m, _s: resolve(self.waiter))
+        await self.node.start()
+        await until(lambda: self.echo_id in self.client.peers, "echo peer")
+
+    async def rounds(self, count: int) -> list[float]:
+        loop = asyncio.get_running_loop()
         samples: list[float] = []
-        for i in range(RTT_WARMUP + RTT_ROUNDS):
-            waiter[0] = loop.create_future()
+        for i in range(count):
+            self.waiter = loop.create_future()
             t0 = time.perf_counter()
-            client.forward(Ping, Ping(n=i, body=body), ["echo"])
-            await asyncio.wait_for(waiter[0], 5)
-            if i >= RTT_WARMUP:
-                samples.append(time.perf_counter() - t0)
+            self.client.forward(Ping, Ping(n=i, body=self.body), [self.echo_id])
+            await asyncio.wait_for(self.waiter, 5)
+            samples.append(time.perf_counter() - t0)
+        return samples
+
+    async def close(self) -> None:
+        await self.node.stop()
+
+
+async def interleaved_rtts(pingers: dict[str, Pinger]) -> dict[str, list[float]]:
+    """Round trips of every pinger, measured in alternating blocks so load drift hits all alike."""
+    for pinger in pingers.values():
+        await pinger.open()
+    await asyncio.sleep(0.3)
+    samples: dict[str, list[float]] = {label: [] for label in pingers}
+    try:
+        for pinger in pingers.values():
+            await pinger.rounds(RTT_WARMUP)
+        for _ in range(RTT_BLOCKS):
+            for label, pinger in pingers.items():
+                samples[label] += await pinger.rounds(RTT_ROUNDS // RTT_BLOCKS)
+    finally:
+        for pinger in pingers.values():
+            await pinger.close()
     return samples
 
 
-async def throughput(port: int, echo_port: int, express: bool) -> tuple[float, float, bool]:
+async def throughput(echo: tuple[str, int], express: bool) -> tuple[float, float, bool]:
     """(messages/s end to end, messages/s accepted by forward, order held) for one burst."""
-    node = SwarmLinkNode(node_config("pinger", port, [echo_port], express=express))
+    echo_id, echo_port = echo
+    node = SwarmLinkNode(node_config("sender", free_port(), [echo_port], express=express))
     client = node.client()
     loop = asyncio.get_running_loop()
     done: asyncio.Future[Done] = loop.create_future()
     client.register(Done, lambda m, _s: resolve(done, m))
     async with node:
-        await until(lambda: "echo" in client.peers, "echo peer")
+        await until(lambda: echo_id in client.peers, "echo peer")
         await asyncio.sleep(0.3)
         t0 = time.perf_counter()
         for i in range(BURST):
-            client.forward(Burst, Burst(index=i, total=BURST), ["echo"])
+            client.forward(Burst, Burst(index=i, total=BURST), [echo_id])
         t_enqueued = time.perf_counter() - t0
         result = await asyncio.wait_for(done, 120)
         elapsed = time.perf_counter() - t0
@@ -283,27 +337,38 @@ def report_rtt(label: str, samples: list[float], baseline: float | None = None) 
 
 
 async def bench_messaging(group: Children) -> None:
-    raw_port, sl_port = free_port(), free_port()
-    raw_echo = group.start("raw-echo", "--listen", endpoint(raw_port))
-    sl_echo = group.start("sl-echo", "--port", str(sl_port))
-    Children.wait_ready(raw_echo)
-    Children.wait_ready(sl_echo)
-    print(f"round trip, 64-byte payload, {RTT_ROUNDS} rounds after {RTT_WARMUP} warm-up:")
+    raw_port = free_port()
+    Children.wait_ready(group.start("raw-echo", "--listen", endpoint(raw_port)))
+    echoes: dict[tuple[bool, bool], tuple[str, int]] = {}
+    for express in (True, False):
+        for direct in (True, False):
+            echo_id, port = f"echo-{int(express)}{int(direct)}", free_port()
+            echoes[(express, direct)] = (echo_id, port)
+            flags = [*(["--express"] if express else []), *([] if direct else ["--threaded"])]
+            Children.wait_ready(
+                group.start("sl-echo", "--id", echo_id, "--port", str(port), *flags)
+            )
+    print(f"round trip, 64-byte payload, {RTT_ROUNDS} rounds each (after {RTT_WARMUP} warm-up),"
+          f" variants interleaved in {RTT_BLOCKS} blocks:")
     for express in (True, False):
         print(f" express={express}:")
-        raw = await asyncio.to_thread(rtt_raw, raw_port, express)
-        base = report_rtt("raw zenoh (callback echo)", raw)
-        raw_async = await rtt_raw_asyncio(raw_port, express)
-        report_rtt("raw zenoh + asyncio hand-over", raw_async, base)
-        threaded = await rtt_swarmlink(free_port(), sl_port, express, direct_send=False)
-        report_rtt("SwarmLink, every put via sender thread", threaded, base)
-        swarm = await rtt_swarmlink(free_port(), sl_port, express)
-        median = report_rtt("SwarmLink", swarm, base)
-        print(f"  SwarmLink / raw zenoh median ratio: {median / base:.2f}x (goal <= 1.3x); "
-              f"vs raw+asyncio {median / quantiles(raw_async)[0]:.2f}x")
+        samples = await interleaved_rtts({
+            "raw zenoh (callback echo)": RawPinger(raw_port, express),
+            "raw zenoh + asyncio hand-over": AsyncRawPinger(raw_port, express),
+            "SwarmLink, every put via sender thread": SwarmPinger(
+                echoes[(express, False)], express, direct_send=False),
+            "SwarmLink": SwarmPinger(echoes[(express, True)], express, direct_send=True),
+        })
+        medians = {label: quantiles(values)[0] for label, values in samples.items()}
+        base = medians["raw zenoh (callback echo)"]
+        for label, values in samples.items():
+            report_rtt(label, values, None if label.startswith("raw zenoh (") else base)
+        print(f"  SwarmLink / raw zenoh median ratio: {medians['SwarmLink'] / base:.2f}x "
+              f"(goal <= 1.3x); SwarmLink / raw+asyncio: "
+              f"{medians['SwarmLink'] / medians['raw zenoh + asyncio hand-over']:.2f}x")
     print(f"throughput, one sender -> one receiver, burst of {BURST}:")
     for express in (True, False):
-        rate, enqueue, ok = await throughput(free_port(), sl_port, express)
+        rate, enqueue, ok = await throughput(echoes[(express, True)], express)
         print(f"  express={express!s:<5}  {rate:9.0f} msg/s delivered   "
               f"{enqueue:9.0f} msg/s accepted by forward()   order+complete: {ok}")
 
@@ -415,7 +480,9 @@ def child_raw_echo(args: argparse.Namespace) -> None:
 
 
 async def child_sl_echo(args: argparse.Namespace) -> None:
-    node = SwarmLinkNode(node_config("echo", args.port, []))
+    node = SwarmLinkNode(
+        node_config(args.id, args.port, [], express=args.express), direct_send=not args.threaded
+    )
     client = node.client()
     state = {"count": 0, "last": -1, "in_order": True}
 
@@ -460,6 +527,8 @@ def child_main(argv: list[str]) -> None:
     parser.add_argument("--port", type=int, default=0)
     parser.add_argument("--id", default="victim")
     parser.add_argument("--connect", action="append", default=[])
+    parser.add_argument("--express", action="store_true")
+    parser.add_argument("--threaded", action="store_true")
     args = parser.parse_args(argv)
     if args.role == "raw-echo":
         child_raw_echo(args)

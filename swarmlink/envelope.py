@@ -5,6 +5,16 @@ is derived from the fleet secret with a fixed label, so the raw secret never
 keys anything else. The tag covers every envelope field (sender, fleet,
 incarnation, sequence number, send time, destinations, type, version and
 payload): nothing in a frame can be changed or re-aimed without the secret.
+
+Why a fleet HMAC and not per-drone Ed25519 signatures with a roster: every
+drone must hold the fleet secret on its disk anyway, so signatures would only
+add protection against one captured drone impersonating another. That is
+better done one layer down, where it also brings encryption: Zenoh mTLS with
+one certificate per drone and an access-control rule letting each certificate
+publish only under its own key (docs/zenoh-tls.json5); the receiving node
+checks that a frame's key names its envelope's sender. Signatures would also
+cost ~50-100 us per frame to verify in Python against ~2 us for the HMAC, and
+need a roster to distribute and rotate.
 """
 
 from __future__ import annotations
