@@ -250,3 +250,23 @@ async def test_another_fleet_on_the_same_network_is_invisible(started: list[InPr
     a.client().forward(Note, Note(text="ours"))
     await net.settle()
     assert a.peers == frozenset() and b.peers == frozenset() and inbox.items == []
+
+
+async def test_rejected_frames_are_counted_each_and_logged_at_a_limited_rate(
+    started: list[InProcNode],
+) -> None:
+    from structlog.testing import capture_logs
+
+    with capture_logs() as logs:
+        net = InProcNetwork()
+        a, b = net.node("a"), net.node("b")
+        inbox = Inbox(b)
+        await run(started, a, b)
+        await net.settle()
+        for n in range(50):
+            net.inject("b", b"forged frame %d" % n + b"\0" * 40)
+        await net.settle()
+    assert inbox.items == []
+    assert b.metrics.dropped("bad_tag") == 50
+    drops = [entry for entry in logs if entry["event"] == "swarmlink.dropped"]
+    assert len(drops) == 1 and drops[0]["reason"] == "bad_tag" and drops[0]["drone_id"] == "b"
