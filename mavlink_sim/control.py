@@ -2,7 +2,7 @@
 
 One request per line, one reply per line, any number per connection. Requests:
 
-    {"cmd": "ping"}                                   -> {"ok": true, "instances": [0, 1], ...}
+    {"cmd": "ping"}            -> {"ok": true, "instances": [0, 1], "ports": ..., "datagrams": ...}
     {"cmd": "state", "instance": 0}                   -> {"ok": true, "vehicles": [{...}]}
     {"cmd": "fault", "spec": "battery:30", "instance": 0}
                                            -> {"ok": true, "applied": [0], "scheduled": []}

@@ -1,9 +1,10 @@
 """Runs N stub vehicles in one process: their UDP endpoints, one shared tick loop, and the
 control channel. This is the asyncio edge around the sans-IO Autopilot objects.
 
-The tick loop runs at 100 Hz of wall time (ATTITUDE's PX4 rate, the fastest stream): each
-tick advances every vehicle to the current simulated time and sends its due streams. One
-loop for all vehicles keeps wake-ups per second constant as `--count` grows.
+The tick loop runs at the wall rate of the fastest stream (100 Hz with PX4's rates, for
+ATTITUDE; 20 Hz with the light profile), never below 20 Hz: each tick advances every vehicle
+to the current simulated time and sends its due streams. One loop for all vehicles keeps
+wake-ups per second constant as `--count` grows.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from mavlink_sim.control import ControlServer
 from mavlink_sim.endpoint import LOOPBACK, VehicleEndpoint
 from mavlink_sim.faults import FaultSpec, parse_fault
 from mavlink_sim.params import ParamStore
-from mavlink_sim.streams import PROFILES
+from mavlink_sim.streams import PROFILES, wall_rate
 from mavlink_sim.vehicle import Home, VehicleConfig
 
 log = structlog.get_logger()
@@ -33,7 +34,8 @@ PX4_LOCAL_PORT_BASE = 14580
 # Topaz Solar Farm, San Luis Obispo County, California: a 550 MW plant of ~9 million panels
 # on the Carrizo Plain (approx. 35.383 N, 120.067 W, ground ~600 m AMSL).
 DEFAULT_HOME = Home(35.3833, -120.0667, 600.0)
-TICK_HZ = 100.0
+MIN_TICK_HZ = 20.0
+MAX_TICK_HZ = 100.0
 
 
 @dataclass
@@ -169,7 +171,10 @@ class StubFleet:
 
     async def _tick_forever(self) -> None:
         loop = asyncio.get_running_loop()
-        period = 1.0 / TICK_HZ
+        fastest = max(
+            wall_rate(hz, self.config.speedup) for hz in PROFILES[self.config.profile].values()
+        )
+        period = 1.0 / min(MAX_TICK_HZ, max(MIN_TICK_HZ, fastest))
         next_at = loop.time()
         while True:
             now = self.clock.now()
@@ -196,6 +201,10 @@ class StubFleet:
                 "sim_time_s": round(now.sim, 3),
                 "ports": {
                     str(e.autopilot.instance): {"local": e.local_port, "remote": e.remote[1]}
+                    for e in self.endpoints
+                },
+                "datagrams": {
+                    str(e.autopilot.instance): {"sent": e.sent, "received": e.received}
                     for e in self.endpoints
                 },
             }

@@ -63,6 +63,8 @@ class Report:
 def run(args: argparse.Namespace) -> int:
     import asyncio
 
+    from mavsdk import log_unsubscribe
+
     report = Report()
     _route_mavsdk_logs()
     try:
@@ -72,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
         report.step(f"FAILED: not done within {args.timeout:.0f} s")
     except Exception as exc:  # a failed check reports why instead of a traceback
         report.step(f"FAILED: {type(exc).__name__}: {exc}")
+    finally:
+        log_unsubscribe()
     return 1
 
 
