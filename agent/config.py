@@ -11,6 +11,8 @@ from typing import Annotated, Any, Literal
 
 import msgspec
 
+from swarmlink.config import MIN_SECRET_BYTES, Role, SwarmLinkConfig
+
 DroneId = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,31}$")]
 Percent = Annotated[float, msgspec.Meta(ge=0.0, le=100.0)]
 PositiveFloat = Annotated[float, msgspec.Meta(gt=0.0)]
@@ -33,16 +35,6 @@ class AutopilotConfig(_Table):
     mavsdk_compid: Annotated[int, msgspec.Meta(ge=1, le=255)] = 190
     connect_timeout_s: PositiveFloat = 30.0
     command_retries: Annotated[int, msgspec.Meta(ge=0, le=10)] = 2
-
-
-class SwarmLinkSettings(_Table):
-    listen: list[str] = msgspec.field(default_factory=list)
-    connect: list[str] = msgspec.field(default_factory=list)
-    multicast_scouting: bool = False
-    multicast_interface: str = ""
-    zenoh_config: str = ""
-    lease_ms: Annotated[int, msgspec.Meta(ge=100, le=60_000)] = 1000
-    max_payload_bytes: Annotated[int, msgspec.Meta(ge=1024, le=16 * 1024 * 1024)] = 64 * 1024
 
 
 class FlightConfig(_Table):
@@ -86,13 +78,20 @@ class AgentConfig(_Table):
     fleet_secret_file: str
     data_dir: str
     autopilot: AutopilotConfig = msgspec.field(default_factory=AutopilotConfig)
-    swarmlink: SwarmLinkSettings = msgspec.field(default_factory=SwarmLinkSettings)
+    swarmlink: dict[str, Any] = msgspec.field(default_factory=dict)
     flight: FlightConfig = msgspec.field(default_factory=FlightConfig)
     camera: CameraConfig = msgspec.field(default_factory=CameraConfig)
     quality: dict[str, dict[str, Any]] = msgspec.field(default_factory=dict)
     auction: AuctionSettings = msgspec.field(default_factory=AuctionSettings)
     mission: MissionSettings = msgspec.field(default_factory=MissionSettings)
     service: ServiceSettings = msgspec.field(default_factory=ServiceSettings)
+
+    def swarmlink_config(self, fleet_secret: bytes, role: Role = "drone") -> SwarmLinkConfig:
+        """The SwarmLink node settings from the `[swarmlink]` table (ValueError names the key)."""
+        return SwarmLinkConfig.from_mapping(
+            self.swarmlink, drone_id=self.drone_id, fleet_id=self.fleet_id,
+            fleet_secret=fleet_secret, role=role,
+        )
 
     def read_fleet_secret(self) -> bytes:
         """The fleet secret's bytes; refuses a missing, empty or world-readable file."""
@@ -124,12 +123,17 @@ def _check_semantics(cfg: AgentConfig) -> None:
             "(udpin://HOST:PORT, udpout://HOST:PORT, tcpin://HOST:PORT or serial:///dev/X:BAUD)"
         )
     for key in ("listen", "connect"):
-        for endpoint in getattr(cfg.swarmlink, key):
-            if not ZENOH_ENDPOINT.match(endpoint):
+        endpoints = cfg.swarmlink.get(key, [])
+        for endpoint in endpoints if isinstance(endpoints, list) else []:
+            if not isinstance(endpoint, str) or not ZENOH_ENDPOINT.match(endpoint):
                 raise ConfigError(
                     f"swarmlink.{key}: {endpoint!r} is not a Zenoh endpoint "
                     "(e.g. tcp/127.0.0.1:7447)"
                 )
+    try:
+        cfg.swarmlink_config(b"\0" * MIN_SECRET_BYTES)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     if cfg.camera.source in ("dir", "opencv") and not cfg.camera.path:
         raise ConfigError(f"camera.path: required when camera.source = {cfg.camera.source!r}")
     unknown_kinds = set(cfg.quality) - {"rgb", "thermal"}
@@ -143,14 +147,21 @@ def parse_config(data: dict[str, Any], *, base_dir: Path | None = None) -> Agent
         cfg = msgspec.convert(data, AgentConfig)
     except msgspec.ValidationError as exc:
         raise ConfigError(_key_of(exc)) from None
-    _check_semantics(cfg)
     if base_dir is not None:
         def resolve(p: str) -> str:
             return p if not p or os.path.isabs(p) else str((base_dir / p).resolve())
 
+        swarmlink = dict(cfg.swarmlink)
+        if isinstance(swarmlink.get("zenoh_config"), str):
+            swarmlink["zenoh_config"] = resolve(swarmlink["zenoh_config"])
+        camera = cfg.camera
+        if camera.source == "dir":
+            camera = msgspec.structs.replace(camera, path=resolve(camera.path))
         cfg = msgspec.structs.replace(
-            cfg, fleet_secret_file=resolve(cfg.fleet_secret_file), data_dir=resolve(cfg.data_dir)
+            cfg, fleet_secret_file=resolve(cfg.fleet_secret_file), data_dir=resolve(cfg.data_dir),
+            swarmlink=swarmlink, camera=camera,
         )
+    _check_semantics(cfg)
     return cfg
 
 

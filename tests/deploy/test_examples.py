@@ -46,29 +46,30 @@ def test_zenoh_accepts_the_example(path: Path) -> None:
                          ids=lambda p: p.name)
 def test_agent_accepts_the_config(path: Path, tmp_path: Path) -> None:
     config = load_config(render(path, tmp_path))
-    assert config.swarmlink.lease_ms <= 1000
-    if config.swarmlink.zenoh_config:
-        assert (EXAMPLES / Path(config.swarmlink.zenoh_config).name).exists()
+    assert config.swarmlink_config(b"s" * 16).lease_ms <= 1000
+    if config.swarmlink_config(b"s" * 16).zenoh_config:
+        assert (EXAMPLES / Path(config.swarmlink_config(b"s" * 16).zenoh_config).name).exists()
 
 
 def test_serial_example_flies_px4_on_the_uart_and_finds_peers_on_wifi(tmp_path: Path) -> None:
     config = load_config(render(EXAMPLES / "agent-serial.toml", tmp_path))
     assert config.autopilot.url == "serial:///dev/ttyAMA0:921600"
-    assert config.swarmlink.multicast_scouting
-    assert config.swarmlink.multicast_interface == "wlan0"
+    assert config.swarmlink_config(b"s" * 16).multicast_scouting
+    assert config.swarmlink_config(b"s" * 16).multicast_interface == "wlan0"
 
 
 def test_udp_example_stays_on_loopback(tmp_path: Path) -> None:
     config: AgentConfig = load_config(render(EXAMPLES / "agent-udp.toml", tmp_path))
     assert config.autopilot.url.startswith("udpin://127.0.0.1:")
-    assert not config.swarmlink.multicast_scouting
-    for endpoint in [*config.swarmlink.listen, *config.swarmlink.connect]:
+    link = config.swarmlink_config(b"s" * 16)
+    assert not link.multicast_scouting
+    for endpoint in [*link.listen, *link.connect]:
         assert endpoint.startswith("tcp/127.0.0.1:")
 
 
 def test_multicast_is_only_in_field_examples(tmp_path: Path) -> None:
     template = load_config(render(DEPLOY / "templates/agent.toml", tmp_path))
-    assert not template.swarmlink.multicast_scouting
+    assert not template.swarmlink_config(b"s" * 16).multicast_scouting
     for path in ZENOH_FILES:
         multicast = json.loads(str(zenoh.Config.from_file(str(path))))["scouting"]["multicast"]
         if multicast["enabled"]:
