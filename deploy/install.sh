@@ -33,6 +33,7 @@ START=1
 KEEP=2
 SCRIPT_DIR=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 WORK_DIR=""
+CHANGED=0                                  # set when a file or the current release changed
 
 usage() {
     cat <<'EOF'
@@ -178,6 +179,7 @@ put_file() {
     if ! cmp -s "$src" "$ROOT$dest"; then
         install -D -m "$mode" "$src" "$ROOT$dest"
         say "wrote $ROOT$dest"
+        CHANGED=1
     fi
     chmod "$mode" "$ROOT$dest"
     if [[ -n $uid && -n $gid ]] && ((EUID == 0)); then
@@ -300,6 +302,7 @@ activate_release() {
         point_link "$ROOT$PREFIX/previous" "$current"
     fi
     point_link "$ROOT$PREFIX/current" "releases/$name"
+    CHANGED=1
     say "current release: $name${current:+ (previous: ${current#releases/})}"
 }
 
@@ -445,8 +448,12 @@ enable_units() {
     local unit
     for unit in "${units[@]}"; do
         if systemctl --quiet is-active "$unit"; then
-            say "restarting $unit on the new release"
-            run systemctl restart "$unit"
+            if ((CHANGED)); then
+                say "restarting $unit to pick up the changes"
+                run systemctl restart "$unit"
+            else
+                say "$unit is running and nothing changed"
+            fi
         else
             run systemctl start "$unit"
         fi

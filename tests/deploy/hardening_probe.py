@@ -1,10 +1,12 @@
 """Runs as the agent's unit would (same sandbox, same user) and exercises what the agent needs.
 
 Started by tests/deploy/test_hardening.py inside a container booted by systemd, in place of
-`pvswarm agent`. First run: load and drive MAVSDK (ctypes callbacks), Zenoh (Rust, tokio,
-interface enumeration), OpenCV and SQLite under every restriction of the unit, report READY,
-then block the event loop so systemd's watchdog must kill it. Second run (after systemd's
-restart): report READY and STOPPING and exit 0. Results go to $STATE_DIRECTORY/probe.json.
+`pvswarm agent`. With PROBE_MODE=steady it only acts like a healthy agent (READY, STATUS,
+STOPPING on SIGTERM). Otherwise, first run: load and drive MAVSDK (ctypes callbacks), Zenoh
+(Rust, tokio, interface enumeration), OpenCV and SQLite under every restriction of the unit,
+report READY, then block the event loop so systemd's watchdog must kill it. Second run
+(after systemd's restart): report READY and STOPPING and exit 0. Results go to
+$STATE_DIRECTORY/probe.json.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import contextlib
 import json
 import mmap
 import os
+import signal
 import socket
 import sqlite3
 import sys
@@ -200,9 +203,24 @@ async def first_run(notifier: SystemdNotifier, results: dict[str, Any]) -> None:
         time.sleep(600)  # noqa: ASYNC251 - blocks the loop on purpose: systemd must step in
 
 
+async def steady(notifier: SystemdNotifier) -> int:
+    """Behave like a healthy agent: READY, a status line, STOPPING and exit 0 on SIGTERM."""
+    stop = asyncio.Event()
+    asyncio.get_running_loop().add_signal_handler(signal.SIGTERM, stop.set)
+    notifier.status("connecting to autopilot")
+    notifier.ready()
+    notifier.status("inspecting 12/30")
+    await stop.wait()
+    notifier.stopping("landing")
+    (STATE / "steady-stopped").write_text("stopped on SIGTERM")
+    return 0
+
+
 async def main() -> int:
     notifier = SystemdNotifier.from_environment()
     async with notifier:
+        if os.environ.get("PROBE_MODE") == "steady":
+            return await steady(notifier)
         if RESULTS.exists():
             results = json.loads(RESULTS.read_text())
             results["second_run"] = {"notify": notifier.enabled, "pid": os.getpid()}

@@ -79,7 +79,7 @@ def visible_paths() -> list[Path]:
     return sorted(paths)
 
 
-def probe_drop_in() -> str:
+def probe_drop_in(mode: str = "") -> str:
     lines = [
         "[Unit]",
         "StartLimitBurst=3",
@@ -87,7 +87,7 @@ def probe_drop_in() -> str:
         "[Service]",
         "ExecStart=",
         f"ExecStart={sys.executable} {REPO_ROOT}/tests/deploy/hardening_probe.py",
-        f"Environment=PYTHONPATH={REPO_ROOT} PYTHONFAULTHANDLER=1",
+        f"Environment=PYTHONPATH={REPO_ROOT} PROBE_MODE={mode}",
         "WatchdogSec=3s",
         "RestartSec=1s",
     ]
@@ -105,13 +105,51 @@ Wants=pvswarm-agent.service probe-done.path
 After=pvswarm-agent.service
 AllowIsolate=yes
 """
-PROBE_DONE_PATH = "[Path]\nPathExists=/var/lib/pvswarm/probe-done\n"
+PROBE_DONE_PATH = "[Path]\nPathExists={marker}\n"
 PROBE_DONE_SERVICE = """[Unit]
 SuccessAction=exit
 [Service]
 Type=oneshot
 ExecStart=/bin/sleep 1
 """
+
+
+@dataclass
+class Boot:
+    returncode: int
+    stderr: str
+    journal: str
+
+    def context(self) -> str:
+        return (f"nspawn exit {self.returncode}\n{self.stderr[-3000:]}\n"
+                f"journal:\n{self.journal[-8000:]}")
+
+
+def boot(image: Image, target: str, marker: str, extra_binds: list[Path]) -> Boot:
+    """Boot the image into `target` until `marker` exists (then systemd exits), or time out."""
+    units = image.root / "etc/systemd/system"
+    units.mkdir(parents=True, exist_ok=True)
+    (units / "probe-done.path").write_text(PROBE_DONE_PATH.format(marker=marker))
+    (units / "probe-done.service").write_text(PROBE_DONE_SERVICE)
+    (image.root / "var/log/journal").mkdir(parents=True, exist_ok=True)
+    assert NSPAWN is not None
+    binds = [f"--bind-ro={p}" for p in [*visible_paths(), *extra_binds]]
+    proc = subprocess.run(
+        [NSPAWN, "--quiet", f"--directory={image.root}", "--private-network", "--register=no",
+         "--keep-unit", "--link-journal=no",
+         # nspawn's own container filter forbids mlock(); a host has no such outer filter.
+         "--system-call-filter=@memlock", *binds,
+         "--boot", "--", f"systemd.unit={target}", "systemd.log_color=0"],
+        check=False, capture_output=True, text=True, timeout=300,
+    )
+    journal = ""
+    journals = list((image.upper / "var/log/journal").glob("*"))
+    if journals:
+        journal = subprocess.run(
+            ["journalctl", f"--directory={journals[0]}", "--no-pager", "--output=short-monotonic"],
+            check=False, capture_output=True, text=True,
+        ).stdout
+    return Boot(proc.returncode, proc.stderr, journal)
 
 
 def ids(root: Path, db: str, name: str) -> int:
@@ -131,33 +169,13 @@ def test_agent_runtime_survives_the_sandbox_and_the_watchdog_restarts_a_blocked_
     (units / "pvswarm-agent.service.d").mkdir(parents=True, exist_ok=True)
     (units / "pvswarm-agent.service.d/probe.conf").write_text(probe_drop_in())
     (units / "probe.target").write_text(PROBE_TARGET)
-    (units / "probe-done.path").write_text(PROBE_DONE_PATH)
-    (units / "probe-done.service").write_text(PROBE_DONE_SERVICE)
-    (root / "var/log/journal").mkdir(parents=True, exist_ok=True)
-
-    assert NSPAWN is not None
-    binds = [f"--bind-ro={p}" for p in visible_paths()]
-    boot = subprocess.run(
-        [NSPAWN, "--quiet", f"--directory={root}", "--private-network", "--register=no",
-         "--keep-unit", "--link-journal=no",
-         # nspawn's own container filter forbids mlock(); a host has no such outer filter.
-         "--system-call-filter=@memlock", *binds,
-         "--boot", "--", "systemd.unit=probe.target", "systemd.log_color=0"],
-        check=False, capture_output=True, text=True, timeout=240,
-    )
-    journals = list((image.upper / "var/log/journal").glob("*"))
-    journal = ""
-    if journals:
-        journal = subprocess.run(
-            ["journalctl", f"--directory={journals[0]}", "--unit=pvswarm-agent.service",
-             "--no-pager", "--output=short-monotonic"],
-            check=False, capture_output=True, text=True,
-        ).stdout
-    context = f"nspawn exit {boot.returncode}\n{boot.stderr[-3000:]}\njournal:\n{journal[-6000:]}"
+    booted = boot(image, "probe.target", "/var/lib/pvswarm/probe-done", [])
+    journal = "\n".join(line for line in booted.journal.splitlines() if "pvswarm-agent" in line)
+    context = booted.context()
     results_file = image.upper / "var/lib/pvswarm/probe.json"
     assert results_file.exists(), context
     results = json.loads(results_file.read_text())
-    assert boot.returncode == 0, context
+    assert booted.returncode == 0, context
 
     for check in ("mavsdk", "zenoh", "opencv", "sqlite"):
         assert not results[check].startswith("FAILED"), results[check]
@@ -182,3 +200,75 @@ def test_agent_runtime_survives_the_sandbox_and_the_watchdog_restarts_a_blocked_
     # Type=notify: systemd logs "Started" only once it has READY=1; once per run.
     assert journal.count("Started pvswarm-agent.service") == 2, context
     assert "pvswarm-agent.service: Deactivated successfully" in journal
+
+
+OPERATOR = """#!/bin/bash
+# What an operator does on a fresh Debian machine, following the README.
+set -u
+report=/var/lib/install-report.txt
+install=(bash {install_sh} --wheel {wheel} --drone-id d7 --fleet-id plant-a)
+"${{install[@]}}" >/var/lib/install-1.log 2>&1; echo "first=$?" >"$report"
+pid1=$(systemctl show -p MainPID --value pvswarm-agent)
+"${{install[@]}}" >/var/lib/install-2.log 2>&1; echo "second=$?" >>"$report"
+pid2=$(systemctl show -p MainPID --value pvswarm-agent)
+{{
+  echo "active=$(systemctl is-active pvswarm-agent)"
+  echo "enabled=$(systemctl is-enabled pvswarm-agent)"
+  echo "same_pid=$([[ $pid1 == "$pid2" && $pid1 != 0 ]] && echo yes || echo no)"
+  echo "status=$(systemctl show -p StatusText --value pvswarm-agent)"
+  echo "user=$(id -nG pvswarm)"
+  stat -c 'file=%n %U:%G %a' /etc/pvswarm/fleet.key /etc/pvswarm/agent.toml /var/lib/pvswarm
+}} >>"$report"
+systemctl stop pvswarm-agent
+echo "after_stop=$(systemctl is-active pvswarm-agent)" >>"$report"
+touch /var/lib/install-done
+"""
+OPERATOR_SERVICE = """[Unit]
+Description=operator runs install.sh
+[Service]
+Type=oneshot
+Environment=PYTHONPATH={deps} PIP_NO_INDEX=1 PIP_DISABLE_PIP_VERSION_CHECK=1 HOME=/root
+ExecStart=/bin/bash /usr/local/sbin/operator.sh
+"""
+OPERATOR_TARGET = """[Unit]
+Description=an operator installs pvswarm
+Wants=operator.service probe-done.path
+AllowIsolate=yes
+"""
+
+
+def test_install_on_a_live_system_starts_a_ready_service_and_reruns_without_restart(
+    image: Image, pvswarm_wheel: Path, dependency_path: Path
+) -> None:
+    """install.sh as root on a running systemd: user, files, enable, start, READY, STOPPING."""
+    root = image.root
+    units = root / "etc/systemd/system"
+    (units / "pvswarm-agent.service.d").mkdir(parents=True)
+    (units / "pvswarm-agent.service.d/probe.conf").write_text(probe_drop_in("steady"))
+    (units / "operator.service").write_text(OPERATOR_SERVICE.format(deps=dependency_path))
+    (units / "operator.target").write_text(OPERATOR_TARGET)
+    script = root / "usr/local/sbin/operator.sh"
+    script.parent.mkdir(parents=True, exist_ok=True)
+    script.write_text(OPERATOR.format(install_sh=REPO_ROOT / "deploy/install.sh",
+                                      wheel=pvswarm_wheel))
+    booted = boot(image, "operator.target", "/var/lib/install-done",
+                  [dependency_path, pvswarm_wheel.parent])
+    report_file = image.upper / "var/lib/install-report.txt"
+    assert report_file.exists(), booted.context()
+    report = report_file.read_text()
+    logs = "\n".join((image.upper / f"var/lib/install-{i}.log").read_text() for i in (1, 2))
+    context = f"{report}\n{logs}\n{booted.context()}"
+    assert booted.returncode == 0, context
+    lines = dict(line.split("=", 1) for line in report.splitlines() if "=" in line
+                 and not line.startswith("file="))
+    assert lines["first"] == "0" and lines["second"] == "0", context
+    assert lines["active"] == "active" and lines["enabled"] == "enabled", context
+    assert lines["same_pid"] == "yes", "a second install.sh run restarted the agent"
+    assert lines["status"] == "inspecting 12/30"
+    assert set(lines["user"].split()) == {"pvswarm", "dialout", "video"}
+    assert "file=/etc/pvswarm/fleet.key pvswarm:pvswarm 600" in report
+    assert "file=/etc/pvswarm/agent.toml root:pvswarm 640" in report
+    assert "file=/var/lib/pvswarm pvswarm:pvswarm 750" in report
+    assert lines["after_stop"] == "inactive"
+    assert (image.upper / "var/lib/pvswarm/steady-stopped").exists()
+    assert "is running and nothing changed" in logs
