@@ -1,1 +1,74 @@
-"""The Auction Behavior: distributed allocation of waypoints to drones."""
+"""The Auction Behavior: distributed allocation of inspection waypoints among drones.
+
+`AuctionBehaviour` wires the sans-IO `AuctionCore` to a SwarmLinkClient; the bidding strategy
+is an `AuctionPlugin` (`sga`, the paper's sequential greedy auction, by default) with a
+pluggable cost function. See `auction.core` for the protocol and its correctness argument.
+"""
+
+from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed, AuctionMetrics
+from auction.core import AuctionCore, CoreConfig
+from auction.costs import CostFunction, DroneState, EnergyAwareCost, EuclideanCost
+from auction.events import (
+    Abort,
+    AuctionConverged,
+    AuctionEnded,
+    AuctionStarted,
+    PeerJoined,
+    PeerLost,
+    Received,
+    Send,
+    StartLocal,
+    Tick,
+)
+from auction.messages import AuctionDigest, AuctionQuery, Bid, StartAuction
+from auction.model import Assignment, AuctionId, Participant, Waypoint, drone_order_key
+from auction.plugin import Allocation, AuctionContext, AuctionPlugin, BidChoice, ReceivedBid
+from auction.registry import COSTS, PLUGINS
+from auction.scope import SCOPES, ReauctionPlan, Scope, merge_routes, plan_reauction
+from auction.sga import SequentialGreedy, greedy_reference
+
+__all__ = [
+    "COSTS",
+    "PLUGINS",
+    "SCOPES",
+    "Abort",
+    "Allocation",
+    "Assignment",
+    "AuctionBehaviour",
+    "AuctionContext",
+    "AuctionConverged",
+    "AuctionCore",
+    "AuctionDigest",
+    "AuctionEnded",
+    "AuctionEvent",
+    "AuctionFailed",
+    "AuctionId",
+    "AuctionMetrics",
+    "AuctionPlugin",
+    "AuctionQuery",
+    "AuctionStarted",
+    "Bid",
+    "BidChoice",
+    "CoreConfig",
+    "CostFunction",
+    "DroneState",
+    "EnergyAwareCost",
+    "EuclideanCost",
+    "Participant",
+    "PeerJoined",
+    "PeerLost",
+    "ReauctionPlan",
+    "Received",
+    "ReceivedBid",
+    "Scope",
+    "Send",
+    "SequentialGreedy",
+    "StartAuction",
+    "StartLocal",
+    "Tick",
+    "Waypoint",
+    "drone_order_key",
+    "greedy_reference",
+    "merge_routes",
+    "plan_reauction",
+]

@@ -234,6 +234,7 @@ class AuctionCore:
             out += new.on_message(ev.message, ev.sender, ev.now)
         for stale in [a for a in self._pending if not a.supersedes(aid)]:
             del self._pending[stale]
+        self._asked = {a: t for a, t in self._asked.items() if a.supersedes(aid)}
         self._pending_count = sum(len(v) for v in self._pending.values())
         return out
 

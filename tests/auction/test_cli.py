@@ -1,0 +1,54 @@
+"""`pvswarm auction run` in-process: JSON keys, the picture, and clear errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from agent.cli.main import main
+
+
+def test_json_has_the_promised_keys_and_every_waypoint_once(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    png = tmp_path / "map.png"
+    assert main(["auction", "run", "--random", "24", "--drones", "4", "--seed", "2",
+                 "--plot", str(png), "--json", "--kill", "d2@5"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("plugin", "drones", "waypoints", "routes", "total_distance_m", "makespan_m",
+                "messages", "rounds", "converged", "wall_s"):
+        assert key in out, key
+    assert out["converged"] and out["drones"] == 4 and out["waypoints"] == 24
+    assigned = [w for r in out["routes"].values() for w in r]
+    assert len(assigned) == len(set(assigned)) == 24 and "d2" not in out["routes"]
+    assert out["makespan_m"] == max(out["distance_m"].values())
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_table_without_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["auction", "run", "--random", "6", "--drones", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "converged" in out and "d1" in out
+
+
+def test_plan_file_with_a_launch_point(capsys: pytest.CaptureFixture[str],
+                                       tmp_path: Path) -> None:
+    plan = tmp_path / "rows.csv"
+    plan.write_text("id,lat,lon\na,47.0001,8.0001\nb,47.0002,8.0002\nc,47.0003,8.0001\n")
+    assert main(["auction", "run", "--plan", str(plan), "--drones", "2",
+                 "--launch", "47.0,8.0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["waypoints"] == 3
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--plan", "missing.geojson", "--drones", "2"], "missing.geojson: cannot read"),
+    (["--random", "5", "--drones", "0"], "--drones must be in 1..256"),
+    (["--random", "5", "--drones", "2", "--plugin", "nope"], "unknown plugin 'nope'"),
+    (["--random", "5", "--drones", "2", "--launch", "north"], "expected LAT,LON"),
+    (["--random", "5", "--drones", "2", "--kill", "d9@3"], "ID one of d1..d2"),
+])
+def test_bad_input_is_a_clear_error(capsys: pytest.CaptureFixture[str], args: list[str],
+                                    message: str) -> None:
+    assert main(["auction", "run", *args]) == 2
+    assert message in capsys.readouterr().err
