@@ -42,6 +42,8 @@ class FlightConfig(_Table):
     cruise_speed_m_s: Annotated[float, msgspec.Meta(gt=0.0, le=25.0)] = 8.0
     acceptance_radius_m: Annotated[float, msgspec.Meta(gt=0.0, le=20.0)] = 1.5
     battery_reserve_pct: Percent = 25.0
+    endurance_s: Annotated[float, msgspec.Meta(gt=0.0, le=36_000.0)] = 1200.0
+    capture_hover_s: Annotated[float, msgspec.Meta(ge=0.0, le=60.0)] = 1.0
     battery_check_interval_s: PositiveFloat = 2.0
 
 
@@ -77,6 +79,7 @@ class AgentConfig(_Table):
     fleet_id: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")]
     fleet_secret_file: str
     data_dir: str
+    time_scale: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] = 1.0
     autopilot: AutopilotConfig = msgspec.field(default_factory=AutopilotConfig)
     swarmlink: dict[str, Any] = msgspec.field(default_factory=dict)
     flight: FlightConfig = msgspec.field(default_factory=FlightConfig)

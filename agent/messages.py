@@ -71,6 +71,7 @@ class StateDigest(Message, frozen=True):
     TYPE = "mission.digest"
     VERSION = 1
     mission_id: str
+    issued_at: float
     digest: str
     buckets: dict[str, str]
 

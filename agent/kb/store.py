@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import hashlib
 import sqlite3
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -51,6 +52,7 @@ class KnowledgeBase:
         self._db.executescript(SCHEMA)
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="kb-writer")
         self.state = MissionState()
+        self._listeners: list[Callable[[Facts], None]] = []
         self._load()
 
     def _load(self) -> None:
@@ -75,11 +77,17 @@ class KnowledgeBase:
                 log.error("kb_row_unreadable", kind=kind, error=str(exc), path=str(self.path))
         return tuple(facts)
 
+    def on_change(self, listener: Callable[[Facts], None]) -> None:
+        """Call `listener(new_facts)` after every apply that changed the state."""
+        self._listeners.append(listener)
+
     async def apply(self, facts: Facts) -> Facts:
         """Merge `facts`; once the new ones are committed, return them (empty if none)."""
         new = self.state.merge(facts)
         if not new.is_empty():
             await asyncio.get_running_loop().run_in_executor(self._writer, self._commit, new)
+            for listener in self._listeners:
+                listener(new)
         return new
 
     def _commit(self, new: Facts) -> None:

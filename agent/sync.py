@@ -1,0 +1,146 @@
+"""Keeps a knowledge base in step with the fleet's: facts broadcast as they happen, plus
+anti-entropy (digest first, then only the buckets that differ) to repair whatever was missed.
+
+Every drone announces its state digest periodically and to each peer that joins; a node
+that sees a different digest asks that peer for the differing buckets. The merge is a
+join (agent/kb/state.py), so repeated or crossed replies are harmless, and two nodes that
+can talk end with equal digests.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import Iterator
+
+import msgspec
+import structlog
+
+from agent.kb.facts import Facts
+from agent.kb.store import KnowledgeBase
+from agent.messages import FactsReply, FactsRequest, FactsUpdate, MissionStart, StateDigest
+from swarmlink import MembershipEvent, SwarmLinkClient
+
+log = structlog.get_logger(__name__)
+
+FACTS_PER_MESSAGE = 150
+REQUEST_BACKOFF_S = 1.0
+FACT_KINDS = ("assignments", "inspections", "rejections", "failures", "auctions", "drones")
+
+
+def split_facts(facts: Facts, per_message: int = FACTS_PER_MESSAGE) -> Iterator[Facts]:
+    """Cut a batch into messages of at most `per_message` facts (the spec travels first)."""
+    items = [(kind, fact) for kind in FACT_KINDS for fact in getattr(facts, kind)]
+    if facts.spec is not None:
+        yield Facts(mission_id=facts.mission_id, spec=facts.spec)
+    for start in range(0, len(items), per_message):
+        chunk: dict[str, list[msgspec.Struct]] = {kind: [] for kind in FACT_KINDS}
+        for kind, fact in items[start:start + per_message]:
+            chunk[kind].append(fact)
+        yield msgspec.structs.replace(
+            Facts(mission_id=facts.mission_id), **{k: tuple(v) for k, v in chunk.items()}
+        )
+
+
+class MissionSync:
+    """The knowledge-base behaviour of one node (drone or operator) over SwarmLink."""
+
+    def __init__(self, client: SwarmLinkClient, kb: KnowledgeBase, *,
+                 digest_interval_s: float = 2.0) -> None:
+        self.client = client
+        self.kb = kb
+        self.digest_interval_s = digest_interval_s
+        self._asked: dict[str, float] = {}
+        self._task: asyncio.Task[None] | None = None
+        self._log = log.bind(drone_id=client.self_id)
+        client.register(MissionStart, self._on_mission_start)
+        client.register(FactsUpdate, self._on_facts)
+        client.register(FactsReply, self._on_facts)
+        client.register(StateDigest, self._on_digest)
+        client.register(FactsRequest, self._on_request)
+        client.on_membership(self._on_membership)
+
+    async def start(self) -> None:
+        self._task = asyncio.create_task(self._announce_forever(), name="mission-sync-digest")
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+
+    async def publish(self, facts: Facts) -> Facts:
+        """Store this node's own new facts, then tell every peer; returns what was new."""
+        new = await self.kb.apply(facts)
+        if not new.is_empty():
+            self._send(FactsUpdate, new, None)
+        return new
+
+    # -- handlers ---------------------------------------------------------------------------
+
+    async def _on_mission_start(self, msg: MissionStart, sender: str) -> None:
+        new = await self.kb.apply(Facts(mission_id=msg.spec.mission_id, spec=msg.spec))
+        if new.spec is not None:
+            self._log.info("mission_received", mission_id=msg.spec.mission_id, sender=sender,
+                           waypoints=len(msg.spec.waypoints))
+
+    async def _on_facts(self, msg: FactsUpdate | FactsReply, sender: str) -> None:
+        await self.kb.apply(msg.facts)
+
+    def _on_digest(self, msg: StateDigest, sender: str) -> None:
+        state = self.kb.state
+        if msg.digest == state.digest() and msg.mission_id == state.mission_id:
+            return
+        now = time.monotonic()
+        if now - self._asked.get(sender, -1e9) < REQUEST_BACKOFF_S:
+            return
+        if msg.mission_id != state.mission_id:
+            spec = state.spec
+            theirs = (msg.issued_at, msg.mission_id)
+            if spec is not None and theirs < (spec.issued_at, spec.mission_id):
+                return  # theirs is older: they will ask us
+            wanted = sorted(msg.buckets)
+        else:
+            mine = state.bucket_digests()
+            wanted = sorted(b for b, d in msg.buckets.items() if mine.get(b) != d)
+        if wanted:
+            self._asked[sender] = now
+            self.client.forward(FactsRequest, FactsRequest(msg.mission_id, wanted[:64]), [sender])
+
+    def _on_request(self, msg: FactsRequest, sender: str) -> None:
+        if msg.mission_id != self.kb.state.mission_id:
+            return
+        self._send(FactsReply, self.kb.state.facts(msg.buckets), [sender])
+
+    def _on_membership(self, event: MembershipEvent) -> None:
+        if event.kind == "joined":
+            self._announce([event.peer])
+
+    # -- sending ----------------------------------------------------------------------------
+
+    def _send(self, msg_type: type[FactsUpdate] | type[FactsReply], facts: Facts,
+              peers: list[str] | None) -> None:
+        for chunk in split_facts(facts):
+            try:
+                self.client.forward(msg_type, msg_type(facts=chunk), peers)
+            except (ValueError, RuntimeError) as exc:
+                self._log.error("facts_not_sent", error=str(exc))
+
+    def _announce(self, peers: list[str] | None) -> None:
+        state = self.kb.state
+        if state.spec is None:
+            return
+        digest = StateDigest(
+            state.mission_id, state.spec.issued_at, state.digest(), state.bucket_digests()
+        )
+        try:
+            self.client.forward(StateDigest, digest, peers)
+        except (ValueError, RuntimeError) as exc:
+            self._log.warning("digest_not_sent", error=str(exc))
+
+    async def _announce_forever(self) -> None:
+        while True:
+            self._announce(None)
+            await asyncio.sleep(self.digest_interval_s)
