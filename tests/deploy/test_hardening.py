@@ -221,6 +221,20 @@ pid2=$(systemctl show -p MainPID --value pvswarm-agent)
 }} >>"$report"
 systemctl stop pvswarm-agent
 echo "after_stop=$(systemctl is-active pvswarm-agent)" >>"$report"
+stopped=/var/lib/pvswarm/steady-stopped
+echo "stopped_cleanly=$([[ -f $stopped ]] && echo yes || echo no)" >>"$report"
+bash {install_sh} --uninstall >>/var/lib/install-2.log 2>&1; echo "uninstall=$?" >>"$report"
+{{
+  echo "unit_after_uninstall=$(systemctl cat pvswarm-agent >/dev/null 2>&1 && echo yes || echo no)"
+  echo "opt_after_uninstall=$([[ -e /opt/pvswarm ]] && echo yes || echo no)"
+  echo "config_after_uninstall=$([[ -f /etc/pvswarm/agent.toml ]] && echo yes || echo no)"
+  echo "user_after_uninstall=$(id -u pvswarm >/dev/null 2>&1 && echo yes || echo no)"
+}} >>"$report"
+bash {install_sh} --uninstall --purge >>/var/lib/install-2.log 2>&1; echo "purge=$?" >>"$report"
+{{
+  echo "config_after_purge=$([[ -e /etc/pvswarm ]] && echo yes || echo no)"
+  echo "user_after_purge=$(id -u pvswarm >/dev/null 2>&1 && echo yes || echo no)"
+}} >>"$report"
 touch /var/lib/install-done
 """
 OPERATOR_SERVICE = """[Unit]
@@ -237,10 +251,11 @@ AllowIsolate=yes
 """
 
 
-def test_install_on_a_live_system_starts_a_ready_service_and_reruns_without_restart(
+def test_install_on_a_live_system_starts_a_ready_service_reruns_without_restart_and_uninstalls(
     image: Image, pvswarm_wheel: Path, dependency_path: Path
 ) -> None:
-    """install.sh as root on a running systemd: user, files, enable, start, READY, STOPPING."""
+    """install.sh as root on a running systemd: user, files, enable, start, READY, STOPPING,
+    then --uninstall (keeps config and user) and --purge."""
     root = image.root
     units = root / "etc/systemd/system"
     (units / "pvswarm-agent.service.d").mkdir(parents=True)
@@ -270,5 +285,9 @@ def test_install_on_a_live_system_starts_a_ready_service_and_reruns_without_rest
     assert "file=/etc/pvswarm/agent.toml root:pvswarm 640" in report
     assert "file=/var/lib/pvswarm pvswarm:pvswarm 750" in report
     assert lines["after_stop"] == "inactive"
-    assert (image.upper / "var/lib/pvswarm/steady-stopped").exists()
+    assert lines["stopped_cleanly"] == "yes", "the agent did not see SIGTERM and exit cleanly"
     assert "is running and nothing changed" in logs
+    assert lines["uninstall"] == "0" and lines["purge"] == "0", context
+    assert (lines["unit_after_uninstall"], lines["opt_after_uninstall"]) == ("no", "no")
+    assert (lines["config_after_uninstall"], lines["user_after_uninstall"]) == ("yes", "yes")
+    assert (lines["config_after_purge"], lines["user_after_purge"]) == ("no", "no")
