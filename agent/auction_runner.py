@@ -20,9 +20,9 @@ from typing import Any, Literal, Protocol
 import msgspec
 
 from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed
-from auction.events import AuctionConverged, AuctionEnded
+from auction.events import AuctionConverged, AuctionEnded, AuctionStarted
 from auction.geo import LocalFrame, path_length
-from auction.messages import Bid
+from auction.messages import AuctionDigest, Bid
 from auction.model import Assignment, AuctionId, Participant, Waypoint, sort_drones
 from auction.run import CoreConfig
 from auction.scope import Scope, merge_routes, plan_reauction
@@ -30,13 +30,16 @@ from swarmlink import InProcNetwork, InProcNode, MembershipEvent
 
 Event = dict[str, Any]
 Transport = Literal["inproc", "zenoh"]
-KillAt = int | Literal["agreed"]
+KillAt = int | Literal["start", "digest", "agreed"]
+KILL_MOMENTS = ("start", "digest", "agreed")
 
 
 @dataclass(frozen=True)
 class RunRequest:
-    """One offline auction: `kills` maps a drone to the round at which it dies (it dies on
-    receiving a bid of that round) or "agreed" (right after its fleet agreed)."""
+    """One offline auction. `kills` maps a drone to when it dies: a round number (on receiving
+    a bid of that round), "start" (as it joins the auction: an initiator right after sending
+    its StartAuction), "digest" (on receiving the first digest: agreement under way) or
+    "agreed" (right after it agreed)."""
 
     waypoints: tuple[Waypoint, ...]
     drones: tuple[Participant, ...]
@@ -175,6 +178,9 @@ class InProcFleet:
             at = kills.get(d.id)
             if isinstance(at, int):
                 self.nodes[d.id].client().register(Bid, functools.partial(self._bid, d.id, at))
+            elif at == "digest":
+                self.nodes[d.id].client().register(
+                    AuctionDigest, functools.partial(self._digest, d.id))
             await beh.start()
         await self.network.settle()
 
@@ -186,10 +192,17 @@ class InProcFleet:
         if msg.round >= kill_round:
             self._kill(who)
 
+    def _digest(self, who: str, _msg: AuctionDigest, _sender: str) -> None:
+        self._kill(who)
+
     def _report(self, who: str, ev: AuctionEvent) -> None:
         sent = self.behaviours[who].metrics.messages_sent
         now = time.monotonic()
-        if isinstance(ev, AuctionConverged):
+        if isinstance(ev, AuctionStarted):
+            self.events.put_nowait({"e": "started", "d": who, "t": now, "sent": sent})
+            if dict(self.request.kills).get(who) == "start":
+                self._kill(who)
+        elif isinstance(ev, AuctionConverged):
             self.events.put_nowait(assignment_event(who, ev.assignment, now, sent))
             if dict(self.request.kills).get(who) == "agreed":
                 self._kill(who)
@@ -251,10 +264,17 @@ def _auction_id(ev: Event) -> AuctionId:
     return AuctionId(ev["epoch"], ev["initiator"], ev["stamp"])
 
 
-async def _await_agreement(fleet: Fleet, request: RunRequest, deadline: float,
-                           after: Event | None, quiet_s: float = 0.3) -> _Agreement:
+NOBODY_STARTED = "every starter died before any drone heard of its auction"
+
+
+async def _await_agreement(fleet: Fleet, deadline: float, after: Event | None, *,
+                           starters: Sequence[str] = (),
+                           quiet_s: float = 0.3, orphan_grace_s: float = 2.0) -> _Agreement:
     """Consume events until every surviving drone holds the same latest assignment of a newer
-    auction than `after`, knows of every death, and nothing changed for `quiet_s`."""
+    auction than `after`, knows of every death, and nothing changed for `quiet_s`; or, when
+    every one of `starters` died and no survivor joined an auction for `orphan_grace_s`,
+    report NOBODY_STARTED."""
+    started: set[str] = set()
     latest: dict[str, Event] = {}
     failed: dict[str, str] = {}
     lost: dict[str, set[str]] = {}
@@ -272,6 +292,9 @@ async def _await_agreement(fleet: Fleet, request: RunRequest, deadline: float,
             assert final is not None
             done = max(f["t"] for f in finals if f is not None)
             return _Agreement(final, True, done, sent=sent)
+        orphaned = starters and set(starters) <= dead and not started & alive
+        if orphaned and time.monotonic() - last_change >= orphan_grace_s:
+            return _Agreement(None, False, time.monotonic(), NOBODY_STARTED, sent=sent)
         if alive and all(d in failed for d in alive):
             return _Agreement(None, False, time.monotonic(), "; ".join(
                 f"{d}: {failed[d]}" for d in sorted(failed)), sent=sent)
@@ -288,6 +311,8 @@ async def _await_agreement(fleet: Fleet, request: RunRequest, deadline: float,
         if "sent" in ev:
             sent[who] = ev["sent"]
         kind = ev["e"]
+        if kind == "started":
+            started.add(who)
         if kind == "converged" and (
                 after is None or _auction_id(ev).supersedes(_auction_id(after))):
             latest[who] = ev
@@ -308,7 +333,11 @@ async def run_with_fleet(request: RunRequest, fleet: Fleet, transport: str) -> R
     began = time.monotonic()
     deadline = began + request.timeout_s
     fleet.go(request.first_starters, request.waypoints, request.drones, "initial", 1)
-    first = await _await_agreement(fleet, request, deadline, None)
+    first = await _await_agreement(fleet, deadline, None, starters=request.first_starters)
+    if first.detail == NOBODY_STARTED:  # the survivors notice the loss and start it themselves
+        alive = [d for d in request.drones if d.id in fleet.alive()]
+        fleet.go([d.id for d in alive], request.waypoints, alive, "peer-lost", 1)
+        first = await _await_agreement(fleet, deadline, None)
     auctions, result = 1, first
     final = first.final
     routes: dict[str, list[str]] = {}
@@ -321,7 +350,7 @@ async def run_with_fleet(request: RunRequest, fleet: Fleet, transport: str) -> R
             plan = plan_reauction(request.scope, request.waypoints, routes, survivors, orphaned)
             fleet.go([d.id for d in survivors], plan.waypoints, plan.participants, "peer-lost",
                      final["epoch"] + 1)
-            result = await _await_agreement(fleet, request, deadline, final)
+            result = await _await_agreement(fleet, deadline, final)
             auctions += 1
             if result.final is not None:
                 follow = result.final

@@ -4,7 +4,8 @@ loopback (multicast scouting off, tcp/127.0.0.1 on a free port, full mesh of con
 Parent and worker speak JSON lines: the parent writes commands on the worker's stdin
 (`go` with waypoints and participants, `exit`), the worker writes events on stdout (ready,
 converged, ended, lost, joined, metrics). A worker told to die at round R SIGKILLs itself on
-receiving a bid of round R, so a kill lands mid-round, with its own traffic half sent.
+receiving a bid of round R, so a kill lands mid-round, with its own traffic half sent (or at
+"start", "digest", "agreed": see RunRequest).
 Run a worker by hand with `python -m agent.auction_zenoh JOB.json`.
 """
 
@@ -167,8 +168,8 @@ def _die() -> None:
 
 async def _worker(job: dict[str, Any]) -> None:
     from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed
-    from auction.events import AuctionConverged, AuctionEnded
-    from auction.messages import Bid
+    from auction.events import AuctionConverged, AuctionEnded, AuctionStarted
+    from auction.messages import AuctionDigest, Bid
     from auction.run import CoreConfig
     from swarmlink import MembershipEvent, SwarmLinkConfig, SwarmLinkNode
 
@@ -186,7 +187,11 @@ async def _worker(job: dict[str, Any]) -> None:
 
         def on_event(ev: AuctionEvent) -> None:
             sent = beh.metrics.messages_sent
-            if isinstance(ev, AuctionConverged):
+            if isinstance(ev, AuctionStarted):
+                _emit({"e": "started", "d": drone, "t": time.monotonic(), "sent": sent})
+                if kill_at == "start":
+                    _die()
+            elif isinstance(ev, AuctionConverged):
                 _emit(assignment_event(drone, ev.assignment, time.monotonic(), sent))
                 if kill_at == "agreed":
                     _die()
@@ -204,6 +209,8 @@ async def _worker(job: dict[str, Any]) -> None:
         node.client().on_membership(on_membership)
         if isinstance(kill_at, int):
             node.client().register(Bid, on_bid)
+        elif kill_at == "digest":
+            node.client().register(AuctionDigest, lambda _msg, _sender: _die())
         await beh.start()
         all_seen = asyncio.Event()
 

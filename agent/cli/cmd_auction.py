@@ -35,8 +35,9 @@ def add_parser(subparsers: Any) -> None:
     run.add_argument("--starters", metavar="IDS",
                      help="comma-separated drones that start the auction at once (default d1)")
     run.add_argument("--kill", action="append", default=[], metavar="ID@ROUND",
-                     help="drone ID dies on receiving a bid of ROUND, or @agreed right after "
-                          "agreement (repeatable)")
+                     help="drone ID dies on receiving a bid of ROUND; or @start (as it joins "
+                          "the auction), @digest (during agreement), @agreed (right after it); "
+                          "repeatable")
     run.add_argument("--scope", choices=["orphaned", "remaining"], default="orphaned",
                      help="re-auction scope when a drone dies after agreement")
     run.add_argument("--timeout", type=float, default=120.0, metavar="S")
@@ -59,12 +60,12 @@ def _parse_kills(specs: list[str], drones: int) -> list[tuple[str, int | str]]:
         who, sep, at = spec.partition("@")
         if not sep or who not in ids:
             raise ValueError(f"--kill {spec!r}: expected ID@ROUND with ID one of d1..d{drones}")
-        if at == "agreed":
+        if at in ("start", "digest", "agreed"):
             kills.append((who, at))
         elif at.isdigit():
             kills.append((who, int(at)))
         else:
-            raise ValueError(f"--kill {spec!r}: ROUND must be a number or 'agreed'")
+            raise ValueError(f"--kill {spec!r}: ROUND must be a number, start, digest or agreed")
     return kills
 
 

@@ -52,3 +52,15 @@ def test_bad_input_is_a_clear_error(capsys: pytest.CaptureFixture[str], args: li
                                     message: str) -> None:
     assert main(["auction", "run", *args]) == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kill", ["d1@start", "d1@digest", "d2@agreed", "d3@0"])
+def test_kills_at_every_moment_still_assign_every_waypoint_once(
+        capsys: pytest.CaptureFixture[str], kill: str) -> None:
+    assert main(["auction", "run", "--random", "20", "--drones", "3", "--seed", "5",
+                 "--starters", "d1", "--kill", kill, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assigned = [w for r in out["routes"].values() for w in r]
+    assert out["converged"] and sorted(assigned) == sorted(set(assigned)) and len(assigned) == 20
+    victim = kill.partition("@")[0]
+    assert out["killed"] == [victim] and victim not in out["routes"]

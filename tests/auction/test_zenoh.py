@@ -54,8 +54,11 @@ def test_cli_converges_over_zenoh_with_every_waypoint_once(procs: ProcessGroup) 
 
 
 @pytest.mark.parametrize(("victim", "at"), [
+    ("d1", "start"),    # the initiator, right after sending its StartAuction
     ("d1", 0),          # the initiator, on the first round's bids
+    ("d1", "digest"),   # during agreement: some survivors may have agreed, some not
     ("d1", "agreed"),   # right after agreement: the survivors re-auction its route
+    ("d3", "digest"),
     ("d2", 7),
     ("d3", 15),
     ("d4", 29),         # in the last round
@@ -68,9 +71,9 @@ async def test_a_kill_at_any_moment_leaves_every_waypoint_assigned_once(
     assert_exactly_once(result)
     assert result.killed == [victim]
     survivors = [d.id for d in DRONES if d.id != victim]
-    if at == "agreed":
+    if at in ("agreed", "digest"):
         held = bool(sga_over([d.id for d in DRONES])[victim])
-        assert result.auctions == (2 if held else 1)
+        assert result.auctions in ((1, 2) if at == "digest" and held else (2 if held else 1,))
     else:
         assert result.excluded == [victim]
         assert result.routes == sga_over(survivors)
