@@ -141,13 +141,12 @@ class Autopilot:
 
     def tick(self, now: Now) -> list[Outgoing]:
         """Advance to `now`: fly, run timers and faults, and send the streams that are due."""
+        out: list[Output] = []
+        if not self.crashed:
+            for spec in self.faults.due(now.sim, self.airborne_since):
+                out.extend(self._apply(spec, now))
         if self.crashed:
             return []
-        out: list[Output] = []
-        for spec in self.faults.due(now.sim, self.airborne_since):
-            out.extend(self._apply(spec, now))
-            if self.crashed:
-                return []
         if self.gps_restore_at is not None and now.sim >= self.gps_restore_at:
             self.gps_restore_at = None
             out.extend(self.commander.gps_restored())

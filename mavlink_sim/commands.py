@@ -10,7 +10,7 @@ outside [-90, 90] / [-180, 180] is DENIED, as is a negative or NaN speed.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import structlog
@@ -88,7 +88,7 @@ class Command:
         return float(self.params[index - 1])
 
 
-Result = tuple[int, list["Output | _After"]]
+Result = tuple[int, Sequence["Output | _After"]]
 
 
 class CommandHandler:
@@ -268,10 +268,11 @@ class CommandHandler:
             alt = v.alt_amsl
         elif cmd.frame in RELATIVE_FRAMES:
             alt += v.home.alt
-        speed = cmd.p(1)
-        if speed < 0 and speed != -1:
+        requested = cmd.p(1)
+        if requested < 0 and requested != -1:
             return M.MAV_RESULT_DENIED, []
-        speed = speed if math.isfinite(speed) and speed > 0 else None  # NaN, -1: default speed
+        # NaN or -1: the default speed.
+        speed = requested if math.isfinite(requested) and requested > 0 else None
         # PX4 (and MAVSDK, which sends it) take this yaw in radians, unlike the MAVLink text.
         yaw = cmd.p(4) if math.isfinite(cmd.p(4)) else None
         north, east = v.local(lat, lon)

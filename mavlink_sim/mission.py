@@ -101,6 +101,17 @@ POSITION_OPTIONAL = {
     M.MAV_CMD_NAV_VTOL_LAND,
 }
 
+# MAV_MISSION_RESULT values this module answers with.
+ACCEPTED: int = M.MAV_MISSION_ACCEPTED
+ERROR: int = M.MAV_MISSION_ERROR
+INVALID_PARAM1: int = M.MAV_MISSION_INVALID_PARAM1
+INVALID_PARAM2: int = M.MAV_MISSION_INVALID_PARAM2
+INVALID_PARAM5_X: int = M.MAV_MISSION_INVALID_PARAM5_X
+INVALID_PARAM6_Y: int = M.MAV_MISSION_INVALID_PARAM6_Y
+INVALID_PARAM7: int = M.MAV_MISSION_INVALID_PARAM7
+UNSUPPORTED: int = M.MAV_MISSION_UNSUPPORTED
+UNSUPPORTED_FRAME: int = M.MAV_MISSION_UNSUPPORTED_FRAME
+
 MAX_ITEMS = {
     M.MAV_MISSION_TYPE_MISSION: 2000,
     M.MAV_MISSION_TYPE_FENCE: 63,
@@ -220,8 +231,10 @@ class MissionItem:
 
 def _frame_for_mode(relative: bool, int_mode: bool) -> int:
     if relative:
-        return M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT if int_mode else M.MAV_FRAME_GLOBAL_RELATIVE_ALT
-    return M.MAV_FRAME_GLOBAL_INT if int_mode else M.MAV_FRAME_GLOBAL
+        frame = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT if int_mode else M.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    else:
+        frame = M.MAV_FRAME_GLOBAL_INT if int_mode else M.MAV_FRAME_GLOBAL
+    return int(frame)
 
 
 def _to_int32(value: float) -> int:
@@ -270,20 +283,20 @@ def check_item(item: MissionItem, mission_type: int, count: int) -> int:
     """MAV_MISSION_ACCEPTED, or the MAV_MISSION_RESULT PX4 answers for this item."""
     if item.frame in GLOBAL_FRAMES:
         if item.command not in NAV_COMMANDS:
-            return M.MAV_MISSION_UNSUPPORTED
+            return UNSUPPORTED
     elif item.frame == M.MAV_FRAME_MISSION:
         if item.command not in MISSION_FRAME_COMMANDS:
-            return M.MAV_MISSION_UNSUPPORTED
+            return UNSUPPORTED
     else:
-        return M.MAV_MISSION_UNSUPPORTED_FRAME
+        return UNSUPPORTED_FRAME
     if mission_type == M.MAV_MISSION_TYPE_MISSION:
         if item.command in FENCE_COMMANDS | RALLY_COMMANDS:
-            return M.MAV_MISSION_ERROR
+            return ERROR
     elif mission_type == M.MAV_MISSION_TYPE_FENCE:
         if item.command not in FENCE_COMMANDS:
-            return M.MAV_MISSION_UNSUPPORTED
+            return UNSUPPORTED
     elif mission_type == M.MAV_MISSION_TYPE_RALLY and item.command not in RALLY_COMMANDS:
-        return M.MAV_MISSION_UNSUPPORTED
+        return UNSUPPORTED
     if item.frame in GLOBAL_FRAMES:
         return _check_position(item)
     return _check_params(item, count)
@@ -294,36 +307,36 @@ def _check_position(item: MissionItem) -> int:
     missing = not (math.isfinite(item.x) and math.isfinite(item.y))
     if not (optional and (missing or (item.x == 0.0 and item.y == 0.0))):
         if not (math.isfinite(item.x) and -90.0 <= item.x <= 90.0):
-            return M.MAV_MISSION_INVALID_PARAM5_X
+            return INVALID_PARAM5_X
         if not (math.isfinite(item.y) and -180.0 <= item.y <= 180.0):
-            return M.MAV_MISSION_INVALID_PARAM6_Y
+            return INVALID_PARAM6_Y
         if not valid_lat_lon(item.x, item.y):
-            return M.MAV_MISSION_INVALID_PARAM5_X
+            return INVALID_PARAM5_X
     bad_alt = not math.isfinite(item.z) or abs(item.z) > 10_000.0
     if bad_alt and not (optional and math.isnan(item.z)):
-        return M.MAV_MISSION_INVALID_PARAM7
+        return INVALID_PARAM7
     holds = item.command in (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_TIME)
     if holds and not (math.isfinite(item.param1) and 0.0 <= item.param1 <= 86_400.0):
-        return M.MAV_MISSION_INVALID_PARAM1
+        return INVALID_PARAM1
     if item.command == M.MAV_CMD_NAV_WAYPOINT and not (
         math.isnan(item.param2) or 0.0 <= item.param2 <= 1_000.0
     ):
-        return M.MAV_MISSION_INVALID_PARAM2
-    return M.MAV_MISSION_ACCEPTED
+        return INVALID_PARAM2
+    return ACCEPTED
 
 
 def _check_params(item: MissionItem, count: int) -> int:
     if item.command == M.MAV_CMD_DO_CHANGE_SPEED:
         speed = item.param2
         if not math.isfinite(speed) or speed > 100.0 or (speed < 0.0 and speed not in (-1.0, -2.0)):
-            return M.MAV_MISSION_INVALID_PARAM2
+            return INVALID_PARAM2
     elif item.command == M.MAV_CMD_DO_JUMP:
         if not (math.isfinite(item.param1) and 0 <= item.param1 < count):
-            return M.MAV_MISSION_INVALID_PARAM1
+            return INVALID_PARAM1
         if not (math.isfinite(item.param2) and item.param2 >= -1.0):
-            return M.MAV_MISSION_INVALID_PARAM2
+            return INVALID_PARAM2
     elif item.command == M.MAV_CMD_NAV_DELAY and not (
         math.isfinite(item.param1) and item.param1 >= -1.0
     ):
-        return M.MAV_MISSION_INVALID_PARAM1
-    return M.MAV_MISSION_ACCEPTED
+        return INVALID_PARAM1
+    return ACCEPTED

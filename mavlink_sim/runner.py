@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import errno
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -123,12 +124,10 @@ class StubFleet:
                 faults=c.faults,
             )
             local = c.local_port + instance if c.local_port else 0
+            endpoint = VehicleEndpoint(autopilot, c.mavlink_port + instance, self.clock.now)
             try:
                 _, protocol = await loop.create_datagram_endpoint(
-                    lambda a=autopilot: VehicleEndpoint(
-                        a, c.mavlink_port + a.instance, self.clock.now
-                    ),
-                    local_addr=(LOOPBACK, local),
+                    _factory(endpoint), local_addr=(LOOPBACK, local)
                 )
             except OSError as exc:
                 if exc.errno == errno.EADDRINUSE:
@@ -214,7 +213,8 @@ class StubFleet:
             spec = parse_fault(str(request.get("spec", "")))
             if spec.instance is not None:
                 targets = self._targets(spec.instance)
-            applied, scheduled = [], []
+            applied: list[int] = []
+            scheduled: list[int] = []
             for autopilot in targets:
                 endpoint = self.endpoints[self.autopilots.index(autopilot)]
                 endpoint.send(autopilot.inject(spec, now))
@@ -257,6 +257,10 @@ class StubFleet:
                 f"(instances {[a.instance for a in self.autopilots]})"
             )
         return found
+
+
+def _factory(endpoint: VehicleEndpoint) -> Callable[[], VehicleEndpoint]:
+    return lambda: endpoint
 
 
 async def run(config: StubConfig, stop: asyncio.Event) -> None:

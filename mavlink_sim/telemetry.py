@@ -161,12 +161,14 @@ class Telemetry:
     def landed_state(self) -> int:
         v = self.vehicle
         if v.on_ground:
-            return M.MAV_LANDED_STATE_ON_GROUND
-        if self.navigator.mode.name == "TAKEOFF":
-            return M.MAV_LANDED_STATE_TAKEOFF
-        if self.navigator.landing:
-            return M.MAV_LANDED_STATE_LANDING
-        return M.MAV_LANDED_STATE_IN_AIR
+            state = M.MAV_LANDED_STATE_ON_GROUND
+        elif self.navigator.mode.name == "TAKEOFF":
+            state = M.MAV_LANDED_STATE_TAKEOFF
+        elif self.navigator.landing:
+            state = M.MAV_LANDED_STATE_LANDING
+        else:
+            state = M.MAV_LANDED_STATE_IN_AIR
+        return int(state)
 
     def extended_sys_state(self, now: Now) -> MAVLinkMessage:
         return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, self.landed_state())

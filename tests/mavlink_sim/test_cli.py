@@ -11,6 +11,7 @@ import subprocess
 import sys
 
 import pytest
+import structlog
 
 from agent.cli.main import main
 from mavlink_sim import control
@@ -118,8 +119,11 @@ async def test_cli_fault_plan_crashes_the_vehicle_at_its_time(procs, mavsdk_to):
     ],
 )
 def test_bad_stub_arguments_exit_2_with_a_clear_message(args, complaint, capsys):
-    with pytest.raises(SystemExit) as exited:
-        main(["stub-autopilot", *args])
+    try:
+        with pytest.raises(SystemExit) as exited:
+            main(["stub-autopilot", *args])
+    finally:
+        structlog.reset_defaults()  # main() pointed logging at capsys's stream, closed after
     assert exited.value.code == 2
     assert complaint in capsys.readouterr().err
 
