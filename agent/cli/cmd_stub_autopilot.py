@@ -1,4 +1,4 @@
-"""`pvswarm stub-autopilot`: run simulated PX4 vehicles (mavlink_sim) on loopback UDP.
+"""Run simulated PX4 quadrotors (mavlink_sim) that MAVSDK flies, on loopback UDP only.
 
     pvswarm stub-autopilot --instance I [--count N] [--speedup X] [--home LAT,LON,ALT]
                            [--fault SPEC ...] [--mavlink-port BASE] [--local-port BASE]
@@ -8,7 +8,8 @@ Vehicle i (I <= i < I+N) has system id i+1 and sends from 127.0.0.1:<local base>
 127.0.0.1:<mavlink base>+i, as PX4 SITL does (bases 14580 and 14540); MAVSDK connects with
 udpin://127.0.0.1:<mavlink base>+i. Once every vehicle is up, one JSON line is printed on
 stdout ({"event": "ready", "vehicles": [...], "control": PATH}); logs go to stderr.
-SIGTERM or SIGINT stops it cleanly.
+SIGTERM or SIGINT stops it cleanly. Faults (--fault) use the syntax of mavlink_sim.faults;
+the control socket (--control) speaks the JSON lines of mavlink_sim.control.
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "stub-autopilot",
         help="run simulated PX4 vehicles that MAVSDK can fly (loopback UDP only)",
-        description=__doc__.split("\n\n")[0] if __doc__ else None,
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
         "--instance",
