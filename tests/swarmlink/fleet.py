@@ -59,11 +59,26 @@ class Fleet(abc.ABC):
 
     @abc.abstractmethod
     async def start_capture(self) -> None:
-        """Start a passive listener (no fleet secret) that records every frame."""
+        """Start a passive listener (no fleet secret) and return once it hears every node.
+
+        To know that, every running node sends a probe note addressed to nobody (delivered
+        to no one, so no test sees it) until the listener has captured one of each.
+        """
 
     @abc.abstractmethod
     async def replay(self) -> int:
         """Put every captured frame back on the network; returns how many."""
+
+    async def replay_until(
+        self, drone_id: str, predicate: Callable[[Summary], bool], attempts: int = 10
+    ) -> Summary:
+        """Replay until `predicate` holds at `drone_id` (a link may still be forming)."""
+        for _ in range(attempts - 1):
+            await self.replay()
+            with contextlib.suppress(AssertionError):
+                return await self.until(drone_id, predicate, timeout_s=2.0)
+        await self.replay()
+        return await self.until(drone_id, predicate)
 
     @abc.abstractmethod
     async def close(self) -> None: ...
@@ -141,6 +156,8 @@ class InProcFleet(Fleet):
 
     async def start_capture(self) -> None:
         self.network.tap(lambda sender, frame: self.captured.append((sender, frame)))
+        for drone_id in self.nodes:
+            await self.note(drone_id, "probe", ["nobody"])
 
     async def replay(self) -> int:
         frames = list(self.captured)
@@ -213,6 +230,7 @@ class ZenohFleet(Fleet):
         self.ports: dict[str, int] = {}
         self.children: dict[str, _Child] = {}
         self.replayer: _Child | None = None
+        self.replayer_port: int | None = None
 
     def _endpoint(self, drone_id: str) -> str:
         return f"tcp/127.0.0.1:{self.ports[drone_id]}"
@@ -228,8 +246,10 @@ class ZenohFleet(Fleet):
         self, drone_id: str, *, role: str = "drone", secret: str = SECRET,
         lease_ms: int = 1000, staleness_s: float = 30.0,
     ) -> None:
-        others = [d for d in self._running() if d != drone_id]
-        connect = [arg for d in others for arg in ("--connect", self._endpoint(d))]
+        others = [self._endpoint(d) for d in self._running() if d != drone_id]
+        if self.replayer_port is not None:
+            others.append(f"tcp/127.0.0.1:{self.replayer_port}")
+        connect = [arg for endpoint in others for arg in ("--connect", endpoint)]
         self.ports.setdefault(drone_id, free_port())
         args = [
             "--id", drone_id, "--role", role, "--secret", secret, "--listen",
@@ -277,18 +297,26 @@ class ZenohFleet(Fleet):
         await asyncio.to_thread(child.proc.wait, 10)
 
     async def start_capture(self) -> None:
-        port = free_port()
+        port = self.replayer_port = free_port()
         connect = [a for d in self._running() for a in ("--connect", self._endpoint(d))]
-        self.replayer = self._spawn(
+        replayer = self.replayer = self._spawn(
             "tests.swarmlink.replayer", ["--listen", f"tcp/127.0.0.1:{port}", *connect], "replayer"
         )
-        await self.replayer.wait_line(lambda e: e.get("ev") == "ready")
-        await asyncio.sleep(0.3)  # let the capture subscription reach every node
+        await replayer.wait_line(lambda e: e.get("ev") == "ready")
+        deadline = time.monotonic() + 20
+        while True:
+            for drone_id in self._running():
+                await self.note(drone_id, "probe", ["nobody"])
+            heard: dict[str, int] = await replayer.request({"cmd": "count"})
+            if all(f"pvswarm/testfleet/msg/{d}" in heard for d in self._running()):
+                return
+            assert time.monotonic() < deadline, f"capture hears only {sorted(heard)}"
+            await asyncio.sleep(0.1)
 
     async def replay(self) -> int:
         assert self.replayer is not None
-        count: int = await self.replayer.request({"cmd": "replay"})
-        return count
+        counts: dict[str, int] = await self.replayer.request({"cmd": "replay"})
+        return sum(counts.values())
 
     async def close(self) -> None:
         """Ask every live child to stop (thawing frozen ones); ProcessGroup kills stragglers."""

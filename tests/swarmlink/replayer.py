@@ -2,7 +2,7 @@
 and, on command, puts them all back on their original keys (a replay attack).
 
 Commands on stdin: {"cmd": "count", "id": K} and {"cmd": "replay", "id": K}; each answered by
-{"ev": "reply", "id": K, "data": N}.
+{"ev": "reply", "id": K, "data": {key: frames captured on it}}.
 """
 
 from __future__ import annotations
@@ -44,7 +44,10 @@ def main() -> None:
         if cmd["cmd"] == "replay":
             for key, frame in frames:
                 session.put(key, frame, congestion_control=zenoh.CongestionControl.BLOCK)
-        sys.stdout.write(json.dumps({"ev": "reply", "id": cmd["id"], "data": len(frames)}) + "\n")
+        counts: dict[str, int] = {}
+        for key, _ in frames:
+            counts[key] = counts.get(key, 0) + 1
+        sys.stdout.write(json.dumps({"ev": "reply", "id": cmd["id"], "data": counts}) + "\n")
         sys.stdout.flush()
     subscriber.undeclare()
     session.close()

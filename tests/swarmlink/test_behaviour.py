@@ -120,6 +120,9 @@ async def test_restarted_node_rejoins_and_its_new_incarnation_is_delivered(fleet
 async def test_rogue_with_the_wrong_fleet_secret_gets_nothing_delivered(fleet: Fleet) -> None:
     await start(fleet, ["d1", "d2"])
     await fleet.add("rogue", secret="not-the-fleet-secret-at-all")
+    # Each side has seen the other's (unverifiable) token: the links are up.
+    await fleet.until("rogue", lambda s: s["metrics"]["bad_tokens"] >= 2)
+    await fleet.until("d1", lambda s: s["metrics"]["bad_tokens"] >= 1)
     for n in range(20):
         await fleet.note("rogue", f"evil {n}")
     await fleet.note("rogue", "evil directed", ["d1"])
@@ -142,10 +145,9 @@ async def test_replayed_frames_are_dropped_and_never_delivered_twice(fleet: Flee
     await fleet.note("d2", "to d3", ["d3"])
     await fleet.until("d3", lambda s: len(s["notes"]) == 11)
     before = {d: delivered(await fleet.summary(d)) for d in ("d1", "d2", "d3")}
-    replayed = await fleet.replay()
-    assert replayed >= 11
-    await fleet.until("d3", lambda s: dropped(s, "duplicate") >= 11)
-    await fleet.until("d2", lambda s: dropped(s, "duplicate") >= 10)
+    assert await fleet.replay() >= 11
+    await fleet.replay_until("d3", lambda s: dropped(s, "duplicate") >= 11)
+    await fleet.replay_until("d2", lambda s: dropped(s, "duplicate") >= 10)
     for drone_id in ("d1", "d2", "d3"):
         assert delivered(await fleet.summary(drone_id)) == before[drone_id]
 
@@ -159,8 +161,7 @@ async def test_replay_to_a_node_that_never_saw_the_originals_is_stale(fleet: Fle
     await asyncio.sleep(1.2)
     await fleet.add("d9", staleness_s=1.0)
     await fleet.until_peers("d9", {"d1", "d2"})
-    await fleet.replay()
-    summary = await fleet.until("d9", lambda s: dropped(s, "stale") >= 5)
+    summary = await fleet.replay_until("d9", lambda s: dropped(s, "stale") >= 5)
     assert summary["notes"] == []
 
 
