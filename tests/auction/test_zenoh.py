@@ -75,7 +75,9 @@ async def test_a_kill_at_any_moment_leaves_every_waypoint_assigned_once(
         held = bool(sga_over([d.id for d in DRONES])[victim])
         assert result.auctions in ((1, 2) if at == "digest" and held else (2 if held else 1,))
     else:
-        assert result.excluded == [victim]
+        # at "start" the StartAuction may die with its sender: the survivors then start the
+        # auction themselves, without the victim as a participant
+        assert result.excluded == [victim] or (at == "start" and result.excluded == [])
         assert result.routes == sga_over(survivors)
 
 
