@@ -179,3 +179,49 @@ def load_config(path: Path) -> AgentConfig:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     return parse_config(data, base_dir=path.parent)
+
+
+class OperatorConfig(msgspec.Struct, kw_only=True):
+    """What `pvswarm mission ...` needs: the fleet, its secret and how to reach the drones.
+
+    An agent's own config file works too (its other keys are ignored), so a crew can use
+    one drone's file on the laptop.
+    """
+
+    fleet_id: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")]
+    fleet_secret_file: str
+    operator_id: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,31}$")] = (
+        "operator"
+    )
+    swarmlink: dict[str, Any] = msgspec.field(default_factory=dict)
+
+    def swarmlink_config(self) -> SwarmLinkConfig:
+        secret = read_secret_file(Path(self.fleet_secret_file), key="fleet_secret_file")
+        return SwarmLinkConfig.from_mapping(
+            self.swarmlink, drone_id=self.operator_id, fleet_id=self.fleet_id,
+            fleet_secret=secret, role="operator",
+        )
+
+
+def load_operator_config(path: Path, fleet_id: str | None = None) -> OperatorConfig:
+    """Read an operator (or agent) TOML file; `fleet_id` overrides the file's."""
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"cannot read config {path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    if fleet_id is not None:
+        data["fleet_id"] = fleet_id
+    try:
+        cfg = msgspec.convert(data, OperatorConfig)
+    except msgspec.ValidationError as exc:
+        raise ConfigError(f"{path}: {_key_of(exc)}") from None
+    secret = cfg.fleet_secret_file
+    if secret and not os.path.isabs(secret):
+        cfg = msgspec.structs.replace(cfg, fleet_secret_file=str((path.parent / secret).resolve()))
+    try:
+        cfg.swarmlink_config()
+    except ValueError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    return cfg

@@ -44,12 +44,17 @@ def split_facts(facts: Facts, per_message: int = FACTS_PER_MESSAGE) -> Iterator[
 
 
 class MissionSync:
-    """The knowledge-base behaviour of one node (drone or operator) over SwarmLink."""
+    """The knowledge-base behaviour of one node (drone or operator) over SwarmLink.
+
+    `serve=False` makes a listener: it merges what it hears and asks peers for what it
+    lacks, but never announces its digest or answers requests.
+    """
 
     def __init__(self, client: SwarmLinkClient, kb: KnowledgeBase, *,
-                 digest_interval_s: float = 2.0) -> None:
+                 digest_interval_s: float = 2.0, serve: bool = True) -> None:
         self.client = client
         self.kb = kb
+        self.serve = serve
         self.digest_interval_s = digest_interval_s
         self._asked: dict[str, float] = {}
         self._task: asyncio.Task[None] | None = None
@@ -110,7 +115,7 @@ class MissionSync:
             self.client.forward(FactsRequest, FactsRequest(msg.mission_id, wanted[:64]), [sender])
 
     def _on_request(self, msg: FactsRequest, sender: str) -> None:
-        if msg.mission_id != self.kb.state.mission_id:
+        if not self.serve or msg.mission_id != self.kb.state.mission_id:
             return
         self._send(FactsReply, self.kb.state.facts(msg.buckets), [sender])
 
@@ -130,7 +135,7 @@ class MissionSync:
 
     def _announce(self, peers: list[str] | None) -> None:
         state = self.kb.state
-        if state.spec is None:
+        if state.spec is None or not self.serve:
             return
         digest = StateDigest(
             state.mission_id, state.spec.issued_at, state.digest(), state.bucket_digests()

@@ -113,7 +113,7 @@ class DirectoryCamera:
             raise CameraError(f"camera folder {self.folder}: {exc.strerror}") from None
 
     async def grab(self, shot: Shot) -> Frame:
-        from quality.io import read_image  # OpenCV import only when this source is used
+        from quality.io import read_frame  # OpenCV import only when this source is used
 
         loop = asyncio.get_running_loop()
         deadline = time.monotonic() + self._timeout_s
@@ -125,10 +125,13 @@ class DirectoryCamera:
                 path = self.folder / fresh[0]
                 await asyncio.sleep(0.2)  # let the writer finish the file
                 try:
-                    frame: Frame = await loop.run_in_executor(self._executor, read_image, path)
+                    decoded = await loop.run_in_executor(
+                        self._executor, read_frame, path, self.kind
+                    )
                 except (OSError, ValueError) as exc:
-                    raise CameraError(f"{path}: {exc}") from None
-                return frame
+                    raise CameraError(str(exc)) from None
+                pixels = decoded.pixels
+                return pixels[..., ::-1].copy() if pixels.ndim == 3 else pixels  # BGR -> RGB
             await asyncio.sleep(0.1)
         raise CameraError(f"no new image in {self.folder} within {self._timeout_s:g} s")
 

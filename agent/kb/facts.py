@@ -106,12 +106,15 @@ class AssignmentFact(Fact, frozen=True):
     initiator: Id
     stamp: Annotated[int, msgspec.Meta(ge=0)]
     seq: Annotated[int, msgspec.Meta(ge=0)]
+    revision: Annotated[int, msgspec.Meta(ge=0)] = 0
 
     def auction_order(self) -> AuctionOrder:
         return (self.epoch, _LowerFirst(self.initiator), self.stamp)
 
-    def version(self) -> tuple[AuctionOrder, str, _LowerFirst, int]:
-        return (self.auction_order(), self.auction_id, _LowerFirst(self.drone_id), -self.seq)
+    def version(self) -> tuple[AuctionOrder, int, str, _LowerFirst, int]:
+        """`revision` (drones excluded from the auction's view) lets a revised result win."""
+        return (self.auction_order(), self.revision, self.auction_id, _LowerFirst(self.drone_id),
+                -self.seq)
 
 
 class InspectionFact(Fact, frozen=True):

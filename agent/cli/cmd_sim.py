@@ -1,0 +1,124 @@
+"""`pvswarm sim`: a whole fleet on this machine — stub autopilots and agents as separate
+processes, real MAVSDK, real Zenoh on loopback, real capture scoring — with a fault plan."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from agent.sim.faults import FaultSpecError, parse_drone_fault, parse_partition
+
+FAULT_HELP = "ID@F: drone ID, when it has done fraction F (0..1) of its work"
+
+
+def add_parser(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "sim", help="simulate a whole fleet locally (stubs + agents) with injected faults",
+        description=__doc__,
+    )
+    p.add_argument("--drones", type=int, required=True, help="number of drones")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--waypoints", type=int, metavar="M",
+                        help="a generated PV-plant layout of M row waypoints")
+    source.add_argument("--plan", type=Path, help="a plan file (GeoJSON, CSV, QGC .plan)")
+    p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
+    p.add_argument("--speedup", type=float, default=10.0,
+                   help="simulated time runs this many times faster (default 10)")
+    p.add_argument("--altitude", type=float, default=20.0, help="inspection altitude, m")
+    p.add_argument("--kill", action="append", default=[], metavar="ID@F", help=FAULT_HELP)
+    p.add_argument("--blur", action="append", default=[], metavar="ID@F",
+                   help="ID's captures are motion-blurred from then on")
+    p.add_argument("--glare", action="append", default=[], metavar="ID@F",
+                   help="ID's captures show sun glare from then on")
+    p.add_argument("--battery", action="append", default=[], metavar="ID@F:PCT",
+                   help="ID's battery drops to PCT %% at that point")
+    p.add_argument("--partition", action="append", default=[], metavar="A,B|C,D@F[:S]",
+                   help="split the fleet into groups at fraction F of the mission, for S "
+                        "simulated seconds (default: to the end)")
+    p.add_argument("--partition-policy", choices=["conservative", "optimistic"],
+                   default="conservative")
+    p.add_argument("--partition-grace", type=float, default=60.0, metavar="S",
+                   help="conservative policy: simulated seconds a lost drone keeps its route")
+    p.add_argument("--scope", choices=["remaining", "orphaned"], default="remaining",
+                   help="what a re-auction covers")
+    p.add_argument("--plugin", default="", help="auction plugin (default: the agent's)")
+    p.add_argument("--objective", choices=["makespan", "total-distance"], default="makespan")
+    p.add_argument("--camera", choices=["rgb", "thermal"], default="rgb")
+    p.add_argument("--autopilot", action="append", default=[], metavar="URL",
+                   help="use running vehicles (one URL per drone) instead of stubs")
+    p.add_argument("--timeout", type=float, default=600.0, help="give up after S wall seconds")
+    p.add_argument("--out", type=Path, default=None, help="report folder (default: a temp dir)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(handler=run)
+
+
+def _options(args: argparse.Namespace) -> Any:
+    from agent.kb.facts import Waypoint
+    from agent.plan_file import PlanError, read_plan
+    from agent.pv_layout import pv_plant_layout
+    from agent.sim.runner import SimOptions
+
+    if args.drones < 1:
+        raise ValueError("--drones must be at least 1")
+    if args.autopilot and len(args.autopilot) != args.drones:
+        raise ValueError(f"--autopilot given {len(args.autopilot)} times for {args.drones} drones")
+    if args.speedup <= 0:
+        raise ValueError("--speedup must be > 0")
+    ids = {str(i + 1) for i in range(args.drones)}
+    faults = [parse_drone_fault(kind, text, ids)
+              for kind in ("kill", "blur", "glare", "battery") for text in getattr(args, kind)]
+    if args.autopilot and any(f.kind == "battery" for f in faults):
+        raise ValueError("--battery needs stub autopilots (not --autopilot)")
+    partitions = [parse_partition(text, ids) for text in args.partition]
+    try:
+        points = read_plan(args.plan) if args.plan else pv_plant_layout(args.waypoints, args.seed)
+    except PlanError as exc:
+        raise ValueError(str(exc)) from None
+    if not points:
+        raise ValueError("the mission has no waypoints")
+    waypoints = tuple(Waypoint(p.id, p.lat, p.lon, p.alt_m, p.row) for p in points)
+    out = args.out or Path(tempfile.mkdtemp(prefix="pvswarm-sim-"))
+    return SimOptions(
+        drones=args.drones, waypoints=waypoints, out=out, speedup=args.speedup,
+        altitude_m=args.altitude, faults=tuple(faults), partitions=tuple(partitions),
+        timeout_s=args.timeout, autopilots=tuple(args.autopilot), camera_kind=args.camera,
+        partition_policy=args.partition_policy, partition_grace_s=args.partition_grace,
+        scope=args.scope, plugin=args.plugin, objective=args.objective,
+        name=str(args.plan.name) if args.plan else f"generated plant, seed {args.seed}",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from agent.cli.sim_view import SimView
+
+    try:
+        options = _options(args)
+    except (ValueError, FaultSpecError) as exc:
+        print(f"pvswarm sim: {exc}", file=sys.stderr)
+        return 2
+    return asyncio.run(_run(options, args.json, SimView(enabled=not args.json)))
+
+
+async def _run(options: Any, as_json: bool, view: Any) -> int:
+    from agent.sim.report import write_report
+    from agent.sim.runner import run_simulation
+
+    with view:
+        try:
+            sim = await run_simulation(options, view.update)
+        except RuntimeError as exc:
+            print(f"pvswarm sim: {exc}", file=sys.stderr)
+            return 1
+    summary = write_report(sim)
+    if as_json:
+        print(json.dumps(summary, sort_keys=True))
+    else:
+        view.print_summary(summary)
+    ok = (summary["completed"] and summary["waypoints_inspected"] + summary["waypoints_failed"]
+          == summary["waypoints_total"])
+    return 0 if ok else 1

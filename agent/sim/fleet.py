@@ -1,0 +1,254 @@
+"""The simulated fleet's processes: one stub autopilot and one agent per drone, on loopback.
+
+Each drone gets a work folder with its agent config, knowledge base, captures, track and
+logs. Every process runs in its own session and is killed with its whole group, so a
+killed drone leaves nothing behind and the launcher's exit leaves nothing running.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import os
+import secrets
+import signal
+import socket
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import structlog
+
+log = structlog.get_logger(__name__)
+
+PVSWARM = [sys.executable, "-m", "agent.cli.main", "--log-format", "json"]
+
+
+def free_loopback_port(kind: int = socket.SOCK_STREAM) -> int:
+    """A port free on 127.0.0.1 now (TCP for Zenoh, UDP for MAVLink)."""
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class SimDrone:
+    """One simulated drone: its ids, ports, folder and processes."""
+
+    drone_id: str
+    instance: int
+    folder: Path
+    mavlink_port: int
+    zenoh_port: int
+    stub: asyncio.subprocess.Process | None = None
+    agent: asyncio.subprocess.Process | None = None
+    killed_at: float | None = None
+    restarts: int = 0
+    connect: list[str] = field(default_factory=list)
+
+    @property
+    def config_path(self) -> Path:
+        return self.folder / "agent.toml"
+
+    @property
+    def control_path(self) -> Path:
+        return self.folder / "stub.sock"
+
+    @property
+    def agent_log(self) -> Path:
+        return self.folder / "agent.log"
+
+    @property
+    def alive(self) -> bool:
+        return self.killed_at is None
+
+
+@dataclass(frozen=True)
+class FleetOptions:
+    drones: int
+    speedup: float
+    home: tuple[float, float, float]
+    camera_kind: str = "rgb"
+    partition_policy: str = "conservative"
+    partition_grace_s: float = 60.0
+    scope: str = "remaining"
+    plugin: str = ""
+    objective: str = "makespan"
+    autopilots: tuple[str, ...] = ()
+    gossip: bool = True
+
+
+class SimFleet:
+    """Starts, kills and restarts the drones' processes; `async with` stops them all."""
+
+    def __init__(self, work: Path, options: FleetOptions) -> None:
+        self.work = work
+        self.options = options
+        self.secret_file = work / "fleet.key"
+        self.drones: dict[str, SimDrone] = {}
+        for i in range(options.drones):
+            drone_id = str(i + 1)
+            self.drones[drone_id] = SimDrone(
+                drone_id, i, work / f"drone-{drone_id}",
+                free_loopback_port(socket.SOCK_DGRAM), free_loopback_port(),
+            )
+        self.zenoh_config = work / "zenoh-sim.json5"
+        self._drains: set[asyncio.Task[None]] = set()
+
+    @property
+    def endpoints(self) -> list[str]:
+        return [f"tcp/127.0.0.1:{d.zenoh_port}" for d in self.drones.values()]
+
+    def write_configs(self, connect: dict[str, list[str]] | None = None) -> None:
+        """Fleet secret and one agent config per drone; `connect` overrides who dials whom."""
+        self.work.mkdir(parents=True, exist_ok=True)
+        self.secret_file.write_text(secrets.token_hex(32))
+        os.chmod(self.secret_file, 0o600)
+        # Loopback only; without gossip a node reaches exactly the endpoints it is given.
+        self.zenoh_config.write_text(json.dumps({
+            "scouting": {"multicast": {"enabled": False},
+                         "gossip": {"enabled": self.options.gossip}},
+        }))
+        o = self.options
+        for drone in self.drones.values():
+            drone.folder.mkdir(parents=True, exist_ok=True)
+            drone.connect = (connect or {}).get(drone.drone_id) or [
+                f"tcp/127.0.0.1:{d.zenoh_port}" for d in self.drones.values()
+                if d.instance < drone.instance
+            ]
+            url = (o.autopilots[drone.instance] if o.autopilots
+                   else f"udpin://127.0.0.1:{drone.mavlink_port}")
+            drone.config_path.write_text(f"""\
+drone_id = "{drone.drone_id}"
+fleet_id = "sim"
+fleet_secret_file = "{self.secret_file}"
+data_dir = "{drone.folder}"
+time_scale = {o.speedup}
+
+[autopilot]
+url = "{url}"
+connect_timeout_s = 30.0
+
+[swarmlink]
+listen = ["tcp/127.0.0.1:{drone.zenoh_port}"]
+connect = {json.dumps(drone.connect)}
+zenoh_config = "{self.zenoh_config}"
+lease_ms = 1000
+
+[camera]
+source = "sim"
+kind = "{o.camera_kind}"
+width = 640
+height = 512
+
+[auction]
+scope = "{o.scope}"
+plugin = "{o.plugin}"
+objective = "{o.objective}"
+
+[mission]
+partition_policy = "{o.partition_policy}"
+partition_grace_s = {o.partition_grace_s}
+""")
+
+    # -- processes --------------------------------------------------------------------------
+
+    async def _spawn(self, args: list[str], log_path: Path,
+                     stdout: int | None = None) -> asyncio.subprocess.Process:
+        handle = log_path.open("ab")
+        try:
+            return await asyncio.create_subprocess_exec(
+                *args, stdout=stdout if stdout is not None else handle, stderr=handle,
+                stdin=asyncio.subprocess.DEVNULL, start_new_session=True,
+            )
+        finally:
+            handle.close()
+
+    async def start_stub(self, drone: SimDrone) -> None:
+        lat, lon, alt = self.options.home
+        drone.stub = await self._spawn([
+            *PVSWARM, "stub-autopilot", "--instance", str(drone.instance),
+            # instance i sends to BASE + i, as PX4 SITL does
+            "--mavlink-port", str(drone.mavlink_port - drone.instance), "--local-port", "0",
+            "--speedup", f"{self.options.speedup:g}", "--home", f"{lat},{lon},{alt}",
+            "--control", str(drone.control_path),
+        ], drone.folder / "stub.log", stdout=asyncio.subprocess.PIPE)
+        assert drone.stub.stdout is not None
+        try:
+            line = await asyncio.wait_for(drone.stub.stdout.readline(), 30)
+        except TimeoutError:
+            raise RuntimeError(f"stub autopilot of drone {drone.drone_id} did not start") from None
+        if not line:
+            raise RuntimeError(f"stub autopilot of drone {drone.drone_id} exited; "
+                               f"see {drone.folder / 'stub.log'}")
+        self._drains.add(asyncio.create_task(_drain(drone.stub.stdout)))
+
+    async def start_agent(self, drone: SimDrone) -> None:
+        drone.agent = await self._spawn(
+            [*PVSWARM, "agent", "--config", str(drone.config_path)], drone.agent_log
+        )
+        drone.killed_at = None
+
+    async def start(self) -> None:
+        """Every stub (unless real autopilots were given), then every agent."""
+        if not self.options.autopilots:
+            await asyncio.gather(*(self.start_stub(d) for d in self.drones.values()))
+        await asyncio.gather(*(self.start_agent(d) for d in self.drones.values()))
+
+    def kill(self, drone_id: str, *, vehicle: bool = True) -> None:
+        """SIGKILL the drone's agent (and its vehicle): the way a crash looks to the fleet."""
+        drone = self.drones[drone_id]
+        procs = [drone.agent, drone.stub if vehicle else None]
+        for proc in procs:
+            if proc is not None and proc.returncode is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+        drone.killed_at = asyncio.get_running_loop().time()
+
+    async def restart_agent(self, drone_id: str) -> None:
+        drone = self.drones[drone_id]
+        if drone.agent is not None:
+            await drone.agent.wait()
+        drone.restarts += 1
+        await self.start_agent(drone)
+
+    def exited(self) -> dict[str, int]:
+        """Agents that exited on their own (not killed), with their exit codes."""
+        return {
+            d.drone_id: d.agent.returncode for d in self.drones.values()
+            if d.alive and d.agent is not None and d.agent.returncode is not None
+        }
+
+    async def stop(self) -> None:
+        """SIGTERM every agent (they land), then every stub; SIGKILL what lingers."""
+        for task in self._drains:
+            task.cancel()
+        agents = [d.agent for d in self.drones.values() if d.agent is not None]
+        stubs = [d.stub for d in self.drones.values() if d.stub is not None]
+        for group in (agents, stubs):
+            for proc in group:
+                if proc.returncode is None:
+                    with contextlib.suppress(ProcessLookupError):
+                        os.killpg(proc.pid, signal.SIGTERM)
+            for proc in group:
+                try:
+                    await asyncio.wait_for(proc.wait(), 10)
+                except TimeoutError:
+                    with contextlib.suppress(ProcessLookupError):
+                        os.killpg(proc.pid, signal.SIGKILL)
+                    await proc.wait()
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+
+    async def __aenter__(self) -> SimFleet:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.stop()
+
+
+async def _drain(stream: asyncio.StreamReader) -> None:
+    """Read and drop a child's stdout so it can never block on a full pipe."""
+    while await stream.read(65536):
+        pass

@@ -1,0 +1,139 @@
+"""The simulation's report: a JSON summary, the captures, and the map of planned and flown routes.
+
+Latencies come from the agents' own structured logs: detection is a kill until a survivor
+logs the peer lost; recovery is a kill until every survivor has recorded an assignment
+that no longer includes the dead drone.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Iterator
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from agent.kb.state import MissionState, WaypointState
+from agent.report_map import draw_routes
+from agent.sim.runner import MAX_ATTEMPTS, SimRun
+from agent.track import read_track
+
+
+def _log_events(path: Path) -> Iterator[dict[str, Any]]:
+    if not path.exists():
+        return
+    with path.open(encoding="utf-8", errors="replace") as handle:
+        for line in handle:
+            if not line.startswith("{"):
+                continue
+            try:
+                event = json.loads(line)
+                event["_t"] = datetime.fromisoformat(event["timestamp"]).timestamp()
+            except (ValueError, KeyError, TypeError):
+                continue
+            yield event
+
+
+def latencies(run: SimRun) -> tuple[dict[str, float], dict[str, float]]:
+    """(detection, recovery) seconds per killed drone, from the survivors' logs."""
+    detection: dict[str, float] = {}
+    recovery: dict[str, float] = {}
+    kills = {e.drone_id: e.at for e in run.events
+             if e.drone_id is not None and e.description.startswith("kill")}
+    survivors = [d for d in run.fleet.drones.values() if d.alive]
+    for dead, killed_at in kills.items():
+        seen: list[float] = []
+        agreed: list[float] = []
+        for drone in survivors:
+            events = [e for e in _log_events(drone.agent_log) if e["_t"] >= killed_at]
+            lost = [e["_t"] for e in events if e.get("event") == "peer_lost"
+                    and e.get("peer") == dead]
+            if lost:
+                seen.append(min(lost))
+            recorded = [e["_t"] for e in events if e.get("event") == "assignment_recorded"
+                        and dead not in e.get("members", [dead])]
+            if recorded:
+                agreed.append(min(recorded))
+        if seen:
+            detection[dead] = round(min(seen) - killed_at, 3)
+        if agreed and len(agreed) == len(survivors):
+            recovery[dead] = round(max(agreed) - killed_at, 3)
+    return detection, recovery
+
+
+def summarise(run: SimRun) -> dict[str, Any]:
+    state = run.state
+    assert state is not None
+    statuses = state.statuses(MAX_ATTEMPTS)
+    inspected = [s for s in statuses if s.state is WaypointState.INSPECTED]
+    duplicated = [s for s in inspected if len(state.inspections(s.waypoint_id)) > 1]
+    failed = [s for s in statuses if s.state is WaypointState.FAILED]
+    detection, recovery = latencies(run)
+    per_drone: dict[str, dict[str, Any]] = {}
+    for drone_id in run.fleet.drones:
+        status = run.statuses.get(drone_id, {})
+        per_drone[drone_id] = {
+            "state": status.get("state", "never seen"),
+            "assigned": sum(1 for s in statuses if s.drone_id == drone_id),
+            "inspected": sum(1 for s in statuses if drone_id in s.inspected_by),
+            "distance_m": round(float(status.get("distance_m", 0.0)), 1),
+        }
+    distances = [p["distance_m"] for p in per_drone.values()]
+    digests = {s.get("digest") for d, s in run.statuses.items() if run.fleet.drones[d].alive}
+    return {
+        "completed": run.completed,
+        "waypoints_total": len(statuses),
+        "waypoints_inspected": len(inspected),
+        "waypoints_duplicated": len(duplicated),
+        "waypoints_failed": len(failed),
+        "failed": {s.waypoint_id: list(s.reasons) for s in failed},
+        "auctions": len({a.auction_id for a in state.auctions()}),
+        "detection_latency_s": detection,
+        "recovery_latency_s": recovery,
+        "mission_time_s": round((run.ended_at - run.started_at) * run.options.speedup, 1),
+        "wall_time_s": round(run.ended_at - run.started_at, 1),
+        "speedup": run.options.speedup,
+        "total_distance_m": round(sum(distances), 1),
+        "makespan_m": round(max(distances, default=0.0), 1),
+        "per_drone": per_drone,
+        "faults": [{"fault": e.description, "mission_s": round(e.mission_s, 1)}
+                   for e in run.events],
+        "partitions": run.partitions_applied,
+        "knowledge_bases_equal": len(digests) == 1,
+    }
+
+
+def write_report(run: SimRun) -> dict[str, Any]:
+    """Write summary.json, map.png and captures/ under the run's output folder."""
+    out = run.options.out
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarise(run)
+    state = run.state
+    assert state is not None
+    captures = out / "captures"
+    for drone_id, drone in run.fleet.drones.items():
+        source = drone.folder / "captures" / state.mission_id
+        if source.is_dir():
+            shutil.copytree(source, captures / drone_id, dirs_exist_ok=True)
+    summary["map"] = str(draw_map(run, state, out / "map.png"))
+    summary["captures"] = str(captures)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
+    summary["summary"] = str(out / "summary.json")
+    return summary
+
+
+def draw_map(run: SimRun, state: MissionState, path: Path) -> Path:
+    waypoints = {w.id: (w.lat, w.lon) for w in run.spec.waypoints}
+    flown = {d: read_track(drone.folder / "track.csv") for d, drone in run.fleet.drones.items()}
+    failed = {d: track[-1] for d, track in flown.items()
+              if not run.fleet.drones[d].alive and track}
+    starts = {d: track[0] if track else run.launch for d, track in flown.items()}
+    unassigned = [s.waypoint_id for s in state.statuses(MAX_ATTEMPTS)
+                  if s.state is WaypointState.FAILED]
+    return draw_routes(
+        path, waypoints, run.planned_routes or {}, starts=starts, flown=flown, failed=failed,
+        unassigned=unassigned,
+        title=f"{len(run.fleet.drones)} drones, {len(waypoints)} waypoints"
+              + (f" — {', '.join(e.description for e in run.events)}" if run.events else ""),
+    )

@@ -1,0 +1,269 @@
+"""One simulated mission: start the fleet, hand it the mission as an operator would, inject
+the fault plan as each drone reaches its point, and wait until the fleet is done.
+
+The launcher is only an operator and a fault injector: allocation, recovery and reporting
+happen in the agents, exactly as in the field.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import structlog
+
+from agent.config import load_operator_config
+from agent.kb.facts import MissionSpec, Waypoint
+from agent.kb.state import MissionState, WaypointState
+from agent.operator import OperatorLink
+from agent.sim.faults import DroneFault, PartitionFault
+from agent.sim.fleet import FleetOptions, SimFleet
+from agent.sim.partition import PartitionSwitch
+from auction.geo import LocalFrame, south_west_corner
+
+log = structlog.get_logger(__name__)
+
+POLL_S = 0.2
+MAX_ATTEMPTS = 3
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    drones: int
+    waypoints: tuple[Waypoint, ...]
+    out: Path
+    speedup: float = 10.0
+    altitude_m: float = 20.0
+    faults: tuple[DroneFault, ...] = ()
+    partitions: tuple[PartitionFault, ...] = ()
+    timeout_s: float = 600.0
+    autopilots: tuple[str, ...] = ()
+    camera_kind: str = "rgb"
+    partition_policy: str = "conservative"
+    partition_grace_s: float = 60.0
+    scope: str = "remaining"
+    plugin: str = ""
+    objective: str = "makespan"
+    name: str = "simulated mission"
+
+
+@dataclass
+class FaultEvent:
+    description: str
+    drone_id: str | None
+    at: float  # wall clock (time.time())
+    mission_s: float  # simulated seconds since the mission started
+
+
+@dataclass
+class SimProgress:
+    """What the launcher sees while the mission runs (for the progress display)."""
+
+    mission_s: float
+    total: int
+    done: int
+    drones: dict[str, tuple[str, int, int, float]]  # id -> (state, inspected, assigned, batt)
+    events: list[FaultEvent]
+
+
+@dataclass
+class SimRun:
+    """Everything the report needs, gathered by the launcher."""
+
+    options: SimOptions
+    fleet: SimFleet
+    spec: MissionSpec
+    launch: tuple[float, float]
+    started_at: float = 0.0
+    ended_at: float = 0.0
+    completed: bool = False
+    events: list[FaultEvent] = field(default_factory=list)
+    planned_routes: dict[str, list[str]] = field(default_factory=dict)
+    state: MissionState | None = None
+    statuses: dict[str, dict[str, Any]] = field(default_factory=dict)
+    partitions_applied: int = 0
+
+
+def launch_point(waypoints: tuple[Waypoint, ...]) -> tuple[float, float]:
+    """Where the fleet takes off: 15 m south-west of the plant's south-west corner."""
+    lat, lon = south_west_corner([(w.lat, w.lon) for w in waypoints])
+    frame = LocalFrame(lat, lon)
+    point = frame.to_geodetic(np.array([[-15.0, -15.0, 0.0]]))[0]
+    return float(point[0]), float(point[1])
+
+
+async def run_simulation(
+    options: SimOptions, on_progress: Callable[[SimProgress], None] | None = None
+) -> SimRun:
+    work = options.out / "fleet"
+    launch = launch_point(options.waypoints)
+    fleet = SimFleet(work, FleetOptions(
+        drones=options.drones, speedup=options.speedup, home=(launch[0], launch[1], 50.0),
+        camera_kind=options.camera_kind, partition_policy=options.partition_policy,
+        partition_grace_s=options.partition_grace_s, scope=options.scope,
+        plugin=options.plugin, objective=options.objective, autopilots=options.autopilots,
+        gossip=not options.partitions,
+    ))
+    switch = PartitionSwitch(fleet) if options.partitions else None
+    fleet.write_configs(switch.connect_map() if switch else None)
+    spec = MissionSpec.create("sim", options.name, time.time(), options.altitude_m,
+                              options.waypoints)
+    run = SimRun(options, fleet, spec, launch)
+    operator_toml = work / "operator.toml"
+    operator_toml.write_text(
+        f'fleet_id = "sim"\nfleet_secret_file = "{fleet.secret_file}"\n\n[swarmlink]\n'
+        f"connect = {json.dumps(fleet.endpoints)}\n"
+        f'zenoh_config = "{fleet.zenoh_config}"\n'
+    )
+    operator_cfg = load_operator_config(operator_toml).swarmlink_config()
+    async with fleet:
+        if switch is not None:
+            await switch.start()
+        try:
+            await fleet.start()
+            async with OperatorLink(operator_cfg, kb_dir=work, serve=False) as op:
+                await _wait_for_fleet(op, fleet, options)
+                run.started_at = time.time()
+                await op.start_mission(spec)
+                await _fly(run, op, switch, on_progress)
+                run.state = op.kb.state
+                _collect(run, op)
+        finally:
+            if switch is not None:
+                await switch.stop()
+    return run
+
+
+async def _wait_for_fleet(op: OperatorLink, fleet: SimFleet, options: SimOptions) -> None:
+    """Every agent connected to its autopilot and on the swarm link, or a clear error."""
+    ids = set(fleet.drones)
+
+    def ready() -> bool:
+        return ids <= set(op.statuses) and ids <= op.drones
+
+    deadline = time.monotonic() + 90
+    while not ready():
+        exited = fleet.exited()
+        if exited:
+            drone, code = next(iter(exited.items()))
+            raise RuntimeError(f"agent of drone {drone} exited with {code} before the mission; "
+                               f"see {fleet.drones[drone].agent_log}")
+        if time.monotonic() > deadline:
+            missing = sorted(ids - set(op.statuses))
+            raise RuntimeError(f"drones {', '.join(missing)} did not come up within 90 s")
+        await op.wait_until(ready, 1.0)
+
+
+async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
+               on_progress: Callable[[SimProgress], None] | None) -> None:
+    options, fleet = run.options, run.fleet
+    pending = list(options.faults)
+    partitions = list(options.partitions)
+    healing: list[tuple[float, PartitionFault]] = []
+    total = len(run.spec.waypoints)
+    deadline = time.monotonic() + options.timeout_s
+    last_resend = time.monotonic()
+    while time.monotonic() < deadline:
+        await asyncio.sleep(POLL_S)
+        now = time.time()
+        mission_s = (now - run.started_at) * options.speedup
+        statuses = {d: s for d, s in op.statuses.items() if fleet.drones[d].alive}
+        if time.monotonic() - last_resend > 2.0 and any(
+            s.mission_id != run.spec.mission_id for s in statuses.values()
+        ):
+            op.resend_mission()
+            last_resend = time.monotonic()
+        if not run.planned_routes and op.kb.state.auctions():
+            run.planned_routes = {
+                d: op.kb.state.route_of(d, MAX_ATTEMPTS) for d in fleet.drones
+            }
+        for fault in list(pending):
+            status = statuses.get(fault.drone_id)
+            if status is None or status.mission_id != run.spec.mission_id:
+                continue
+            work = status.inspected + status.assigned
+            if work and status.inspected / work >= fault.fraction - 1e-9:
+                pending.remove(fault)
+                await _apply(run, fault, mission_s)
+        state = op.kb.state
+        done = sum(1 for s in state.statuses(MAX_ATTEMPTS)
+                   if s.state in (WaypointState.INSPECTED, WaypointState.FAILED))
+        for partition in list(partitions):
+            if done / max(total, 1) >= partition.fraction and switch is not None:
+                partitions.remove(partition)
+                switch.split(partition.groups)
+                run.partitions_applied += 1
+                run.events.append(FaultEvent(partition.describe(), None, now, mission_s))
+                if partition.duration_s is not None:
+                    healing.append((mission_s + partition.duration_s, partition))
+        for heal_at, partition in list(healing):
+            if mission_s >= heal_at and switch is not None:
+                healing.remove((heal_at, partition))
+                switch.heal()
+                run.events.append(FaultEvent(f"healed {partition.describe()}", None, now,
+                                             mission_s))
+        if on_progress is not None:
+            on_progress(SimProgress(mission_s, total, done, {
+                d: (s.state, s.inspected, s.assigned, s.battery_pct)
+                for d, s in op.statuses.items()
+            } | {d: ("killed", 0, 0, 0.0) for d, x in fleet.drones.items() if not x.alive},
+                run.events))
+        if _finished(run, op):
+            if healing and switch is not None:  # the mission ended before the partition did
+                switch.heal()
+            run.completed = True
+            break
+    run.ended_at = time.time()
+
+
+def _finished(run: SimRun, op: OperatorLink) -> bool:
+    """All work done or given up on, and every living drone on the ground."""
+    state = op.kb.state
+    if state.mission_id != run.spec.mission_id or state.remaining(MAX_ATTEMPTS):
+        return False
+    for drone_id, drone in run.fleet.drones.items():
+        if not drone.alive:
+            continue
+        status = op.statuses.get(drone_id)
+        if status is None or status.in_air or status.mission_id != run.spec.mission_id:
+            return False
+    return True
+
+
+async def _apply(run: SimRun, fault: DroneFault, mission_s: float) -> None:
+    fleet = run.fleet
+    drone = fleet.drones[fault.drone_id]
+    log.warning("fault_injected", fault=fault.describe(), mission_s=round(mission_s, 1))
+    run.events.append(FaultEvent(fault.describe(), fault.drone_id, time.time(), mission_s))
+    if fault.kind == "kill":
+        fleet.kill(fault.drone_id, vehicle=not run.options.autopilots)
+    elif fault.kind in ("blur", "glare"):
+        path = drone.folder / "sim-camera.json"
+        faults = json.loads(path.read_text()) if path.exists() else {}
+        faults[fault.kind] = True
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(faults))
+        tmp.replace(path)
+    elif fault.kind == "battery":
+        from mavlink_sim.control import send
+
+        reply = await asyncio.to_thread(
+            send, drone.control_path, {"cmd": "fault", "spec": f"battery:{fault.battery_pct:g}"}
+        )
+        if not reply.get("ok"):
+            log.error("fault_not_applied", fault=fault.describe(), reply=reply)
+
+
+def _collect(run: SimRun, op: OperatorLink) -> None:
+    for drone_id, status in op.statuses.items():
+        run.statuses[drone_id] = {
+            "state": "killed" if not run.fleet.drones[drone_id].alive else status.state,
+            "distance_m": status.distance_m, "battery_pct": status.battery_pct,
+            "lat": status.lat, "lon": status.lon, "digest": status.digest,
+        }

@@ -1,0 +1,65 @@
+"""The flown track: positions sampled from telemetry to a CSV per mission, and distance flown."""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import math
+import time
+from pathlib import Path
+
+from agent.autopilot import Autopilot
+
+SAMPLE_SIM_S = 1.0
+MIN_SAMPLE_WALL_S = 0.1
+MIN_STEP_M = 0.5
+
+
+class TrackRecorder:
+    """Appends `time,lat,lon,rel_alt_m,in_air` rows to `<data_dir>/track.csv` while flying,
+    about once per simulated second."""
+
+    def __init__(self, data_dir: Path, autopilot: Autopilot, time_scale: float = 1.0) -> None:
+        self.path = data_dir / "track.csv"
+        self.autopilot = autopilot
+        self.interval_s = max(MIN_SAMPLE_WALL_S, SAMPLE_SIM_S / time_scale)
+        self.distance_m = 0.0
+        self._last: tuple[float, float] | None = None
+
+    async def run(self) -> None:
+        new = not self.path.exists()
+        with self.path.open("a", newline="") as handle:
+            writer = csv.writer(handle)
+            if new:
+                writer.writerow(["time", "lat", "lon", "rel_alt_m", "in_air"])
+            while True:
+                await asyncio.sleep(self.interval_s)
+                t = self.autopilot.telemetry
+                if not (t.has_position and t.in_air):
+                    self._last = None
+                    continue
+                if self._last is not None:
+                    step = t.distance_to(*self._last)
+                    if step < MIN_STEP_M:
+                        continue
+                    self.distance_m += step
+                self._last = (t.lat, t.lon)
+                writer.writerow([f"{time.time():.2f}", f"{t.lat:.7f}", f"{t.lon:.7f}",
+                                 f"{t.rel_alt_m:.1f}", int(t.in_air)])
+                handle.flush()
+
+
+def read_track(path: Path) -> list[tuple[float, float]]:
+    """The (lat, lon) points of a track file, skipping unreadable rows."""
+    points: list[tuple[float, float]] = []
+    if not path.exists():
+        return points
+    with path.open(newline="") as handle:
+        for row in csv.DictReader(handle):
+            try:
+                lat, lon = float(row["lat"]), float(row["lon"])
+            except (KeyError, TypeError, ValueError):
+                continue
+            if math.isfinite(lat) and math.isfinite(lon):
+                points.append((lat, lon))
+    return points
