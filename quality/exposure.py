@@ -74,12 +74,14 @@ def noise_sigma(grey: Grey, smoothed: Grey) -> float:
     rows = max(1, grey.shape[0] // NOISE_BLOCK_PX)
     cols = max(1, grey.shape[1] // NOISE_BLOCK_PX)
     blocks = cv2.resize(power, (cols, rows), interpolation=cv2.INTER_AREA)
-    variance = float(np.quantile(blocks, NOISE_QUANTILE)) / _RESIDUAL_GAIN
+    flat = np.asarray(blocks, np.float32).ravel()
+    k = int(NOISE_QUANTILE * (flat.size - 1))
+    variance = float(np.partition(flat, k)[k]) / _RESIDUAL_GAIN
     return max(math.sqrt(max(variance, 0.0)), 1.0 / math.sqrt(12.0))
 
 
 def _percentiles(raw: NDArray[np.uint8 | np.uint16]) -> tuple[float, float]:
-    step = max(1, int(np.sqrt(raw.size / 40000)))
+    step = max(1, int(np.sqrt(raw.size / 20000)))  # ~20k samples: percentiles to ±0.1 %
     sample = raw[::step, ::step].ravel()
     lo_i, hi_i = int(0.01 * (sample.size - 1)), int(0.99 * (sample.size - 1))
     part = np.partition(sample, (lo_i, hi_i))
@@ -101,6 +103,7 @@ def thermal_exposure(raw: NDArray[np.uint8 | np.uint16], grey: Grey,
     """Exposure scores of a single-channel thermal frame in counts."""
     p1, p99 = _percentiles(raw)
     lo, hi, _, _ = cv2.minMaxLoc(raw)
+    sample = raw[::2, ::2]  # pile-up fractions need no more than a quarter of the pixels
     top = float(np.iinfo(raw.dtype).max)
     band = max(1.0, np.floor((hi - lo) * BAND_FRACTION))
     sigma = noise_sigma(grey, smoothed)
@@ -108,8 +111,8 @@ def thermal_exposure(raw: NDArray[np.uint8 | np.uint16], grey: Grey,
     return ThermalExposure(
         dynamic_range=span / sigma,
         # a constant frame is flat, and clipped only if stuck at an end of the range
-        clipped_high=_pile_up(raw, hi, band, True) if hi > lo else float(hi == top),
-        clipped_low=_pile_up(raw, lo, band, False) if hi > lo else float(lo == 0),
+        clipped_high=_pile_up(sample, hi, band, True) if hi > lo else float(hi == top),
+        clipped_low=_pile_up(sample, lo, band, False) if hi > lo else float(lo == 0),
         noise=sigma,
         span=span,
     )

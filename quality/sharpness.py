@@ -4,9 +4,9 @@ Measure. The image is smoothed lightly (Gaussian sigma 1 px: the "light denoise"
 once more along x only and along y only (to sigma 2 px in that direction). For each
 direction d, E1 and E2 are the mean squared derivatives along d before and after the
 extra smoothing. A sharp step edge loses half its derivative energy (E2/E1 = 0.5), a
-blurred one almost none; the tile score `(1 − √(E2/E1)) / (1 − √½)`, clipped to [0, 1],
-is 1 for an ideal step edge (and for thin lines, which lose even more) and falls
-towards 0 with blur. Because it is a ratio it
+blurred one almost none; the tile score `(1 − √(E2/E1)) / (1 − √½)` is 1 for an ideal
+step edge, above 1 where thin lines dominate (they lose even more), and falls towards 0
+with blur. Because it is a ratio it
 does not depend on contrast, bit depth or exposure, and the 1 px pre-smoothing keeps
 sensor noise from passing as detail. Smoothing along one axis at a time makes it
 directional: motion blur along x removes x-detail and leaves y-edges sharp; edges that
@@ -53,14 +53,14 @@ TILE_QUANTILE = 0.25
 MIN_TILE_ENERGY = 0.05
 
 _EXTRA = float(np.sqrt(COARSE_SIGMA**2 - FINE_SIGMA**2))
-_EXTRA_KERNEL = cv2.getGaussianKernel(2 * int(np.ceil(3 * _EXTRA)) + 1, _EXTRA).astype(np.float32)
+_EXTRA_KERNEL = cv2.getGaussianKernel(11, _EXTRA).astype(np.float32)  # ±2.9 sigma
 _ONE = np.ones((1, 1), np.float32)
 _IDEAL_EDGE = 1.0 - float(np.sqrt(0.5))  # 1 - sqrt(E2/E1) of a perfect step edge
 
 
 @dataclass(frozen=True)
 class Sharpness:
-    """Frame sharpness (0 = no fine detail, 1 = ideal edges) and what it is made of."""
+    """Frame sharpness (0 = no fine detail, 1 = ideal step edges) and its parts."""
 
     score: float
     along_x: float      # the same statistic for x-derivatives only
@@ -71,13 +71,17 @@ class Sharpness:
         """What a score below `limit` most likely is, in words for the operator.
 
         Partial: the typical tile passes and the worst quarter is far below it. Motion:
-        one direction kept well under two thirds of the other's detail (scenes are
-        anisotropic too, so milder differences are just called blur).
+        one direction kept under 60 % of the other's detail. This is a hint, not a
+        diagnosis: PV scenes are anisotropic themselves, so strong defocus can read as
+        motion and diagonal motion as plain blur.
         """
         if self.median_tile >= limit and self.score < 0.8 * self.median_tile:
             return "partial blur (part of the frame is smeared)"
-        lo, hi = sorted((self.along_x, self.along_y))
-        return "motion blur" if lo < 0.6 * hi else "blur"
+        if self.along_x < 0.6 * self.along_y:
+            return "motion blur (horizontal)"
+        if self.along_y < 0.6 * self.along_x:
+            return "motion blur (vertical)"
+        return "blur"
 
 
 def smooth(grey: Grey) -> Grey:
@@ -86,12 +90,37 @@ def smooth(grey: Grey) -> Grey:
 
 
 def _tile_means(image: NDArray[np.float32], rows: int, cols: int) -> NDArray[np.float32]:
-    return np.asarray(cv2.resize(image, (cols, rows), interpolation=cv2.INTER_AREA), np.float32)
+    """Mean of each tile (the remainder rows/columns beyond whole tiles are left out).
+
+    Column sums per band of tile rows (`cv2.reduce`) then a tiny reshape: an area resize
+    to the tile grid does the same but takes 10–20× longer at non-integer factors.
+    """
+    h, w = image.shape[0] // rows, image.shape[1] // cols
+    out = np.empty((rows, cols), np.float64)
+    for r in range(rows):
+        band = cv2.reduce(image[r * h:(r + 1) * h, : cols * w], 0, cv2.REDUCE_SUM,
+                          dtype=cv2.CV_64F)
+        out[r] = np.asarray(band).reshape(cols, w).sum(axis=1)
+    return np.asarray(out / (h * w), np.float32)
 
 
-def _energy(image: Grey, dx: int, dy: int, rows: int, cols: int) -> NDArray[np.float32]:
-    derivative = cv2.Sobel(image, cv2.CV_32F, dx, dy, ksize=1)
-    return _tile_means(np.asarray(cv2.multiply(derivative, derivative), np.float32), rows, cols)
+def _energy(image: Grey, along_x: bool, rows: int, cols: int) -> NDArray[np.float32]:
+    """Tile means of the squared central difference along x or y."""
+    if along_x:
+        derivative = np.subtract(image[:, 2:], image[:, :-2])
+    else:
+        derivative = np.subtract(image[2:, :], image[:-2, :])
+    np.multiply(derivative, derivative, out=derivative)
+    return _tile_means(derivative, rows, cols)
+
+
+def quantile(values: NDArray[np.float32], q: float) -> float:
+    """Linear-interpolated quantile; np.quantile costs ~0.1 ms of overhead per call."""
+    ordered = np.sort(values, axis=None)
+    position = q * (ordered.size - 1)
+    low = int(position)
+    high = min(low + 1, ordered.size - 1)
+    return float(ordered[low] + (position - low) * (ordered[high] - ordered[low]))
 
 
 def tile_grid(height: int, width: int) -> tuple[int, int]:
@@ -107,8 +136,8 @@ def measure(grey: Grey, smoothed: Grey | None = None) -> Sharpness:
     rows, cols = tile_grid(*grey.shape)
     coarse_x = np.asarray(cv2.sepFilter2D(fine, cv2.CV_32F, _EXTRA_KERNEL, _ONE), np.float32)
     coarse_y = np.asarray(cv2.sepFilter2D(fine, cv2.CV_32F, _ONE, _EXTRA_KERNEL), np.float32)
-    e1 = np.stack([_energy(fine, 1, 0, rows, cols), _energy(fine, 0, 1, rows, cols)])
-    e2 = np.stack([_energy(coarse_x, 1, 0, rows, cols), _energy(coarse_y, 0, 1, rows, cols)])
+    e1 = np.stack([_energy(fine, True, rows, cols), _energy(fine, False, rows, cols)])
+    e2 = np.stack([_energy(coarse_x, True, rows, cols), _energy(coarse_y, False, rows, cols)])
     strongest = float(e2.max())
     if strongest <= 0.0:
         return Sharpness(0.0, 0.0, 0.0, 0.0)
@@ -117,11 +146,10 @@ def measure(grey: Grey, smoothed: Grey | None = None) -> Sharpness:
     # not disqualify the evidence.
     valid = e2.max(axis=0) >= MIN_TILE_ENERGY * strongest
     ratio = np.sqrt(e2 / np.maximum(e1, np.float32(1e-30)))
-    scores = np.clip((1.0 - ratio) / _IDEAL_EDGE, 0.0, 1.0)[:, valid]
+    scores = np.maximum((1.0 - ratio) / _IDEAL_EDGE, 0.0)[:, valid]
     tiles = scores.min(axis=0)
 
-    def low(values: NDArray[np.float32]) -> float:
-        return float(np.quantile(values, TILE_QUANTILE))
-
-    return Sharpness(score=low(tiles), along_x=low(scores[0]), along_y=low(scores[1]),
-                     median_tile=float(np.median(tiles)))
+    return Sharpness(score=quantile(tiles, TILE_QUANTILE),
+                     along_x=quantile(scores[0], TILE_QUANTILE),
+                     along_y=quantile(scores[1], TILE_QUANTILE),
+                     median_tile=quantile(tiles, 0.5))

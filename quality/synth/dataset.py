@@ -120,11 +120,16 @@ def blur_part(frame: NDArray[np.uint8 | np.uint16], length: float, angle_deg: fl
     return out
 
 
-def labelled_frames(kind: Kind, count: int, seed: int = 0,
-                    good_fraction: float = 0.5) -> Iterator[LabelledFrame]:
-    """`count` labelled captures of `kind`, the same for the same arguments."""
+def labelled_frames(kind: Kind, count: int, seed: int = 0, good_fraction: float = 0.5,
+                    sizes: tuple[tuple[int, int], ...] | None = None,
+                    ) -> Iterator[LabelledFrame]:
+    """`count` labelled captures of `kind`, the same for the same arguments.
+
+    `sizes` (width, height) to draw from; default `RGB_SIZES` / `THERMAL_SIZES`.
+    """
     rng = np.random.default_rng([seed, 0 if kind == "rgb" else 1])
-    sizes = RGB_SIZES if kind == "rgb" else THERMAL_SIZES
+    if sizes is None:
+        sizes = RGB_SIZES if kind == "rgb" else THERMAL_SIZES
     defects = RGB_DEFECTS if kind == "rgb" else THERMAL_DEFECTS
     working = RGB_WORKING_PX if kind == "rgb" else THERMAL_WORKING_PX
     for _ in range(count):
