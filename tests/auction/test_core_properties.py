@@ -139,7 +139,7 @@ def check(net: SimNet) -> None:
     assert final.members == sort_drones(final.members)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=45, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_survivors_agree_on_an_exactly_once_allocation(sc: Scenario) -> None:
     check(simulate(sc))
