@@ -93,30 +93,36 @@ def dependency_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return farm
 
 
+def run_install_sh(
+    *args: str | Path, dependency_path: Path, scratch: Path, check: bool = True
+) -> subprocess.CompletedProcess[str]:
+    """Runs deploy/install.sh with the given arguments; never touches the network."""
+    env = {
+        "PATH": os.environ.get("PATH", "/usr/bin:/bin"),
+        "HOME": str(scratch),
+        "TMPDIR": str(scratch),
+        "PYTHONPATH": str(dependency_path),
+        "PIP_NO_INDEX": "1",
+        "PIP_NO_CACHE_DIR": "1",
+        "PIP_DISABLE_PIP_VERSION_CHECK": "1",
+    }
+    proc = subprocess.run(
+        ["bash", str(INSTALL_SH), *map(str, args)],
+        check=False, env=env, capture_output=True, text=True, timeout=600,
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(
+            f"install.sh {' '.join(map(str, args))} exited {proc.returncode}\n"
+            f"stdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
+        )
+    return proc
+
+
 @pytest.fixture
 def run_install(dependency_path: Path, tmp_path: Path) -> InstallRunner:
-    """Runs deploy/install.sh with the given arguments; never touches the network."""
-
     def run(*args: str | Path, check: bool = True) -> subprocess.CompletedProcess[str]:
-        env = {
-            "PATH": os.environ.get("PATH", "/usr/bin:/bin"),
-            "HOME": str(tmp_path),
-            "TMPDIR": str(tmp_path),
-            "PYTHONPATH": str(dependency_path),
-            "PIP_NO_INDEX": "1",
-            "PIP_NO_CACHE_DIR": "1",
-            "PIP_DISABLE_PIP_VERSION_CHECK": "1",
-        }
-        proc = subprocess.run(
-            ["bash", str(INSTALL_SH), *map(str, args)],
-            check=False, env=env, capture_output=True, text=True, timeout=600,
-        )
-        if check and proc.returncode != 0:
-            raise AssertionError(
-                f"install.sh {' '.join(map(str, args))} exited {proc.returncode}\n"
-                f"stdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
-            )
-        return proc
+        return run_install_sh(*args, dependency_path=dependency_path, scratch=tmp_path,
+                              check=check)
 
     return run
 

@@ -13,6 +13,7 @@ import pytest
 import zenoh
 
 from agent.config import AgentConfig, load_config
+from swarmlink.config import MIN_SECRET_BYTES, SwarmLinkConfig
 from tests.support import REPO_ROOT, free_port
 
 DEPLOY = REPO_ROOT / "deploy"
@@ -28,6 +29,10 @@ def render(template: Path, out_dir: Path) -> Path:
     out = out_dir / template.name
     out.write_text(text)
     return out
+
+
+def swarm(config: AgentConfig) -> SwarmLinkConfig:
+    return config.swarmlink_config(b"\0" * MIN_SECRET_BYTES)
 
 
 def test_there_are_examples_for_every_deployment_shape() -> None:

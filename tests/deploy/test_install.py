@@ -105,7 +105,7 @@ def test_root_install_lays_out_every_file_with_its_mode(staged: Path) -> None:
     assert config.fleet_secret_file == "/etc/pvswarm/fleet.key"
     assert config.data_dir == "/var/lib/pvswarm"
     assert config.autopilot.url == "serial:///dev/ttyAMA0:921600"
-    assert not config.swarmlink.multicast_scouting
+    assert not config.swarmlink_config(b"\0" * 16).multicast_scouting
 
     secret_path = staged / "etc/pvswarm/fleet.key"
     assert mode(secret_path) == 0o600

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.deploy.conftest import InstallRunner
+from tests.deploy.conftest import run_install_sh
 from tests.support import REPO_ROOT
 
 DEPLOY = REPO_ROOT / "deploy"
@@ -34,12 +34,15 @@ def unit_settings(path: Path) -> list[tuple[str, str, str]]:
     return out
 
 
-@pytest.fixture
-def installed_root(tmp_path: Path, run_install: InstallRunner, pvswarm_wheel: Path) -> Path:
+@pytest.fixture(scope="module")
+def installed_root(
+    tmp_path_factory: pytest.TempPathFactory, dependency_path: Path, pvswarm_wheel: Path
+) -> Path:
     """A staged install plus this host's own units, so dependencies like sysinit.target resolve."""
-    root = tmp_path / "root"
+    root = tmp_path_factory.mktemp("units") / "root"
     root.mkdir()
-    run_install("--root", root, "--wheel", pvswarm_wheel)
+    run_install_sh("--root", root, "--wheel", pvswarm_wheel, dependency_path=dependency_path,
+                   scratch=root.parent)
     host_units = Path("/usr/lib/systemd/system")
     if host_units.is_dir():
         shutil.copytree(host_units, root / "usr/lib/systemd/system", symlinks=True)
@@ -61,11 +64,13 @@ def test_systemd_analyze_verify_is_clean(installed_root: Path) -> None:
 @needs_systemd_analyze
 def test_verify_catches_a_broken_unit(installed_root: Path) -> None:
     assert SYSTEMD_ANALYZE is not None
-    unit = installed_root / "usr/local/lib/systemd/system/pvswarm-agent.service"
-    unit.write_text(unit.read_text().replace("Type=notify", "Type=notfy"))
+    units = installed_root / "usr/local/lib/systemd/system"
+    broken = units / "pvswarm-broken.service"
+    broken.write_text((units / "pvswarm-agent.service").read_text().replace(
+        "Type=notify", "Type=notfy"))
     proc = subprocess.run(
         [SYSTEMD_ANALYZE, "verify", f"--root={installed_root}", "--man=no",
-         "pvswarm-agent.service"],
+         "pvswarm-broken.service"],
         check=False, capture_output=True, text=True,
     )
     assert "notfy" in proc.stderr
