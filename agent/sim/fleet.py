@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
 import json
 import os
 import secrets
@@ -22,6 +23,7 @@ import structlog
 
 log = structlog.get_logger(__name__)
 
+PR_SET_PDEATHSIG = 1
 PVSWARM = [sys.executable, "-m", "agent.cli.main", "--log-format", "json"]
 
 
@@ -161,6 +163,7 @@ partition_grace_s = {o.partition_grace_s}
             return await asyncio.create_subprocess_exec(
                 *args, stdout=stdout if stdout is not None else handle, stderr=handle,
                 stdin=asyncio.subprocess.DEVNULL, start_new_session=True,
+                preexec_fn=_die_with_parent,
             )
         finally:
             handle.close()
@@ -246,6 +249,13 @@ partition_grace_s = {o.partition_grace_s}
 
     async def __aexit__(self, *exc: object) -> None:
         await self.stop()
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGKILL if the launcher dies, so no drone outlives a crashed run."""
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
 async def _drain(stream: asyncio.StreamReader) -> None:

@@ -99,6 +99,7 @@ def summarise(run: SimRun) -> dict[str, Any]:
         "per_drone": per_drone,
         "faults": [{"fault": e.description, "mission_s": round(e.mission_s, 1)}
                    for e in run.events],
+        "faults_not_applied": run.not_applied,
         "partitions": run.partitions_applied,
         "knowledge_bases_equal": len(digests) == 1,
     }

@@ -88,6 +88,7 @@ class SimRun:
     state: MissionState | None = None
     statuses: dict[str, dict[str, Any]] = field(default_factory=dict)
     partitions_applied: int = 0
+    not_applied: list[str] = field(default_factory=list)
 
 
 def launch_point(waypoints: tuple[Waypoint, ...]) -> tuple[float, float]:
@@ -220,6 +221,10 @@ async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
             run.completed = True
             break
     run.ended_at = time.time()
+    run.not_applied = [f.describe() for f in pending] + [p.describe() for p in partitions]
+    for description in run.not_applied:
+        log.warning("fault_never_applied", fault=description,
+                    why="the drone never reached that share of its work")
 
 
 def _finished(run: SimRun, op: OperatorLink) -> bool:

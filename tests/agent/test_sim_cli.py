@@ -1,0 +1,79 @@
+"""`pvswarm sim` end to end: stub autopilots and agents as real processes on loopback."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.support import ProcessGroup
+
+pytestmark = pytest.mark.slow
+
+
+def run_sim(procs: ProcessGroup, out: Path, *args: str, timeout: float = 240) -> dict[str, Any]:
+    proc = procs.start([
+        sys.executable, "-m", "agent.cli.main", "--log-format", "json", "sim", "--json",
+        "--out", str(out), *args,
+    ])
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        procs.kill(proc)
+        raise
+    assert proc.returncode == 0, stderr.decode()[-3000:]
+    summary: dict[str, Any] = json.loads(stdout)
+    return summary
+
+
+def test_three_drones_inspect_twelve_waypoints(procs: ProcessGroup, tmp_path: Path) -> None:
+    summary = run_sim(procs, tmp_path, "--drones", "3", "--waypoints", "12", "--speedup", "20")
+    assert summary["completed"]
+    assert summary["waypoints_total"] == 12
+    assert summary["waypoints_inspected"] == 12
+    assert summary["waypoints_duplicated"] == 0
+    assert summary["knowledge_bases_equal"]
+    assert sum(d["inspected"] for d in summary["per_drone"].values()) == 12
+    assert Path(summary["map"]).stat().st_size > 10_000
+    captures = list(Path(summary["captures"]).rglob("*.json"))
+    assert len(captures) >= 12
+    meta = json.loads(captures[0].read_text())
+    assert {"waypoint_id", "lat", "lon", "ok", "scores"} <= set(meta)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--drones", "3", "--waypoints", "5", "--kill", "7@0.5"], "no drone '7'"),
+        (["--drones", "3", "--waypoints", "5", "--kill", "2@1.5"], "within 0..1"),
+        (["--drones", "3", "--waypoints", "5", "--battery", "2@0.5"], "ID@F:PCT"),
+        (["--drones", "3", "--waypoints", "5", "--partition", "1,2@0.5"], "two non-empty"),
+        (["--drones", "0", "--waypoints", "5"], "at least 1"),
+    ],
+)
+def test_bad_fault_plans_are_refused_before_anything_starts(
+    procs: ProcessGroup, tmp_path: Path, args: list[str], message: str
+) -> None:
+    proc = procs.start([sys.executable, "-m", "agent.cli.main", "sim", "--out",
+                        str(tmp_path), *args])
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 2
+    assert message in stderr.decode()
+    assert not (tmp_path / "fleet").exists()
+
+
+def test_a_bad_plan_file_names_the_feature(procs: ProcessGroup, tmp_path: Path) -> None:
+    plan = tmp_path / "plan.geojson"
+    plan.write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": [-5.98, 37.44]}},
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": [-5.98, 137.44]}},
+    ]}))
+    proc = procs.start([sys.executable, "-m", "agent.cli.main", "sim", "--drones", "2",
+                        "--plan", str(plan), "--out", str(tmp_path / "out")])
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 2
+    assert "feature 1: lat 137.44 outside" in stderr.decode()
