@@ -7,8 +7,9 @@
   of datagrams per second);
 * capacity: how many vehicles this machine holds at speedup 10 with PX4 stream rates while
   every MAVSDK link stays connected; vehicles as the fleet simulation runs them (one stub
-  process each) and packed (`--count N`, two processes for two cores). A step holds when no
-  link drops during the window and the stubs keep >= 95 % of their nominal send rate.
+  process each) and packed (`--count N`, two processes for two cores); MAVSDK runs in
+  child processes of at most 12 instances. A step holds when no link drops during the
+  window and the stubs keep >= 95 % of their nominal send rate.
 
 Run with `python -m bench stub_autopilot`; the whole run takes about three minutes.
 """
@@ -36,6 +37,9 @@ CAPACITY_SPEEDUP = 10.0
 PER_PROCESS_STEPS = (4, 8, 16, 24, 32, 40)
 PACKED_STEPS = (16, 32, 64, 96, 128)
 BUDGET_S = 170.0
+# MAVSDK instances per ground process. MAVSDK 4.1 corrupts its heap with 19 or more live
+# instances in one process (the process aborts at exit), so the ground side is split.
+GROUND_BATCH = 12
 
 BARE_SENDER = """
 import asyncio, socket, sys
@@ -398,16 +402,16 @@ async def _capacity(
 
 
 async def _capacity_step(n: int, per_process: bool, nominal: float, tmp: Path) -> tuple[bool, str]:
-    from mavlink_sim import control
-
     base = _free_udp_block(n)
-    links = Links()
+    grounds: list[subprocess.Popen[str]] = []
     stubs: list[StubProcess] = []
     half = (n + 1) // 2
     groups = [[k] for k in range(n)] if per_process else [list(range(half)), list(range(half, n))]
     try:
-        for k in range(n):
-            await links.listen(base + k, 1 + k % 200)
+        # MAVSDK side first, so that no stub's ephemeral port can take a ground port.
+        for first in range(0, n, GROUND_BATCH):
+            count = min(GROUND_BATCH, n - first)
+            grounds.append(await asyncio.to_thread(_start_ground, base + first, count))
         for g, members in enumerate(groups):
             stubs.append(
                 await asyncio.to_thread(
@@ -426,39 +430,122 @@ async def _capacity_step(n: int, per_process: bool, nominal: float, tmp: Path) -
                 )
             )
         t_connect = time.monotonic()
-        systems = await links.wait_all()
+        for proc in grounds:
+            await asyncio.to_thread(_expect_line, proc, "connected")
         connect_s = time.monotonic() - t_connect
-        await asyncio.sleep(1.0)
-        links.watch()
-
-        def sent() -> int:
-            return sum(
-                v["sent"]
-                for s in stubs
-                for v in control.send(str(s.control), {"cmd": "ping"})["datagrams"].values()
-            )
-
-        sent0, cpu0 = sent(), sum(_cpu_s(s.pid) for s in stubs)
-        own0, t0 = _cpu_s(os.getpid()), time.monotonic()
+        (sent0, t0), cpu0 = _sent(stubs), sum(_cpu_s(s.pid) for s in stubs)
+        ground0 = sum(_cpu_s(p.pid) for p in grounds)
         await asyncio.sleep(CAPACITY_WINDOW_S)
-        elapsed = time.monotonic() - t0
-        stub_cpu = (sum(_cpu_s(s.pid) for s in stubs) - cpu0) / elapsed * 100
-        own_cpu = (_cpu_s(os.getpid()) - own0) / elapsed * 100
-        rate = (sent() - sent0) / elapsed / n
-        connected = sum([await system.is_connected() for system in systems])
+        (sent1, t1), cpu1 = _sent(stubs), sum(_cpu_s(s.pid) for s in stubs)
+        ground1 = sum(_cpu_s(p.pid) for p in grounds)
+        reports = [json.loads(await asyncio.to_thread(_expect_line, p, "{")) for p in grounds]
     finally:
-        await links.close()
+        for proc in grounds:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+            if proc.stdout is not None:
+                proc.stdout.close()
         for s in stubs:
             s.stop()
-    ok = links.drops == 0 and connected == n and rate >= 0.95 * nominal
+    elapsed = t1 - t0
+    rate = (sent1 - sent0) / elapsed / n
+    drops = sum(r["drops"] for r in reports)
+    connected = sum(r["connected"] for r in reports)
+    stub_cpu = (cpu1 - cpu0) / elapsed * 100
+    ground_cpu = (ground1 - ground0) / elapsed * 100
+    ok = drops == 0 and connected == n and rate >= 0.95 * nominal
     load = os.getloadavg()[0]
     return ok, (
-        f"  {n:4d} vehicles: {'held  ' if ok else 'FAILED'} links {connected}/{n}, "
-        f"drops {links.drops}, sent {rate:5.1f}/s per vehicle = {rate / nominal * 100:5.1f} %"
-        f" of nominal {nominal:.0f}/s; CPU stubs {stub_cpu:5.1f} %, MAVSDK side"
-        f" {own_cpu:5.1f} %; all connected in {connect_s:4.1f} s; load {load:.1f}"
+        f"  {n:4d} vehicles: {'held  ' if ok else 'FAILED'} links {connected}/{n}, drops {drops},"
+        f" sent {rate:5.1f}/s per vehicle = {rate / nominal * 100:5.1f} % of nominal"
+        f" {nominal:.0f}/s; CPU: stubs {stub_cpu:5.1f} %, MAVSDK {ground_cpu:5.1f} %"
+        f" ({len(grounds)} processes); connected in {connect_s:4.1f} s; load {load:.1f}"
     )
 
 
+def _start_ground(base: int, count: int) -> subprocess.Popen[str]:
+    cmd = [
+        sys.executable,
+        "-m",
+        "bench.bench_stub_autopilot",
+        "--ground",
+        str(base),
+        str(count),
+        str(CAPACITY_WINDOW_S),
+    ]
+    proc = subprocess.Popen(
+        cmd,
+        cwd=REPO,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        _expect_line(proc, "listening")
+    except BaseException:
+        proc.kill()
+        proc.wait()
+        raise
+    return proc
+
+
+def _expect_line(proc: subprocess.Popen[str], start: str) -> str:
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    if not line.startswith(start):
+        raise RuntimeError(f"ground process said {line!r}, expected {start!r}...")
+    return line
+
+
+def _sent(stubs: list[StubProcess]) -> tuple[int, float]:
+    """Datagrams sent so far by every stub, and the moment that count holds for."""
+    from mavlink_sim import control
+
+    before = time.monotonic()
+    total = sum(
+        v["sent"]
+        for s in stubs
+        for v in control.send(str(s.control), {"cmd": "ping"})["datagrams"].values()
+    )
+    return total, (before + time.monotonic()) / 2
+
+
+# --- ground side of the capacity run (a child process) --------------------------------
+
+
+async def _ground(base: int, count: int, window_s: float) -> dict[str, int]:
+    """MAVSDK instances on `count` ports: wait for every vehicle, then count link drops."""
+    links = Links()
+    try:
+        for k in range(count):
+            await links.listen(base + k, 1 + (base + k) % 200)
+        print("listening", flush=True)
+        systems = await links.wait_all()
+        links.watch()
+        print("connected", flush=True)
+        await asyncio.sleep(window_s)
+        connected = sum([await system.is_connected() for system in systems])
+        return {"connected": connected, "drops": links.drops}
+    finally:
+        await links.close()
+
+
+def _ground_main(argv: list[str]) -> None:
+    from mavsdk import log_unsubscribe
+
+    _quiet_mavsdk()
+    try:
+        report = asyncio.run(_ground(int(argv[0]), int(argv[1]), float(argv[2])))
+    finally:
+        log_unsubscribe()
+    print(json.dumps(report), flush=True)
+
+
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:2] == ["--ground"]:
+        _ground_main(sys.argv[2:])
+    else:
+        main()
