@@ -6,10 +6,14 @@ Syntax of one fault (repeat `--fault` for several):
 
     crash            all output stops at once and for good (input is ignored too)
     link-loss:T      no MAVLink either way for T seconds of *wall* time, then the link is back
-    battery:P        the battery drops to P % (0-100) at once
-    gps-loss[:T]     GPS fix lost, for T simulated seconds (default: for good)
-    reject:N         the next N action commands are answered MAV_RESULT_DENIED
-    motor-failure    a motor fails: the vehicle descends and lands, and cannot fly again
+    battery:P        the battery drops to P % (0-100) at once; PX4's warnings and
+                     COM_LOW_BAT_ACT failsafe follow from the new level
+    gps-loss[:T]     GPS fix lost, for T simulated seconds (default: for good); arming is
+                     refused and, in the air, PX4's failsafe lands where it is
+    reject:N         the next N action commands get MAV_RESULT_DENIED (the requests MAVSDK
+                     sends by itself, REQUEST_MESSAGE, SET_MESSAGE_INTERVAL..., are not counted)
+    motor-failure    a motor fails: the vehicle sinks at 3 m/s in LAND, refuses every other
+                     mode, disarms on the ground and cannot be armed again
 
     iN:              only the vehicle with instance number N (default: every vehicle)
     @t=S             at S simulated seconds after start (default: at once)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -17,10 +18,15 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
-from mavlink_sim import StubConfig, StubFleet
+from mavlink_sim import DEFAULT_HOME, StubConfig, StubFleet
+from mavlink_sim.autopilot import Autopilot
+from mavlink_sim.dialect import mavlink as M
+from mavlink_sim.telemetry import Now
 from tests.support import ProcessGroup, free_port_block
 
 T = TypeVar("T")
+NAN = math.nan
+GCS = (245, 190)
 WAIT_S = 20.0  # generous: the machine is shared and MAVSDK's commands wait on threads
 
 
@@ -158,3 +164,36 @@ def start_stub_process(procs: ProcessGroup, *args: str) -> tuple[Any, dict[str, 
         err = proc.stderr.read().decode() if proc.stderr else ""
         raise AssertionError(f"stub did not start: {err[-2000:]}")
     return proc, json.loads(line)
+
+
+class Sim:
+    """An Autopilot driven by a hand-held clock: `speedup` sim seconds per link second."""
+
+    def __init__(self, speedup: float = 1.0, **kwargs: Any) -> None:
+        self.ap = Autopilot(0, DEFAULT_HOME, speedup=speedup, **kwargs)
+        self.speedup = speedup
+        self.link = 0.0
+        self.sent: list[Any] = []
+        self.ap.tick(self.now())
+
+    def now(self) -> Now:
+        return Now(self.link * self.speedup, self.link, 1.8e9 + self.link)
+
+    def run(self, link_s: float, step: float = 0.05) -> list[Any]:
+        out = []
+        for _ in range(round(link_s / step)):
+            self.link += step
+            out += [m for _, m in self.ap.tick(self.now())]
+        self.sent += out
+        return out
+
+    def send(self, msg: Any) -> list[Any]:
+        return [m for _, m in self.ap.receive(msg, GCS, self.now())]
+
+    def command(self, command: int, *params: float) -> int:
+        p = list(params) + [NAN] * (7 - len(params))
+        out = self.send(M.MAVLink_command_long_message(1, 1, command, 0, *p))
+        return next(m.result for m in out if m.get_type() == "COMMAND_ACK")
+
+    def texts(self) -> list[str]:
+        return [m.text.rstrip("\t") for m in self.sent if m.get_type() == "STATUSTEXT"]

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import pytest
 
 from mavlink_sim import geo
-from mavlink_sim.autopilot import Autopilot
 from mavlink_sim.battery import Battery, ChargeState, Thresholds, cell_ocv
 from mavlink_sim.dialect import mavlink as M
 from mavlink_sim.faults import FaultSpec, parse_fault
@@ -16,43 +14,9 @@ from mavlink_sim.kinematics import Limits, PointMass
 from mavlink_sim.modes import FlightMode
 from mavlink_sim.runner import DEFAULT_HOME
 from mavlink_sim.streams import PX4_RATES_HZ, StreamSchedule, wall_rate
-from mavlink_sim.telemetry import Now
+from tests.mavlink_sim.support import Sim
 
 NAN = math.nan
-GCS = (245, 190)
-
-
-class Sim:
-    """An Autopilot driven by a hand-held clock: `speedup` sim seconds per link second."""
-
-    def __init__(self, speedup: float = 1.0, **kwargs: Any) -> None:
-        self.ap = Autopilot(0, DEFAULT_HOME, speedup=speedup, **kwargs)
-        self.speedup = speedup
-        self.link = 0.0
-        self.sent: list[Any] = []
-        self.ap.tick(self.now())
-
-    def now(self) -> Now:
-        return Now(self.link * self.speedup, self.link, 1.8e9 + self.link)
-
-    def run(self, link_s: float, step: float = 0.05) -> list[Any]:
-        out = []
-        for _ in range(round(link_s / step)):
-            self.link += step
-            out += [m for _, m in self.ap.tick(self.now())]
-        self.sent += out
-        return out
-
-    def send(self, msg: Any) -> list[Any]:
-        return [m for _, m in self.ap.receive(msg, GCS, self.now())]
-
-    def command(self, command: int, *params: float) -> int:
-        p = list(params) + [NAN] * (7 - len(params))
-        out = self.send(M.MAVLink_command_long_message(1, 1, command, 0, *p))
-        return next(m.result for m in out if m.get_type() == "COMMAND_ACK")
-
-    def texts(self) -> list[str]:
-        return [m.text.rstrip("\t") for m in self.sent if m.get_type() == "STATUSTEXT"]
 
 
 def test_heartbeat_custom_mode_encodes_main_and_sub_mode_as_px4():
