@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import errno
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -73,6 +74,10 @@ class StubConfig:
             raise ValueError("mavlink port base out of range")
         if self.local_port and not (self.local_port >= 1 and self.local_port + top <= 65535):
             raise ValueError("local port base out of range")
+        if self.control_path is not None and len(os.fsencode(self.control_path)) > 107:
+            raise ValueError(
+                f"control path is too long for a Unix socket (max 107 bytes): {self.control_path}"
+            )
         if self.profile not in PROFILES:
             raise ValueError(f"telemetry profile must be one of {sorted(PROFILES)}")
         ParamStore(self.params)  # raises for unknown names or out-of-range values

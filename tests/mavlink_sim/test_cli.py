@@ -116,6 +116,7 @@ async def test_cli_fault_plan_crashes_the_vehicle_at_its_time(procs, mavsdk_to):
         (["--speedup", "0"], "between"),
         (["--param", "MPC_XY_CRUISE=99"], "out of range"),
         (["--count", "2", "--fault", "i5:crash"], "instance this process does not run"),
+        (["--control", "/tmp/" + "x" * 120], "too long for a Unix socket"),
     ],
 )
 def test_bad_stub_arguments_exit_2_with_a_clear_message(args, complaint, capsys):
