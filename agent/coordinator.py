@@ -20,7 +20,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 import structlog
@@ -34,7 +34,7 @@ from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed
 from auction.events import AuctionConverged, AuctionEnded, AuctionStarted
 from auction.model import Assignment, AuctionId, Participant, Waypoint, drone_order_key
 from auction.registry import DEFAULT_PLUGIN
-from auction.scope import plan_reauction
+from auction.scope import Scope, plan_reauction
 from swarmlink import MembershipEvent
 
 log = structlog.get_logger(__name__)
@@ -42,6 +42,7 @@ log = structlog.get_logger(__name__)
 SETTLE_S = 0.3
 JOIN_SETTLE_S = 1.5
 CHECK_INTERVAL_S = 2.0
+AUCTION_WAIT_S = 10.0
 RETRY_BACKOFF_S = (1.0, 2.0, 5.0, 10.0)
 
 
@@ -77,6 +78,7 @@ class Coordinator:
         self._epoch_floor = 0
         self._failures = 0
         self._record_lock = asyncio.Lock()
+        self._auction_done = asyncio.Event()
         self._tasks: set[asyncio.Task[None]] = set()
         self._timers: list[asyncio.TimerHandle] = []
         self._born = clock()
@@ -138,10 +140,16 @@ class Coordinator:
                 joining = any(t.joined for t in self._triggers)
                 await asyncio.sleep(JOIN_SETTLE_S if joining else SETTLE_S)
                 await self._startup_settled()
+                await self._join_running_auction()
                 triggers, self._triggers = self._triggers, []
                 needed = [t for t in triggers if self._still_needed(t)]
+                self._log.info("triggers_checked", triggers=[t.reason for t in triggers],
+                               needed=[t.reason for t in needed])
                 if needed:
-                    await self._auction(", ".join(dict.fromkeys(t.reason for t in needed)))
+                    reason = ", ".join(dict.fromkeys(t.reason for t in needed))
+                    rejected = {t.rejected for t in needed if t.rejected is not None}
+                    only_rejections = all(t.rejected is not None for t in needed)
+                    await self._auction(reason, rejected, reassign_only=only_rejections)
         finally:
             for timer in self._timers:
                 timer.cancel()
@@ -152,9 +160,19 @@ class Coordinator:
     async def _startup_settled(self) -> None:
         """A freshly started agent waits for liveliness history before judging who is gone."""
         lease_s = int(self.config.swarmlink.get("lease_ms", 1000)) / 1000
-        wait = self._born + 2 * lease_s + 1.0 - self.clock()
+        wait = self._born + lease_s + 0.5 - self.clock()
         if wait > 0:
             await asyncio.sleep(wait)
+
+    async def _join_running_auction(self) -> None:
+        """A peer's auction already under way likely answers the same event: let it finish
+        first, then judge what is still needed (saves N-1 competing starts per event)."""
+        run = self.behaviour.core.current
+        if run is None or not run.active:
+            return
+        self._auction_done.clear()
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self._auction_done.wait(), AUCTION_WAIT_S)
 
     def _still_needed(self, trigger: Trigger) -> bool:
         state = self.kb.state
@@ -240,26 +258,40 @@ class Coordinator:
     def _next_epoch(self) -> int:
         return max(self.kb.state.max_epoch(), self._epoch_floor) + 1
 
-    async def _auction(self, reason: str) -> None:
+    async def _auction(self, reason: str, rejected: Collection[str] = (), *,
+                       reassign_only: bool = False) -> None:
+        """Auction what needs an owner. Rejected captures are handed to other drones: their
+        waypoints leave every route, and a reassignment-only auction excludes the drones
+        that already failed them (unless nobody else is left)."""
         state = self.kb.state
         max_attempts = self.config.mission.max_attempts
         active = self._active()
+        scope: Scope = self.config.auction.scope
+        wanted = set(state.remaining(max_attempts))
+        if reassign_only:
+            scope = "orphaned"
+            wanted &= set(rejected) | set(self._orphans())
+            rejecters = {r.drone_id for w in rejected for r in state.rejections(w)}
+            if set(active) - rejecters:
+                active = [d for d in active if d not in rejecters]
         held = self._held_in_grace()
         held_wps = {w for d in held for w in state.route_of(d, max_attempts)}
         spec_wps = state.waypoints
         remaining = [
             Waypoint(w, spec_wps[w].lat, spec_wps[w].lon, 0.0)
-            for w in state.remaining(max_attempts) if w not in held_wps
+            for w in state.remaining(max_attempts) if w in wanted and w not in held_wps
         ]
         participants = [p for d in active if (p := self._participant(d)) is not None]
         if not remaining or not participants:
             return
-        routes = {d: state.route_of(d, max_attempts) for d in active}
+        routes = {
+            d: [w for w in state.route_of(d, max_attempts) if w not in rejected] for d in active
+        }
         lost = {
             a.drone_id for w in state.remaining(max_attempts)
             if (a := state.assignment(w)) is not None and a.drone_id not in active
         }
-        plan = plan_reauction(self.config.auction.scope, remaining, routes, participants, lost)
+        plan = plan_reauction(scope, remaining, routes, participants, lost)
         if not plan.waypoints or not plan.participants:
             return
         self._log.info("auction_requested", reason=reason, waypoints=len(plan.waypoints),
@@ -296,7 +328,9 @@ class Coordinator:
             self._tasks.add(task)
             task.add_done_callback(self._tasks.discard)
         elif isinstance(event, AuctionEnded):
-            self._epoch_floor = max(self._epoch_floor, event.auction_id.epoch)
+            if event.status == "failed":
+                self._epoch_floor = max(self._epoch_floor, event.auction_id.epoch)
+            self._auction_done.set()
 
     async def _record(self, assignment: Assignment) -> None:
         state = self.kb.state
@@ -326,6 +360,7 @@ class Coordinator:
                 await self.sync.publish(facts)
             else:
                 await self.kb.apply(facts)
+        self._auction_done.set()
         self._log.info("assignment_recorded", auction_id=str(aid), reason=assignment.reason,
                        route=list(assignment.route(self.drone_id)),
                        members=list(assignment.members), revision=revision)

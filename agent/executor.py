@@ -54,6 +54,7 @@ class MissionExecutor:
         self.inspected = 0
         self.rejected = 0
         self._consecutive_rejections = 0
+        self._failed_here: dict[str, object] = {}
         self._aborted: set[str] = set()
         self._changed = asyncio.Event()
         self._commanded_return = False
@@ -82,7 +83,16 @@ class MissionExecutor:
             return []
         if state.retired(self.drone_id):
             return []
-        return state.route_of(self.drone_id, self.config.mission.max_attempts)
+        return [w for w in state.route_of(self.drone_id, self.config.mission.max_attempts)
+                if not self._awaiting_reassignment(w)]
+
+    def _awaiting_reassignment(self, waypoint_id: str) -> bool:
+        """A waypoint whose capture failed here stays skipped until an auction gives it out
+        again (to another drone, or back to this one if it is the only one left)."""
+        if waypoint_id not in self._failed_here:
+            return False
+        assignment = self.kb.state.assignment(waypoint_id)
+        return assignment is not None and assignment.version() == self._failed_here[waypoint_id]
 
     async def retire(self, reason: str) -> None:
         """Leave the mission: hand this drone's remaining work to the fleet."""
@@ -208,6 +218,9 @@ class MissionExecutor:
         else:
             self.rejected += 1
             self._consecutive_rejections += 1
+            assignment = state.assignment(target)
+            if assignment is not None:
+                self._failed_here[target] = assignment.version()
             await self.sync.publish(Facts(state.mission_id, rejections=(outcome.fact,)))  # type: ignore[arg-type]
             if self._consecutive_rejections >= self.config.mission.bad_camera_after:
                 await self.retire(

@@ -11,7 +11,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from agent.sim.faults import FaultSpecError, parse_drone_fault, parse_partition
+from agent.sim.faults import DRONE_FAULTS, FaultSpecError, parse_drone_fault, parse_partition
 
 FAULT_HELP = "ID@F: drone ID, when it has done fraction F (0..1) of its work"
 
@@ -31,6 +31,8 @@ def add_parser(subparsers: Any) -> None:
                    help="simulated time runs this many times faster (default 10)")
     p.add_argument("--altitude", type=float, default=20.0, help="inspection altitude, m")
     p.add_argument("--kill", action="append", default=[], metavar="ID@F", help=FAULT_HELP)
+    p.add_argument("--restart", action="append", default=[], metavar="ID@F",
+                   help="ID's agent is SIGKILLed and restarted (its vehicle keeps flying)")
     p.add_argument("--blur", action="append", default=[], metavar="ID@F",
                    help="ID's captures are motion-blurred from then on")
     p.add_argument("--glare", action="append", default=[], metavar="ID@F",
@@ -71,7 +73,7 @@ def _options(args: argparse.Namespace) -> Any:
         raise ValueError("--speedup must be > 0")
     ids = {str(i + 1) for i in range(args.drones)}
     faults = [parse_drone_fault(kind, text, ids)
-              for kind in ("kill", "blur", "glare", "battery") for text in getattr(args, kind)]
+              for kind in DRONE_FAULTS for text in getattr(args, kind)]
     if args.autopilot and any(f.kind == "battery" for f in faults):
         raise ValueError("--battery needs stub autopilots (not --autopilot)")
     partitions = [parse_partition(text, ids) for text in args.partition]

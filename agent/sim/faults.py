@@ -2,6 +2,7 @@
 
 Syntax (one flag per fault, repeatable):
   --kill ID@F            agent and vehicle die together (SIGKILL) at fraction F of ID's work
+  --restart ID@F         ID's agent is SIGKILLed and started again; its vehicle keeps flying
   --blur ID@F            ID's captures are motion-blurred from then on
   --glare ID@F           ID's captures show sun glare from then on
   --battery ID@F:PCT     ID's battery drops to PCT % at that point
@@ -16,7 +17,8 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
-FaultKind = Literal["kill", "blur", "glare", "battery"]
+FaultKind = Literal["kill", "restart", "blur", "glare", "battery"]
+DRONE_FAULTS: tuple[FaultKind, ...] = ("kill", "restart", "blur", "glare", "battery")
 
 _DRONE_FAULT = re.compile(r"^(?P<id>[A-Za-z0-9_.-]+)@(?P<f>[0-9.]+)(?::(?P<pct>[0-9.]+))?$")
 _PARTITION = re.compile(r"^(?P<groups>[A-Za-z0-9_.,|-]+)@(?P<f>[0-9.]+)(?::(?P<secs>[0-9.]+))?$")

@@ -87,6 +87,7 @@ def summarise(run: SimRun) -> dict[str, Any]:
         "waypoints_inspected": len(inspected),
         "waypoints_duplicated": len(duplicated),
         "waypoints_failed": len(failed),
+        "captures_rejected": sum(len(state.rejections(s.waypoint_id)) for s in statuses),
         "failed": {s.waypoint_id: list(s.reasons) for s in failed},
         "auctions": len({a.auction_id for a in state.auctions()}),
         "detection_latency_s": detection,

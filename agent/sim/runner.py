@@ -30,6 +30,7 @@ from auction.geo import LocalFrame, south_west_corner
 log = structlog.get_logger(__name__)
 
 POLL_S = 0.2
+RESTART_DELAY_S = 1.0
 MAX_ATTEMPTS = 3
 
 
@@ -248,6 +249,10 @@ async def _apply(run: SimRun, fault: DroneFault, mission_s: float) -> None:
     run.events.append(FaultEvent(fault.describe(), fault.drone_id, time.time(), mission_s))
     if fault.kind == "kill":
         fleet.kill(fault.drone_id, vehicle=not run.options.autopilots)
+    elif fault.kind == "restart":
+        fleet.kill(fault.drone_id, vehicle=False)
+        await asyncio.sleep(RESTART_DELAY_S)
+        await fleet.restart_agent(fault.drone_id)
     elif fault.kind in ("blur", "glare"):
         path = drone.folder / "sim-camera.json"
         faults = json.loads(path.read_text()) if path.exists() else {}

@@ -29,7 +29,7 @@ times = st.floats(0, 1e4, allow_nan=False)
 assignments = st.builds(
     AssignmentFact, waypoint_id=wp_ids, drone_id=drones,
     auction_id=st.sampled_from(["a1", "a2", "a3"]), epoch=st.integers(0, 4),
-    initiator=drones, stamp=st.integers(0, 2), seq=st.integers(0, 5),
+    initiator=drones, stamp=st.integers(0, 2), seq=st.integers(0, 5), revision=st.integers(0, 1),
 )
 inspections = st.builds(
     InspectionFact, waypoint_id=wp_ids, drone_id=drones,

@@ -77,3 +77,57 @@ def test_a_bad_plan_file_names_the_feature(procs: ProcessGroup, tmp_path: Path) 
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 2
     assert "feature 1: lat 137.44 outside" in stderr.decode()
+
+
+SMALL = ["--drones", "3", "--waypoints", "12", "--speedup", "20"]
+
+
+def test_a_killed_drone_s_work_is_finished_by_the_survivors(
+    procs: ProcessGroup, tmp_path: Path,
+) -> None:
+    summary = run_sim(procs, tmp_path, *SMALL, "--kill", "3@0.4")
+    assert summary["faults_not_applied"] == []
+    assert summary["completed"]
+    assert summary["waypoints_inspected"] == 12
+    assert summary["waypoints_duplicated"] == 0
+    assert summary["per_drone"]["3"]["state"] == "killed"
+    assert summary["detection_latency_s"]["3"] < 2.0
+    assert "3" in summary["recovery_latency_s"]
+    assert summary["knowledge_bases_equal"]
+
+
+def test_blurred_captures_are_reassigned_and_all_end_accepted(
+    procs: ProcessGroup, tmp_path: Path,
+) -> None:
+    summary = run_sim(procs, tmp_path, *SMALL, "--blur", "3@0.3")
+    assert summary["completed"]
+    assert summary["captures_rejected"] >= 1
+    assert summary["waypoints_inspected"] == 12
+    assert summary["waypoints_failed"] == 0
+    assert summary["auctions"] >= 2
+    assert summary["per_drone"]["3"]["state"].startswith("retired: bad camera")
+
+
+def test_low_battery_hands_off_and_returns(procs: ProcessGroup, tmp_path: Path) -> None:
+    summary = run_sim(procs, tmp_path, *SMALL, "--battery", "3@0.3:30")
+    assert summary["completed"]  # completed includes: every living drone back on the ground
+    assert summary["waypoints_inspected"] == 12
+    assert summary["waypoints_duplicated"] == 0
+    assert summary["per_drone"]["3"]["state"].startswith("retired: low battery")
+
+
+def test_an_agent_killed_and_restarted_resumes_from_its_knowledge_base(
+    procs: ProcessGroup, tmp_path: Path,
+) -> None:
+    summary = run_sim(procs, tmp_path, *SMALL, "--restart", "3@0.4")
+    assert summary["completed"]
+    assert summary["waypoints_inspected"] == 12
+    assert summary["waypoints_duplicated"] == 0
+    events = [json.loads(line) for line in
+              (tmp_path / "fleet" / "drone-3" / "agent.log").read_text().splitlines()
+              if line.startswith("{")]
+    ready = [i for i, e in enumerate(events) if e.get("event") == "agent_ready"]
+    assert len(ready) == 2
+    after_restart = events[ready[1]:]
+    assert any(e.get("event") == "capture_scored" for e in after_restart)
+    assert ready[1] > 0 and events[ready[1]].get("incarnation") == 1
