@@ -89,6 +89,7 @@ class Autopilot:
         self.gps_restore_at: float | None = None
         self.airborne_since: float | None = None
         self.bad_frames = 0
+        self._own_components = {(self.sysid, AUTOPILOT_COMPID), (self.sysid, CAMERA_COMPID)}
         self._last_sim: float | None = None
         self._reached = -1
         self._reached_repeats = REACHED_REPEATS
@@ -101,8 +102,8 @@ class Autopilot:
 
     def receive(self, msg: MAVLinkMessage, sender: tuple[int, int], now: Now) -> list[Outgoing]:
         """Handle one decoded message from `sender` (sysid, compid)."""
-        if not self.link_up(now) or sender[0] == self.sysid:
-            return []
+        if not self.link_up(now) or sender in self._own_components:
+            return []  # our own datagrams echoed back; a companion (same sysid) is welcome
         kind = msg.get_type()
         out: list[Output] = []
         if kind == "HEARTBEAT":

@@ -58,6 +58,7 @@ class Command:
     command: int
     params: tuple[float, float, float, float, float, float, float]
     frame: int | None
+    target_system: int
     target_component: int
     sender: tuple[int, int]
 
@@ -71,7 +72,9 @@ class Command:
                     (math.nan if msg.y == 0x7FFFFFFF else y * 1e-7),
                 )
             params = (msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z)
-            return cls(msg.command, params, msg.frame, msg.target_component, sender)
+            return cls(
+                msg.command, params, msg.frame, msg.target_system, msg.target_component, sender
+            )
         params = (
             msg.param1,
             msg.param2,
@@ -81,7 +84,7 @@ class Command:
             msg.param6,
             msg.param7,
         )
-        return cls(msg.command, params, None, msg.target_component, sender)
+        return cls(msg.command, params, None, msg.target_system, msg.target_component, sender)
 
     def p(self, index: int) -> float:
         """Parameter `index` (1-based, like the MAVLink spec)."""
@@ -140,6 +143,8 @@ class CommandHandler:
 
     def addressed_component(self, cmd: Command) -> int | None:
         """The component that answers: autopilot, camera, or None (not for us)."""
+        if cmd.target_system not in (self.sysid, 0):
+            return None
         if cmd.target_component == CAMERA_COMPID:
             return CAMERA_COMPID
         if cmd.target_component == 0:

@@ -93,8 +93,7 @@ class Land:
             speed_down=down,
             accel_v=2.0,
         )
-        # Aim a little below ground so the descent does not slow to a crawl at touchdown.
-        return Setpoint(self.north, self.east, vehicle.ground_alt - 1.0, limits, None)
+        return Setpoint(self.north, self.east, vehicle.ground_alt, limits, None)
 
 
 class ReturnToLaunch:

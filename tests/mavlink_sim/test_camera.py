@@ -46,19 +46,10 @@ async def test_mavsdk_take_photo_reports_the_capture_with_the_vehicle_position(
 
 def test_image_start_capture_to_the_autopilot_is_answered_with_the_picture():
     sim = Sim(speedup=10.0)
+    nan = float("nan")
     out = sim.send(
         M.MAVLink_command_long_message(
-            1,
-            1,
-            M.MAV_CMD_IMAGE_START_CAPTURE,
-            0,
-            0,
-            0,
-            1,
-            7,
-            float("nan"),
-            float("nan"),
-            float("nan"),
+            1, 1, M.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 0, 1, 7, nan, nan, nan
         )
     )
     kinds = [m.get_type() for m in out]
@@ -71,21 +62,11 @@ def test_image_start_capture_to_the_autopilot_is_answered_with_the_picture():
 
 def test_an_interval_capture_takes_the_requested_number_of_pictures():
     sim = Sim(speedup=10.0)
-    sim.send(
-        M.MAVLink_command_long_message(
-            100,
-            100,
-            M.MAV_CMD_IMAGE_START_CAPTURE,
-            0,
-            0,
-            2.0,
-            3,
-            0,
-            float("nan"),
-            float("nan"),
-            float("nan"),
-        )
+    nan = float("nan")
+    start = M.MAVLink_command_long_message(
+        1, 100, M.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 2.0, 3, 0, nan, nan, nan
     )
+    assert sim.send(start)[0].result == M.MAV_RESULT_ACCEPTED
     sim.run(2.0)  # 20 simulated seconds: room for ten, but three were asked for
     shots = [m for m in sim.sent if m.get_type() == "CAMERA_IMAGE_CAPTURED"]
     assert [m.image_index for m in shots] == [0, 1, 2]

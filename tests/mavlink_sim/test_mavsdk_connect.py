@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from mavsdk.asyncio import Autopilot, Vehicle
+from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk, Vehicle
 from mavsdk.plugins.telemetry import FixType, FlightMode
 
 from mavlink_sim import DEFAULT_HOME
-from tests.mavlink_sim.support import first, healthy
+from mavlink_sim.dialect import mavlink as M
+from tests.mavlink_sim.support import Sim, connect, first, healthy
 
 
 async def test_mavsdk_finds_a_px4_multicopter_with_system_id_instance_plus_one(
@@ -59,3 +60,24 @@ async def test_vehicle_starts_spaced_east_of_home_by_instance(start_stub, mavsdk
     position = await first(drone.telemetry.subscribe_position())
     assert abs(position.latitude_deg - DEFAULT_HOME.lat) < 1e-6
     assert position.longitude_deg > DEFAULT_HOME.lon + 1.5e-4  # ~20 m east at 35 deg N
+
+
+async def test_a_companion_computer_sharing_the_vehicles_system_id_flies_it(start_stub):
+    stub = await start_stub()
+    instances: list[Mavsdk] = []
+    config = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
+    assert (config.system_id, config.component_id) == (1, 195)  # the vehicle's own sysid
+    try:
+        drone = await connect(stub.port, sysid=1, compid=195, cleanup=instances)
+        await healthy(drone)
+        await drone.action.arm()
+        assert await first(drone.telemetry.subscribe_armed(), bool)
+    finally:
+        for mavsdk in instances:
+            mavsdk.destroy()
+
+
+def test_commands_for_another_system_are_left_alone():
+    sim = Sim()
+    out = sim.send(M.MAVLink_command_long_message(7, 1, 400, 0, 1, *[float("nan")] * 6))
+    assert out == [] and not sim.ap.vehicle.armed
