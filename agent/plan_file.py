@@ -18,11 +18,10 @@ import io
 import json
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from auction.model import Waypoint
+from agent.kb.facts import Waypoint
 
 MAV_CMD_NAV_WAYPOINT = 16
 
@@ -31,22 +30,7 @@ class PlanError(ValueError):
     """A plan file that cannot be used, with where and why."""
 
 
-@dataclass(frozen=True)
-class PlanWaypoint:
-    """One waypoint of a plan; `alt_m` None = the mission's default altitude."""
-
-    id: str
-    lat: float
-    lon: float
-    alt_m: float | None = None
-    row: str = ""
-
-    def to_auction(self, default_alt_m: float = 0.0) -> Waypoint:
-        return Waypoint(self.id, self.lat, self.lon,
-                        self.alt_m if self.alt_m is not None else default_alt_m)
-
-
-def read_plan(path: str | Path) -> list[PlanWaypoint]:
+def read_plan(path: str | Path) -> list[Waypoint]:
     """Parse a plan file; PlanError on anything wrong (the message names the file)."""
     p = Path(path)
     try:
@@ -59,7 +43,7 @@ def read_plan(path: str | Path) -> list[PlanWaypoint]:
         raise PlanError(f"{p}: {exc}") from None
 
 
-def parse_plan(text: str, suffix: str = "") -> list[PlanWaypoint]:
+def parse_plan(text: str, suffix: str = "") -> list[Waypoint]:
     stripped = text.lstrip()
     if suffix == ".csv" or (not stripped.startswith(("{", "[")) and suffix not in (
             ".json", ".geojson", ".plan")):
@@ -110,7 +94,7 @@ def _ident(value: Any, where: str) -> str:
     return text
 
 
-def _unique(points: list[PlanWaypoint]) -> list[PlanWaypoint]:
+def _unique(points: list[Waypoint]) -> list[Waypoint]:
     seen: set[str] = set()
     for p in points:
         if p.id in seen:
@@ -122,8 +106,8 @@ def _unique(points: list[PlanWaypoint]) -> list[PlanWaypoint]:
 # ---- formats ----------------------------------------------------------------------------
 
 
-def parse_csv(text: str) -> list[PlanWaypoint]:
-    out: list[PlanWaypoint] = []
+def parse_csv(text: str) -> list[Waypoint]:
+    out: list[Waypoint] = []
     rows = csv.reader(io.StringIO(text))
     for lineno, row in enumerate(rows, start=1):
         cells = [c.strip() for c in row]
@@ -135,7 +119,7 @@ def parse_csv(text: str) -> list[PlanWaypoint]:
         if len(cells) not in (3, 4):
             raise PlanError(f"{where}: expected id,lat,lon[,alt_m], got {len(cells)} fields")
         lat, lon, alt = _point(cells[1], cells[2], cells[3] if len(cells) == 4 else None, where)
-        out.append(PlanWaypoint(_ident(cells[0], where), lat, lon, alt))
+        out.append(Waypoint(_ident(cells[0], where), lat, lon, alt))
     if not out:
         raise PlanError("no waypoints in the CSV")
     return out
@@ -152,8 +136,8 @@ def _features(doc: Any) -> Iterable[tuple[int, dict[str, Any]]]:
     return [(i, f) for i, f in enumerate(features)]
 
 
-def parse_geojson(doc: Any) -> list[PlanWaypoint]:
-    out: list[PlanWaypoint] = []
+def parse_geojson(doc: Any) -> list[Waypoint]:
+    out: list[Waypoint] = []
     for index, feature in _features(doc):
         where = f"feature {index}"
         if not isinstance(feature, dict) or feature.get("type") != "Feature":
@@ -172,14 +156,14 @@ def parse_geojson(doc: Any) -> list[PlanWaypoint]:
         if kind == "Point":
             lat, lon, alt = _position(coords, where, alt_prop)
             fid = _ident(raw_id, where) if raw_id is not None else f"wp{index + 1}"
-            out.append(PlanWaypoint(fid, lat, lon, alt))
+            out.append(Waypoint(fid, lat, lon, alt))
         elif kind == "LineString":
             if not isinstance(coords, list) or len(coords) < 2:
                 raise PlanError(f"{where}: a LineString needs at least 2 positions")
             row = _ident(raw_id, where) if raw_id is not None else f"row{index + 1}"
             for k, position in enumerate(coords):
                 lat, lon, alt = _position(position, f"{where} vertex {k}", alt_prop)
-                out.append(PlanWaypoint(f"{row}-{k}", lat, lon, alt, row=row))
+                out.append(Waypoint(f"{row}-{k}", lat, lon, alt, row=row))
         else:
             raise PlanError(f"{where}: geometry {kind!r} is not supported (Point or LineString)")
     if not out:
@@ -194,12 +178,12 @@ def _position(coords: Any, where: str, alt_prop: Any) -> tuple[float, float, flo
     return _point(coords[1], coords[0], alt, where)
 
 
-def parse_qgc_plan(doc: dict[str, Any]) -> list[PlanWaypoint]:
+def parse_qgc_plan(doc: dict[str, Any]) -> list[Waypoint]:
     mission = doc.get("mission")
     items = mission.get("items") if isinstance(mission, dict) else None
     if not isinstance(items, list):
         raise PlanError("QGroundControl plan has no mission.items list")
-    out: list[PlanWaypoint] = []
+    out: list[Waypoint] = []
     for index, item in enumerate(items):
         where = f"mission item {index}"
         if not isinstance(item, dict):
@@ -214,7 +198,7 @@ def parse_qgc_plan(doc: dict[str, Any]) -> list[PlanWaypoint]:
             raise PlanError(f"{where}: params must be a list of 7 numbers")
         lat, lon, alt = _point(params[4], params[5], params[6], where)
         jump = item.get("doJumpId", index + 1)
-        out.append(PlanWaypoint(f"wp{_ident(jump, where)}", lat, lon, alt))
+        out.append(Waypoint(f"wp{_ident(jump, where)}", lat, lon, alt))
     if not out:
         raise PlanError("no NAV_WAYPOINT items in the plan")
     return out

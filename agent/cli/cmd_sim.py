@@ -60,7 +60,6 @@ def add_parser(subparsers: Any) -> None:
 
 
 def _options(args: argparse.Namespace) -> Any:
-    from agent.kb.facts import Waypoint
     from agent.plan_file import PlanError, read_plan
     from agent.pv_layout import pv_plant_layout
     from agent.sim.runner import SimOptions
@@ -83,7 +82,7 @@ def _options(args: argparse.Namespace) -> Any:
         raise ValueError(str(exc)) from None
     if not points:
         raise ValueError("the mission has no waypoints")
-    waypoints = tuple(Waypoint(p.id, p.lat, p.lon, p.alt_m, p.row) for p in points)
+    waypoints = tuple(points)
     out = args.out or Path(tempfile.mkdtemp(prefix="pvswarm-sim-"))
     return SimOptions(
         drones=args.drones, waypoints=waypoints, out=out, speedup=args.speedup,

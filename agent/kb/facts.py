@@ -9,6 +9,7 @@ from typing import Annotated
 
 import msgspec
 
+from auction.model import Waypoint as AuctionWaypoint
 from auction.model import drone_order_key
 
 Id = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
@@ -28,6 +29,10 @@ class Waypoint(Fact, frozen=True):
     lon: Longitude
     alt_m: float | None = None
     row: str = ""
+
+    def to_auction(self, default_alt_m: float = 0.0) -> AuctionWaypoint:
+        return AuctionWaypoint(self.id, self.lat, self.lon,
+                               self.alt_m if self.alt_m is not None else default_alt_m)
 
 
 class MissionSpec(Fact, frozen=True):

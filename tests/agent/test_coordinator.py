@@ -7,7 +7,6 @@ from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import msgspec
 import pytest
 
 from agent.config import AgentConfig, parse_config
@@ -21,11 +20,7 @@ from auction.behaviour import AuctionBehaviour
 from auction.model import Participant
 from swarmlink import InProcNetwork, InProcNode
 
-WAYPOINTS = tuple(
-    msgspec.convert(msgspec.to_builtins(p), type=__import__("agent.kb.facts").kb.facts.Waypoint)
-    if False else __import__("agent.kb.facts", fromlist=["Waypoint"]).Waypoint(p.id, p.lat, p.lon)
-    for p in pv_plant_layout(12, seed=1)
-)
+WAYPOINTS = tuple(pv_plant_layout(12, seed=1))
 SPEC = MissionSpec.create("fleet", "test", 1.0, 20.0, WAYPOINTS)
 
 
