@@ -1,0 +1,194 @@
+"""`pvswarm mission start|status|abort`: the operator's commands, from a laptop on the fleet's
+network. Starting a mission needs no ground station afterwards: the command may exit."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, NoReturn
+
+CONFIG_SEARCH = (Path("~/.config/pvswarm/operator.toml"), Path("/etc/pvswarm/operator.toml"),
+                 Path("/etc/pvswarm/agent.toml"))
+
+
+def add_parser(subparsers: Any) -> None:
+    p = subparsers.add_parser("mission", help="start, follow or abort a fleet mission")
+    sub = p.add_subparsers(dest="mission_command", metavar="ACTION", required=True)
+
+    def common(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--config", type=Path, default=None,
+                       help="operator (or agent) TOML with fleet_id, fleet_secret_file and "
+                            "[swarmlink]; default: " + ", ".join(str(c) for c in CONFIG_SEARCH))
+        q.add_argument("--fleet", default=None, help="fleet id (overrides the config's)")
+        q.add_argument("--wait", type=float, default=10.0,
+                       help="seconds to wait for drones to answer (default 10)")
+
+    start = sub.add_parser("start", help="hand a plan to every reachable drone")
+    start.add_argument("plan", type=Path, help="GeoJSON (points or panel-row lines), "
+                                               "QGroundControl .plan, or CSV id,lat,lon[,alt_m]")
+    start.add_argument("--altitude", type=float, default=20.0,
+                       help="inspection altitude above home for waypoints without one, m")
+    start.add_argument("--name", default=None, help="mission name (default: the file name)")
+    common(start)
+    start.set_defaults(handler=run_start)
+
+    status = sub.add_parser("status", help="live view of every drone (Ctrl-C to leave)")
+    status.add_argument("--once", action="store_true", help="print one snapshot and exit")
+    status.add_argument("--json", action="store_true", help="one JSON object (implies --once)")
+    common(status)
+    status.set_defaults(handler=run_status)
+
+    abort = sub.add_parser("abort", help="every drone returns and lands")
+    abort.add_argument("--mission", default=None, help="mission id (default: the current one)")
+    common(abort)
+    abort.set_defaults(handler=run_abort)
+
+
+def _operator(args: argparse.Namespace) -> Any:
+    """The operator link's SwarmLink config, or SystemExit(2) with the reason."""
+    from agent.config import ConfigError, load_operator_config
+
+    path = args.config
+    if path is None:
+        path = next((c.expanduser() for c in CONFIG_SEARCH if c.expanduser().exists()), None)
+        if path is None:
+            _fail("no operator config found; pass --config FILE")
+    try:
+        return load_operator_config(path, args.fleet).swarmlink_config()
+    except (ConfigError, ValueError) as exc:
+        _fail(str(exc))
+
+
+def _fail(message: str, code: int = 2) -> NoReturn:
+    print(f"pvswarm mission: {message}", file=sys.stderr)
+    raise SystemExit(code)
+
+
+def run_start(args: argparse.Namespace) -> int:
+    from agent.kb.facts import MissionSpec
+    from agent.plan_file import PlanError, read_plan
+
+    try:
+        waypoints = tuple(read_plan(args.plan))
+    except PlanError as exc:
+        _fail(f"{exc}; nothing was sent")
+    if not waypoints:
+        _fail(f"{args.plan}: no waypoints; nothing was sent")
+    if not 0 < args.altitude <= 120:
+        _fail("--altitude must be within (0, 120] m")
+    link = _operator(args)
+    spec = MissionSpec.create(link.fleet_id, args.name or args.plan.name, time.time(),
+                              args.altitude, waypoints)
+    return asyncio.run(_start(link, spec, args.wait))
+
+
+async def _start(link: Any, spec: Any, wait_s: float) -> int:
+    from agent.operator import OperatorLink
+
+    async with OperatorLink(link) as op:
+        if not await op.wait_until(lambda: bool(op.drones), wait_s):
+            _fail(f"no drone of fleet {link.fleet_id!r} answered within {wait_s:g} s", 1)
+        await op.start_mission(spec)
+
+        def accepted() -> set[str]:
+            return {d for d, s in op.statuses.items() if s.mission_id == spec.mission_id}
+
+        deadline = time.monotonic() + wait_s
+        while accepted() < set(op.drones) and time.monotonic() < deadline:
+            await op.wait_until(lambda: accepted() >= set(op.drones), 2.0)
+            op.resend_mission()
+        got = sorted(accepted())
+        print(f"mission {spec.mission_id} ({len(spec.waypoints)} waypoints) sent to fleet "
+              f"{link.fleet_id}: accepted by {len(got)} drone(s): {', '.join(got) or 'none'}")
+        missing = sorted(set(op.drones) - set(got))
+        if missing:
+            print(f"not confirmed yet: {', '.join(missing)} (they will get it from their peers)")
+        return 0 if got else 1
+
+
+def run_status(args: argparse.Namespace) -> int:
+    return asyncio.run(_status(_operator(args), args.wait, args.once or args.json, args.json))
+
+
+async def _status(link: Any, wait_s: float, once: bool, as_json: bool) -> int:
+    from rich.console import Console
+    from rich.live import Live
+
+    from agent.cli.sim_view import drone_table
+    from agent.kb.state import WaypointState
+    from agent.operator import OperatorLink
+
+    async with OperatorLink(link, serve=False) as op:
+        await op.wait_until(lambda: bool(op.drones) and set(op.drones) <= set(op.statuses),
+                            wait_s)
+        await asyncio.sleep(min(2.5, wait_s))  # one digest round brings the mission state
+
+        def snapshot() -> dict[str, Any]:
+            state = op.kb.state
+            counts = {s.value: 0 for s in WaypointState}
+            for status in state.statuses(3):
+                counts[status.state.value] += 1
+            return {
+                "mission_id": op.current_mission_id(), "waypoints": counts,
+                "drones": {d: {"state": s.state, "battery_pct": round(s.battery_pct, 1),
+                               "inspected": s.inspected, "assigned": s.assigned,
+                               "in_air": s.in_air, "lat": s.lat, "lon": s.lon,
+                               "reachable": d in op.drones}
+                           for d, s in sorted(op.statuses.items())},
+            }
+
+        def table() -> Any:
+            snap = snapshot()
+            rows = {d: (v["state"] if v["reachable"] else f"unreachable ({v['state']})",
+                        v["inspected"], v["assigned"], v["battery_pct"])
+                    for d, v in snap["drones"].items()}
+            counts = snap["waypoints"]
+            return drone_table(rows, f"mission {snap['mission_id'] or '-'}: "
+                                     f"{counts['inspected']} inspected, {counts['failed']} failed,"
+                                     f" {counts['assigned'] + counts['unassigned']} to do")
+
+        if as_json:
+            print(json.dumps(snapshot(), sort_keys=True))
+            return 0 if op.statuses else 1
+        console = Console()
+        if once:
+            console.print(table())
+            return 0 if op.statuses else 1
+        with Live(table(), console=console, refresh_per_second=2) as live:
+            try:
+                while True:
+                    await asyncio.sleep(0.5)
+                    live.update(table())
+            except asyncio.CancelledError:
+                pass
+        return 0
+
+
+def run_abort(args: argparse.Namespace) -> int:
+    return asyncio.run(_abort(_operator(args), args.mission, args.wait))
+
+
+async def _abort(link: Any, mission_id: str | None, wait_s: float) -> int:
+    from agent.operator import OperatorLink
+
+    async with OperatorLink(link, serve=False) as op:
+        await op.wait_until(lambda: bool(op.drones) and set(op.drones) <= set(op.statuses),
+                            wait_s)
+        target = mission_id or op.current_mission_id()
+        if not target:
+            _fail("no mission is running (no drone reports one); pass --mission ID", 1)
+        op.abort(target)
+
+        def leaving() -> set[str]:
+            return {d for d, s in op.statuses.items() if s.mission_id == target and (
+                s.state in ("returning", "aborted") or not s.in_air)}
+
+        await op.wait_until(lambda: leaving() >= set(op.drones), wait_s)
+        got = sorted(leaving())
+        print(f"abort of mission {target} sent; returning or landed: {', '.join(got) or 'none'}")
+        return 0 if got else 1
+

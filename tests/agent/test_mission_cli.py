@@ -1,0 +1,92 @@
+"""The operator's commands against a running two-drone fleet: start, status, abort."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sys
+from collections.abc import AsyncIterator
+from pathlib import Path
+
+import pytest
+
+from agent.sim.fleet import FleetOptions, SimFleet
+
+pytestmark = pytest.mark.slow
+HOME = (37.4410, -5.9880, 50.0)
+
+
+@pytest.fixture
+async def fleet(tmp_path: Path) -> AsyncIterator[tuple[SimFleet, Path]]:
+    sim = SimFleet(tmp_path / "fleet", FleetOptions(drones=2, speedup=5.0, home=HOME))
+    sim.write_configs()
+    operator = tmp_path / "operator.toml"
+    operator.write_text(
+        f'fleet_id = "sim"\nfleet_secret_file = "{sim.secret_file}"\n[swarmlink]\n'
+        f"connect = {json.dumps(sim.endpoints)}\n"
+    )
+    async with sim:
+        await sim.start()
+        yield sim, operator
+
+
+async def pvswarm(*args: str, limit_s: float = 60) -> tuple[int, str, str]:
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "agent.cli.main", "--log-format", "json", *args,
+        stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
+    )
+    try:
+        out, err = await asyncio.wait_for(proc.communicate(), limit_s)
+    except TimeoutError:
+        proc.kill()
+        await proc.wait()
+        raise
+    assert proc.returncode is not None
+    return proc.returncode, out.decode(), err.decode()
+
+
+def plan(tmp_path: Path) -> Path:
+    path = tmp_path / "rows.csv"
+    rows = [f"r{i},{HOME[0] + 0.0002 * (i + 1):.7f},{HOME[1] + 0.0001 * i:.7f}" for i in range(6)]
+    path.write_text("id,lat,lon\n" + "\n".join(rows) + "\n")
+    return path
+
+
+async def test_start_status_and_abort_a_mission(
+    fleet: tuple[SimFleet, Path], tmp_path: Path,
+) -> None:
+    _, operator = fleet
+    code, out, err = await pvswarm("mission", "start", str(plan(tmp_path)), "--config",
+                                   str(operator), "--wait", "30")
+    assert code == 0, err[-2000:]
+    assert "accepted by 2 drone(s)" in out
+
+    deadline = asyncio.get_running_loop().time() + 60
+    while True:
+        code, out, err = await pvswarm("mission", "status", "--json", "--config", str(operator))
+        assert code == 0, err[-2000:]
+        status = json.loads(out)
+        flying = [d for d in status["drones"].values() if d["in_air"]]
+        if flying or asyncio.get_running_loop().time() > deadline:
+            break
+    assert set(status["drones"]) == {"1", "2"}
+    assert flying, status
+    assert sum(status["waypoints"].values()) == 6
+
+    code, out, err = await pvswarm("mission", "abort", "--config", str(operator), "--wait", "30")
+    assert code == 0, err[-2000:]
+    assert "abort of mission" in out
+
+
+async def test_a_bad_plan_sends_nothing(fleet: tuple[SimFleet, Path], tmp_path: Path) -> None:
+    _, operator = fleet
+    bad = tmp_path / "bad.csv"
+    bad.write_text("id,lat,lon\nr1,37.44,-5.98\nr2,not-a-number,-5.98\n")
+    code, _, err = await pvswarm("mission", "start", str(bad), "--config", str(operator))
+    assert code == 2
+    assert "line 3" in err and "nothing was sent" in err
+
+
+async def test_no_config_is_a_clear_error(tmp_path: Path) -> None:
+    code, _, err = await pvswarm("mission", "status", "--config", str(tmp_path / "none.toml"))
+    assert code == 2 and "cannot read config" in err
