@@ -71,14 +71,13 @@ class MissionSettings(_Table):
 
 class ServiceSettings(_Table):
     on_stop: Literal["land", "rtl", "hand-off"] = "land"
-    watchdog: bool = True
 
 
 class AgentConfig(_Table):
     drone_id: DroneId
     fleet_id: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")]
     fleet_secret_file: str
-    data_dir: str
+    data_dir: str = ""
     time_scale: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] = 1.0
     autopilot: AutopilotConfig = msgspec.field(default_factory=AutopilotConfig)
     swarmlink: dict[str, Any] = msgspec.field(default_factory=dict)
@@ -150,6 +149,11 @@ def parse_config(data: dict[str, Any], *, base_dir: Path | None = None) -> Agent
         cfg = msgspec.convert(data, AgentConfig)
     except msgspec.ValidationError as exc:
         raise ConfigError(_key_of(exc)) from None
+    if not cfg.data_dir:
+        state_dir = os.environ.get("STATE_DIRECTORY", "").split(":")[0]
+        if not state_dir:
+            raise ConfigError("data_dir: required (or run under systemd with StateDirectory=)")
+        cfg = msgspec.structs.replace(cfg, data_dir=state_dir)
     if base_dir is not None:
         def resolve(p: str) -> str:
             return p if not p or os.path.isabs(p) else str((base_dir / p).resolve())

@@ -71,3 +71,14 @@ def test_weak_or_exposed_fleet_secret_is_refused(
     cfg = load_config(write(tmp_path, MINIMAL, secret=secret, mode=mode))
     with pytest.raises(ConfigError, match=message):
         cfg.read_fleet_secret()
+
+
+def test_data_dir_defaults_to_systemd_state_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    text = MINIMAL.replace('data_dir = "data"\n', "")
+    monkeypatch.delenv("STATE_DIRECTORY", raising=False)
+    with pytest.raises(ConfigError, match="data_dir"):
+        load_config(write(tmp_path, text))
+    monkeypatch.setenv("STATE_DIRECTORY", "/var/lib/pvswarm")
+    assert load_config(write(tmp_path, text)).data_dir == "/var/lib/pvswarm"
