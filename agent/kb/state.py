@@ -78,6 +78,7 @@ class MissionState:
         self._failures: dict[str, set[FailureFact]] = {}
         self._auctions: set[AuctionRecord] = set()
         self._drones: set[DroneFact] = set()
+        self._digests: tuple[str, dict[str, str]] | None = None
 
     @property
     def mission_id(self) -> str:
@@ -109,6 +110,8 @@ class MissionState:
         ]
         auctions = [a for a in facts.auctions if _add_to_set(self._auctions, a)]
         drones = [d for d in facts.drones if _add_to_set(self._drones, d)]
+        if new_spec or assignments or inspections or rejections or failures or auctions or drones:
+            self._digests = None
         return Facts(
             mission_id=self.mission_id, spec=new_spec,
             assignments=tuple(assignments), inspections=tuple(inspections),
@@ -147,15 +150,23 @@ class MissionState:
 
     def digest(self) -> str:
         """A digest of the whole state: equal digests mean equal knowledge."""
-        return hashlib.sha256(msgspec.msgpack.encode(self.facts())).hexdigest()[:32]
+        return self._digested()[0]
 
     def bucket_digests(self) -> dict[str, str]:
         """Digest per anti-entropy bucket, so peers exchange only the buckets that differ."""
-        names = [META_BUCKET, *(str(i) for i in range(BUCKETS))]
-        return {
-            name: hashlib.sha256(msgspec.msgpack.encode(self.facts([name]))).hexdigest()[:16]
-            for name in names
-        }
+        return dict(self._digested()[1])
+
+    def _digested(self) -> tuple[str, dict[str, str]]:
+        """Both digests, computed once per change of the state (peers ask every few seconds)."""
+        if self._digests is None:
+            names = [META_BUCKET, *(str(i) for i in range(BUCKETS))]
+            buckets = {
+                name: hashlib.sha256(msgspec.msgpack.encode(self.facts([name]))).hexdigest()[:16]
+                for name in names
+            }
+            whole = hashlib.sha256(msgspec.msgpack.encode(self.facts())).hexdigest()[:32]
+            self._digests = (whole, buckets)
+        return self._digests
 
     def status(self, waypoint_id: str, max_attempts: int) -> WaypointStatus:
         """Where one waypoint stands; `max_attempts` rejections make it failed."""
