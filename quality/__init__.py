@@ -6,7 +6,6 @@ thresholds per kind are `RgbThresholds` / `ThermalThresholds` (documented defaul
 captures with controllable defects come from `quality.synth`.
 """
 
-from quality.assess import assess, scores_of
 from quality.frames import KINDS, Kind
 from quality.report import QualityReport
 from quality.thresholds import (
@@ -16,6 +15,7 @@ from quality.thresholds import (
     defaults,
     from_mapping,
 )
+from quality.verdict import assess, scores_of
 
 __all__ = [
     "KINDS",

@@ -28,6 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from quality.frames import Grey
+from quality.scratch import buffer
+from quality.sharpness import SMOOTH_KSIZE
 
 HIGH_LEVEL = 250.0 / 255.0
 LOW_LEVEL = 5.0 / 255.0
@@ -36,10 +38,11 @@ NOISE_QUANTILE = 0.1
 SPIKE_RATIO = 4.0
 BAND_FRACTION = 1.0 / 64.0
 
-# Variance of (I - G1*I) for unit white noise, G1 the 7×7 sigma-1 Gaussian of `smooth`.
-_G1 = cv2.getGaussianKernel(7, 1.0)
+# Variance of (I - G1*I) for unit white noise, G1 the sigma-1 Gaussian of `smooth`.
+_G1 = cv2.getGaussianKernel(SMOOTH_KSIZE, 1.0)
 _G1_2D = (_G1 @ _G1.T).astype(np.float64)
-_RESIDUAL_GAIN = float(1.0 - 2.0 * _G1_2D[3, 3] + (_G1_2D**2).sum())
+_CENTRE = SMOOTH_KSIZE // 2
+_RESIDUAL_GAIN = float(1.0 - 2.0 * _G1_2D[_CENTRE, _CENTRE] + (_G1_2D**2).sum())
 
 
 @dataclass(frozen=True)
@@ -69,8 +72,9 @@ def rgb_exposure(grey: Grey) -> RgbExposure:
 def noise_sigma(grey: Grey, smoothed: Grey) -> float:
     """Sensor noise sigma from the flattest blocks of the fine residual (never below the
     quantisation floor of 1/sqrt(12) level)."""
-    residual = cv2.subtract(grey, smoothed)
-    power = cv2.multiply(residual, residual)
+    power = buffer("residual", grey.shape)
+    np.subtract(grey, smoothed, out=power)
+    np.multiply(power, power, out=power)
     rows = max(1, grey.shape[0] // NOISE_BLOCK_PX)
     cols = max(1, grey.shape[1] // NOISE_BLOCK_PX)
     blocks = cv2.resize(power, (cols, rows), interpolation=cv2.INTER_AREA)
@@ -81,7 +85,7 @@ def noise_sigma(grey: Grey, smoothed: Grey) -> float:
 
 
 def _percentiles(raw: NDArray[np.uint8 | np.uint16]) -> tuple[float, float]:
-    step = max(1, int(np.sqrt(raw.size / 20000)))  # ~20k samples: percentiles to ±0.1 %
+    step = max(1, int(np.sqrt(raw.size / 10000)))  # ~10-20k samples: ±0.1-0.2 % rank
     sample = raw[::step, ::step].ravel()
     lo_i, hi_i = int(0.01 * (sample.size - 1)), int(0.99 * (sample.size - 1))
     part = np.partition(sample, (lo_i, hi_i))
@@ -103,7 +107,9 @@ def thermal_exposure(raw: NDArray[np.uint8 | np.uint16], grey: Grey,
     """Exposure scores of a single-channel thermal frame in counts."""
     p1, p99 = _percentiles(raw)
     lo, hi, _, _ = cv2.minMaxLoc(raw)
-    sample = raw[::2, ::2]  # pile-up fractions need no more than a quarter of the pixels
+    # pile-up fractions need no more than a quarter of the pixels (contiguous: OpenCV
+    # would copy a strided view on every call)
+    sample = np.ascontiguousarray(raw[::2, ::2])
     top = float(np.iinfo(raw.dtype).max)
     band = max(1.0, np.floor((hi - lo) * BAND_FRACTION))
     sigma = noise_sigma(grey, smoothed)

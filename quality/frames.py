@@ -18,6 +18,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from quality.scratch import buffer
+
 Kind = Literal["rgb", "thermal"]
 KINDS: tuple[Kind, ...] = ("rgb", "thermal")
 
@@ -33,7 +35,8 @@ Grey = NDArray[np.float32]
 class Working:
     """A frame reduced to working size: what the measures consume.
 
-    `grey` is float32 luminance in the frame's own units (8-bit levels or raw counts);
+    `grey` is float32 luminance in the frame's own units (8-bit levels or raw counts), a
+    per-thread scratch buffer valid until this thread reduces its next frame;
     `colour` is the uint8 colour image (RGB only); `raw` is the reduced single-channel
     image in its original dtype (thermal only), for exact clipping counts.
     """
@@ -85,20 +88,23 @@ def check_frame(frame: object, kind: str) -> NDArray[np.uint8 | np.uint16]:
 
 
 def reduce(image: NDArray[Any], long_side: int) -> NDArray[Any]:
-    """Area-average `image` down so its long side is at most `long_side` pixels."""
+    """Area-average `image` down so its long side is at most `long_side` pixels (into
+    per-thread scratch buffers; `image` itself is returned if it is small enough)."""
     height, width = image.shape[:2]
+    step = 0
     while max(height, width) >= 2 * long_side:
         height, width = height // 2, width // 2
-        image = cv2.resize(image[: 2 * height, : 2 * width], (width, height),
-                           interpolation=cv2.INTER_AREA)
+        out = buffer(f"reduce{step}", (height, width, *image.shape[2:]), image.dtype)
+        cv2.resize(image[: 2 * height, : 2 * width], (width, height), dst=out,
+                   interpolation=cv2.INTER_AREA)
+        image, step = out, step + 1
     if max(height, width) > long_side:
         f = long_side / max(height, width)
         size = (max(1, round(width * f)), max(1, round(height * f)))
-        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+        out = buffer("reduce_final", (size[1], size[0], *image.shape[2:]), image.dtype)
+        cv2.resize(image, size, dst=out, interpolation=cv2.INTER_AREA)
+        image = out
     return np.asarray(image)
-
-
-_CHANNEL_MEAN = np.full((1, 3), 1.0 / 3.0, np.float32)
 
 
 def working(frame: NDArray[np.uint8 | np.uint16], kind: Kind,
@@ -106,11 +112,16 @@ def working(frame: NDArray[np.uint8 | np.uint16], kind: Kind,
     """Reduce a validated frame to the working resolution of its kind."""
     width = frame.shape[1]
     if kind == "rgb":
-        colour = reduce(np.ascontiguousarray(frame), long_side or RGB_WORKING_PX)
-        grey = np.asarray(cv2.transform(colour.astype(np.float32), _CHANNEL_MEAN), np.float32)
+        colour = np.asarray(reduce(np.ascontiguousarray(frame), long_side or RGB_WORKING_PX))
+        grey = buffer("grey", colour.shape[:2])
+        np.add(colour[:, :, 0], colour[:, :, 1], out=grey, dtype=np.float32)
+        np.add(grey, colour[:, :, 2], out=grey)
+        grey *= np.float32(1.0 / 3.0)  # the channel mean: the same in any channel order
         return Working("rgb", grey, 255.0, np.asarray(colour, np.uint8), None,
                        colour.shape[1] / width)
     raw = np.asarray(reduce(np.ascontiguousarray(frame), long_side or THERMAL_WORKING_PX))
+    grey = buffer("grey", raw.shape)
+    np.copyto(grey, raw, casting="unsafe")
     full = 255.0 if frame.dtype == np.uint8 else 65535.0
-    return Working("thermal", raw.astype(np.float32), full, None,
-                   np.asarray(raw, frame.dtype), raw.shape[1] / width)
+    return Working("thermal", grey, full, None, np.asarray(raw, frame.dtype),
+                   raw.shape[1] / width)

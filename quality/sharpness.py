@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from quality.frames import Grey
+from quality.scratch import buffer
 
 FINE_SIGMA = 1.0
 COARSE_SIGMA = 2.0
@@ -53,7 +54,8 @@ TILE_QUANTILE = 0.25
 MIN_TILE_ENERGY = 0.05
 
 _EXTRA = float(np.sqrt(COARSE_SIGMA**2 - FINE_SIGMA**2))
-_EXTRA_KERNEL = cv2.getGaussianKernel(11, _EXTRA).astype(np.float32)  # ±2.9 sigma
+_EXTRA_KERNEL = cv2.getGaussianKernel(9, _EXTRA).astype(np.float32)  # ±2.3 sigma
+SMOOTH_KSIZE = 5  # ±2 sigma
 _ONE = np.ones((1, 1), np.float32)
 _IDEAL_EDGE = 1.0 - float(np.sqrt(0.5))  # 1 - sqrt(E2/E1) of a perfect step edge
 
@@ -70,12 +72,12 @@ class Sharpness:
     def kind_of_blur(self, limit: float) -> str:
         """What a score below `limit` most likely is, in words for the operator.
 
-        Partial: the typical tile passes and the worst quarter is far below it. Motion:
+        Partial: the typical tile passes well and the worst quarter is far below it. Motion:
         one direction kept under 60 % of the other's detail. This is a hint, not a
         diagnosis: PV scenes are anisotropic themselves, so strong defocus can read as
         motion and diagonal motion as plain blur.
         """
-        if self.median_tile >= limit and self.score < 0.8 * self.median_tile:
+        if self.median_tile >= 1.2 * limit and self.score < 0.8 * self.median_tile:
             return "partial blur (part of the frame is smeared)"
         if self.along_x < 0.6 * self.along_y:
             return "motion blur (horizontal)"
@@ -85,8 +87,11 @@ class Sharpness:
 
 
 def smooth(grey: Grey) -> Grey:
-    """The light denoise shared by the sharpness and noise measures (sigma 1 px)."""
-    return np.asarray(cv2.GaussianBlur(grey, (7, 7), FINE_SIGMA), np.float32)
+    """The light denoise shared by the sharpness and noise measures (sigma 1 px); a
+    per-thread scratch buffer."""
+    out = buffer("fine", grey.shape)
+    cv2.GaussianBlur(grey, (SMOOTH_KSIZE, SMOOTH_KSIZE), FINE_SIGMA, dst=out)
+    return out
 
 
 def _tile_means(image: NDArray[np.float32], rows: int, cols: int) -> NDArray[np.float32]:
@@ -98,18 +103,22 @@ def _tile_means(image: NDArray[np.float32], rows: int, cols: int) -> NDArray[np.
     h, w = image.shape[0] // rows, image.shape[1] // cols
     out = np.empty((rows, cols), np.float64)
     for r in range(rows):
+        # float32 column sums of at most a few hundred values lose < 1e-5 relative
         band = cv2.reduce(image[r * h:(r + 1) * h, : cols * w], 0, cv2.REDUCE_SUM,
-                          dtype=cv2.CV_64F)
-        out[r] = np.asarray(band).reshape(cols, w).sum(axis=1)
+                          dtype=cv2.CV_32F)
+        out[r] = np.asarray(band, np.float64).reshape(cols, w).sum(axis=1)
     return np.asarray(out / (h * w), np.float32)
 
 
 def _energy(image: Grey, along_x: bool, rows: int, cols: int) -> NDArray[np.float32]:
     """Tile means of the squared central difference along x or y."""
+    h, w = image.shape
     if along_x:
-        derivative = np.subtract(image[:, 2:], image[:, :-2])
+        derivative = buffer("dx", (h, w - 2))
+        np.subtract(image[:, 2:], image[:, :-2], out=derivative)
     else:
-        derivative = np.subtract(image[2:, :], image[:-2, :])
+        derivative = buffer("dy", (h - 2, w))
+        np.subtract(image[2:, :], image[:-2, :], out=derivative)
     np.multiply(derivative, derivative, out=derivative)
     return _tile_means(derivative, rows, cols)
 
@@ -134,10 +143,12 @@ def measure(grey: Grey, smoothed: Grey | None = None) -> Sharpness:
     """Sharpness of a working-resolution luminance image (see the module docstring)."""
     fine = smooth(grey) if smoothed is None else smoothed
     rows, cols = tile_grid(*grey.shape)
-    coarse_x = np.asarray(cv2.sepFilter2D(fine, cv2.CV_32F, _EXTRA_KERNEL, _ONE), np.float32)
-    coarse_y = np.asarray(cv2.sepFilter2D(fine, cv2.CV_32F, _ONE, _EXTRA_KERNEL), np.float32)
+    coarse = buffer("coarse", grey.shape)
     e1 = np.stack([_energy(fine, True, rows, cols), _energy(fine, False, rows, cols)])
-    e2 = np.stack([_energy(coarse_x, True, rows, cols), _energy(coarse_y, False, rows, cols)])
+    cv2.sepFilter2D(fine, cv2.CV_32F, _EXTRA_KERNEL, _ONE, dst=coarse)
+    e2x = _energy(coarse, True, rows, cols)
+    cv2.sepFilter2D(fine, cv2.CV_32F, _ONE, _EXTRA_KERNEL, dst=coarse)
+    e2 = np.stack([e2x, _energy(coarse, False, rows, cols)])
     strongest = float(e2.max())
     if strongest <= 0.0:
         return Sharpness(0.0, 0.0, 0.0, 0.0)

@@ -74,8 +74,12 @@ def _reason(key: str, value: float, limit: float, kind: Kind) -> str:
 def _reasons(kind: Kind, scores: dict[str, float], blur: sharpness.Sharpness,
              t: Thresholds) -> list[str]:
     reasons = []
-    for limit in t.violations(scores):
+    broken = t.violations(scores)
+    keys = {limit.key for limit in broken}
+    for limit in broken:
         bound = getattr(t, limit.key)
+        if limit.key == "max_glare_blob" and "max_glare_area" in keys:
+            continue  # one glare reason is enough
         if limit.key == "min_sharpness":
             reasons.append(_blur_reason(blur, bound))
         else:
