@@ -7,6 +7,13 @@ working image, i.e. relative to the frame. The reduction averages pixels (area
 interpolation), which also averages sensor noise down. Halving steps are used first: a
 2× area reduction is a fast path in OpenCV (4000×3000 RGB → 1000×750 in ≈ 5 ms on one core,
 against ≈ 14 ms for a direct 4× area resize).
+
+Why 1000 px for RGB (`bench_quality`, 2000×1500 frames, sharp vs 6–12 px motion in
+1000-px units, balanced accuracy at the best threshold / ms to reduce and measure):
+long side 500: 0.75 / 2 ms; 750: 0.85 / 9; 1000: 0.95 / 6; 1500: 1.00 / 33;
+2000: 1.00 / 28. Above 1000 px a 4000×3000 capture no longer fits the 30 ms budget;
+below it small blur disappears in the reduction. Thermal cameras are 640 px wide or
+less, so thermal frames are scored as they come.
 """
 
 from __future__ import annotations

@@ -1,39 +1,45 @@
 """Sharpness: how much fine detail survives, per direction and per tile of the frame.
 
-Measure. The image is smoothed lightly (Gaussian sigma 1 px: the "light denoise"), then
-once more along x only and along y only (to sigma 2 px in that direction). For each
-direction d, E1 and E2 are the mean squared derivatives along d before and after the
-extra smoothing. A sharp step edge loses half its derivative energy (E2/E1 = 0.5), a
-blurred one almost none; the tile score `(1 − √(E2/E1)) / (1 − √½)` is 1 for an ideal
+Measure. The image is smoothed lightly (a 5×5 Gaussian, sigma 1 px: the light
+denoise), then once more along x only and along y only (to sigma 2 px in that
+direction). For each direction, E1 and E2 are the mean squared derivatives along it
+before and after the extra smoothing. A sharp step edge keeps E2/E1 = 0.5, a blurred one
+nearly all its energy; the tile score `(1 − √(E2/E1)) / (1 − √½)` is 1 for an ideal
 step edge, above 1 where thin lines dominate (they lose even more), and falls towards 0
-with blur. Because it is a ratio it
-does not depend on contrast, bit depth or exposure, and the 1 px pre-smoothing keeps
-sensor noise from passing as detail. Smoothing along one axis at a time makes it
-directional: motion blur along x removes x-detail and leaves y-edges sharp; edges that
-run along the motion are smooth in that direction and do not fake sharpness (with
-isotropic derivatives they did). The frame is cut into tiles (4 across the short side);
-a tile's score is its worst direction, and the frame's score is the 25th percentile of
-the tiles that hold structure (coarse-scale energy ≥ 5 % of the frame's strongest
-tile), so a frame blurred over a quarter or more of its area is caught.
+with blur (the real RGB frame: 1.27; with 6 px of motion at 1000 px: 0.71). Being a
+ratio, it does not depend on contrast, exposure or bit depth, and the pre-smoothing
+keeps sensor noise from passing for detail. Smoothing one axis at a time makes it
+directional: motion along x removes x-detail and leaves y-edges sharp, and edges that
+run along the motion are smooth in that direction, so they cannot fake sharpness (with
+isotropic derivatives they did). The frame is cut into tiles (4 across the short
+side); a tile scores its worse direction, and the frame scores the 25th percentile of
+the tiles that hold structure (coarse-scale energy ≥ 5 % of the strongest tile's, in
+either direction), so a frame blurred over a quarter or more of its area is caught.
 
-Evidence (300-frame generated sets per kind: good frames with ≤ 2 px motion and ≤ 1 px
-defocus, bad frames with ≥ 6 px motion, ≥ 3 px defocus, or half the frame smeared by
-≥ 8 px; AUC of good vs blurred / best balanced accuracy; see `bench/bench_quality.py`):
+Evidence (`python -m bench bench_quality`: 200 generated frames per kind, good ones with
+≤ 2 px motion and ≤ 1 px defocus against ≥ 6 px motion, ≥ 3 px defocus or half the
+frame smeared by ≥ 8 px; AUC / best balanced accuracy):
 
-    measure                                   RGB           thermal
-    variance of Laplacian (contrast-norm.)    —             0.83 / 0.78
-    Laplacian variance after sigma-1 denoise  0.94 / 0.86   0.90 / 0.84
-    Tenengrad after denoise                   0.94 / 0.88   0.84 / 0.78
-    high-frequency energy fraction            0.94 / 0.86   0.90 / 0.84
-    energy ratio, isotropic, whole frame      —             0.90 / 0.83
-    energy ratio, isotropic, tiles            0.98 / 0.95   0.98 / 0.96
-    energy ratio, directional, tiles (this)   1.00 / 0.99   1.00 / 0.98
+    measure                                   RGB            thermal
+    variance of Laplacian (contrast-norm.)    0.873 / 0.843  0.816 / 0.790
+    Laplacian variance after sigma-1 denoise  0.932 / 0.868  0.861 / 0.810
+    Tenengrad after denoise                   0.946 / 0.886  0.832 / 0.756
+    high-frequency energy fraction            0.951 / 0.901  0.851 / 0.786
+    energy ratio, isotropic, whole frame      0.867 / 0.816  0.873 / 0.863
+    energy ratio, isotropic, tiles            0.957 / 0.903  0.940 / 0.903
+    energy ratio, directional, tiles (this)   0.984 / 0.951  0.989 / 0.958
 
-Absolute measures (Laplacian, Tenengrad, HF energy) vary with scene texture and noise
-more than with blur; whole-frame scores miss half-blurred frames (AUC ≈ 0.8 on those);
-a peak-weighted variant and an edge-width (10–90 % rise) estimator were worse on PV
-content, which is dense with thin lines and two-step edges (frame next to cell).
-Diagonal motion is seen through its x/y projections (≈ 0.7 of its length).
+Absolute measures (Laplacian, Tenengrad, HF energy) follow scene texture and noise more
+than blur; whole-frame scores miss half-smeared frames. Also tried and dropped: peak-
+weighted energies, noise-compensated energies, orientation-binned gradients and a
+three-scale estimate (no better, or worse), and an edge-width (10–90 % rise) estimator
+(AUC ≈ 0.8: PV content is dense with thin lines and two-step edges, frame next to cell).
+
+Known limits: the sharp level depends on content (thin bright lines read above 1, a
+frame of nothing but soft ground near 0.7), which is why `calibrate` exists; diagonal
+motion is seen through its x/y projections (≈ 0.7 of its length); a box-shaped smear
+longer than the cell pitch of a periodic grid regains a little contrast (scores stop
+falling, but stay far below the thresholds).
 """
 
 from __future__ import annotations

@@ -5,10 +5,13 @@ Each threshold bounds one score of `quality.assess` (`min_X` rejects a score bel
 `[quality.thermal]`; a missing key keeps its default. `pvswarm quality calibrate`
 proposes values for a given camera from labelled examples.
 
-The defaults were chosen on a generated labelled set (`quality.synth.dataset`, every
-defect strength range; run `python -m bench bench_quality`) and checked against the
-real frames in `data/pv-images/` (all pass) and those frames blurred or glared in code
-(all fail). See each field's comment for what a value means.
+The defaults were chosen by `quality.calibrate.propose` on generated labelled sets
+(`quality.synth.dataset`, defect strengths past the guard bands), rounded, and checked
+against the real frames in `data/pv-images/`: all pass, and the same frames blurred
+(8 px of motion, 3–4 px of defocus) or glared in code all fail. On 500 fresh generated
+frames per kind they give precision/recall 0.96/0.96 (RGB) and 0.98/0.97 (thermal);
+`python -m bench bench_quality` prints the current figures. See each field's comment
+for what a value means.
 """
 
 from __future__ import annotations
@@ -103,8 +106,9 @@ class RgbThresholds(_Thresholds):
         Limit("max_clipped_low", "clipped_low", "max", 0.0, 1.0),
     )
 
-    #: sharpness (1 = ideal edges): below it a frame is blurred. At 1000 px working
-    #: width ~6 px of motion or 3 px of defocus fall below; 2 px of motion passes.
+    #: sharpness (1 = ideal step edges): below it a frame is blurred. On the real RGB
+    #: frame (1.27 as captured) 4 px of motion at 1000 px still passes (1.00), 6 px
+    #: (0.71) and 3 px of defocus (0.51) fail.
     min_sharpness: float = 0.85
     #: fraction of the frame covered by sun glare (bright blobs with a bloom)
     max_glare_area: float = 0.002
@@ -138,7 +142,8 @@ class ThermalThresholds(_Thresholds):
         Limit("max_clipped_low", "clipped_low", "max", 0.0, 1.0),
     )
 
-    #: sharpness (1 = ideal edges) at 640 px working width; thermal optics are softer
+    #: sharpness at 640 px; thermal optics are softer (the real raw frames: 0.64, 0.86;
+    #: with 8 px of motion 0.22–0.36, with 4 px of defocus 0.25–0.30)
     min_sharpness: float = 0.45
     #: 1st-99th percentile span in noise sigmas; a lens cap or NUC shutter frame ~5
     min_dynamic_range: float = 12.0
