@@ -35,6 +35,7 @@ class Limit:
     hi: float
 
 
+@dataclass(frozen=True)
 class _Thresholds:
     """Shared behaviour of the per-kind threshold records."""
 
@@ -65,7 +66,7 @@ class _Thresholds:
                     f"quality.{cls.KIND}.{key}: {value!r} is outside {limit.lo:g}..{limit.hi:g}"
                 )
             changes[key] = number
-        result = replace(cls(), **changes)  # type: ignore[type-var]
+        result = replace(cls(), **changes)
         result.check()
         return result
 
@@ -73,7 +74,7 @@ class _Thresholds:
         """Cross-field consistency; ValueError naming the keys."""
 
     def as_mapping(self) -> dict[str, float]:
-        return dict(asdict(self))  # type: ignore[call-overload]
+        return dict(asdict(self))
 
     def to_toml(self) -> str:
         """The thresholds as a `[quality.KIND]` TOML table."""
