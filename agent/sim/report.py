@@ -3,6 +3,13 @@
 Latencies come from the agents' own structured logs: detection is a kill until a survivor
 logs the peer lost; recovery is a kill until every survivor has recorded an assignment
 that no longer includes the dead drone.
+
+Partitions: `waypoints_duplicated` counts waypoints with more than one accepted capture in
+the merged knowledge, whatever caused them; `merge_conflicts` counts waypoints that two
+sides of a partition each held for one of their own drones at once (agent/sim/sides.py
+rebuilds what each side believed), so in a partition duplicates <= conflicts.
+`partition_merges` details each partition, with `merged_after_s`: heal until every
+living drone reported one digest (statuses come once a second, so about ±1 s).
 """
 
 from __future__ import annotations
@@ -78,9 +85,11 @@ def summarise(run: SimRun) -> dict[str, Any]:
             "assigned": sum(1 for s in statuses if s.drone_id == drone_id),
             "inspected": sum(1 for s in statuses if drone_id in s.inspected_by),
             "distance_m": round(float(status.get("distance_m", 0.0)), 1),
+            "digest": status.get("digest", ""),
         }
     distances = [p["distance_m"] for p in per_drone.values()]
     digests = {s.get("digest") for d, s in run.statuses.items() if run.fleet.drones[d].alive}
+    merges = [ledger.summary() for ledger in run.ledgers]
     return {
         "completed": run.completed,
         "waypoints_total": len(statuses),
@@ -102,7 +111,10 @@ def summarise(run: SimRun) -> dict[str, Any]:
                    for e in run.events],
         "faults_not_applied": run.not_applied,
         "partitions": run.partitions_applied,
+        "partition_merges": merges,
+        "merge_conflicts": sum(len(ledger.conflicts()) for ledger in run.ledgers),
         "knowledge_bases_equal": len(digests) == 1,
+        "kb_digest": next(iter(digests)) if len(digests) == 1 else None,
     }
 
 

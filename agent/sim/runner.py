@@ -21,10 +21,12 @@ import structlog
 from agent.config import load_operator_config
 from agent.kb.facts import MissionSpec, Waypoint
 from agent.kb.state import MissionState, WaypointState
+from agent.messages import DroneStatus, FactsReply, FactsUpdate
 from agent.operator import OperatorLink
 from agent.sim.faults import DroneFault, PartitionFault
 from agent.sim.fleet import FleetOptions, SimFleet
 from agent.sim.partition import PartitionSwitch
+from agent.sim.sides import PartitionLedger
 from auction.geo import LocalFrame, south_west_corner
 
 log = structlog.get_logger(__name__)
@@ -32,6 +34,7 @@ log = structlog.get_logger(__name__)
 POLL_S = 0.2
 RESTART_DELAY_S = 1.0
 MAX_ATTEMPTS = 3
+SETTLE_WAIT_S = 15.0
 
 
 @dataclass(frozen=True)
@@ -89,7 +92,13 @@ class SimRun:
     state: MissionState | None = None
     statuses: dict[str, dict[str, Any]] = field(default_factory=dict)
     partitions_applied: int = 0
+    ledgers: list[PartitionLedger] = field(default_factory=list)
     not_applied: list[str] = field(default_factory=list)
+
+    def observe_facts(self, msg: FactsUpdate | FactsReply, _sender: str) -> None:
+        """Every fact the launcher hears also goes to the open partitions' side replicas."""
+        for ledger in self.ledgers:
+            ledger.observe(msg.facts)
 
 
 def launch_point(waypoints: tuple[Waypoint, ...]) -> tuple[float, float]:
@@ -130,10 +139,13 @@ async def run_simulation(
         try:
             await fleet.start()
             async with OperatorLink(operator_cfg, kb_dir=work, serve=False) as op:
+                op.client.register(FactsUpdate, run.observe_facts)
+                op.client.register(FactsReply, run.observe_facts)
                 await _wait_for_fleet(op, fleet, options)
                 run.started_at = time.time()
                 await op.start_mission(spec)
                 await _fly(run, op, switch, on_progress)
+                await _settle(run, op)
                 run.state = op.kb.state
                 _collect(run, op)
         finally:
@@ -199,7 +211,11 @@ async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
         for partition in list(partitions):
             if done / max(total, 1) >= partition.fraction and switch is not None:
                 partitions.remove(partition)
+                for ledger in run.ledgers:
+                    ledger.close()
                 switch.split(partition.groups)
+                run.ledgers.append(PartitionLedger(
+                    partition.groups, state.facts(), now, mission_s, done))
                 run.partitions_applied += 1
                 run.events.append(FaultEvent(partition.describe(), None, now, mission_s))
                 if partition.duration_s is not None:
@@ -207,9 +223,8 @@ async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
         for heal_at, partition in list(healing):
             if mission_s >= heal_at and switch is not None:
                 healing.remove((heal_at, partition))
-                switch.heal()
-                run.events.append(FaultEvent(f"healed {partition.describe()}", None, now,
-                                             mission_s))
+                _heal(run, switch, partition, now, mission_s)
+        _note_merges(run, statuses)
         if on_progress is not None:
             on_progress(SimProgress(mission_s, total, done, {
                 d: (s.state, s.inspected, s.assigned, s.battery_pct)
@@ -217,8 +232,9 @@ async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
             } | {d: ("killed", 0, 0, 0.0) for d, x in fleet.drones.items() if not x.alive},
                 run.events))
         if _finished(run, op):
-            if healing and switch is not None:  # the mission ended before the partition did
-                switch.heal()
+            for _, partition in healing:  # the mission ended before the partition did
+                if switch is not None:
+                    _heal(run, switch, partition, now, mission_s)
             run.completed = True
             break
     run.ended_at = time.time()
@@ -226,6 +242,49 @@ async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
     for description in run.not_applied:
         log.warning("fault_never_applied", fault=description,
                     why="the drone never reached that share of its work")
+
+
+def _heal(run: SimRun, switch: PartitionSwitch, partition: PartitionFault, now: float,
+          mission_s: float) -> None:
+    switch.heal()
+    for ledger in run.ledgers:
+        if ledger.healed_at is None:
+            ledger.heal(now, mission_s)
+    run.events.append(FaultEvent(f"healed {partition.describe()}", None, now, mission_s))
+
+
+def _note_merges(run: SimRun, statuses: dict[str, DroneStatus]) -> None:
+    """A healed partition has merged once every living drone, in a status sent after the
+    heal, reports the same knowledge-base digest (statuses come about once a second)."""
+    for ledger in run.ledgers:
+        if ledger.closed or ledger.healed_at is None:
+            continue
+        healed_at = ledger.healed_at
+        alive = [d for d, drone in run.fleet.drones.items() if drone.alive]
+        fresh = [statuses[d] for d in alive if d in statuses and statuses[d].sent_at > healed_at]
+        if len(fresh) == len(alive) and len({s.digest for s in fresh}) == 1:
+            ledger.close(merged_at=max(s.sent_at for s in fresh))
+
+
+async def _settle(run: SimRun, op: OperatorLink) -> None:
+    """After the mission: give the knowledge bases a moment to agree (with each other and
+    with the launcher's replica) so the report reads settled state, not a message in
+    flight. A partition still in force cannot agree: then only fresh statuses are awaited."""
+    since = time.time()
+    divided = any(not ledger.closed and ledger.healed_at is None for ledger in run.ledgers)
+    alive = [d for d, drone in run.fleet.drones.items() if drone.alive]
+
+    def settled() -> bool:
+        fresh = [op.statuses[d] for d in alive
+                 if d in op.statuses and op.statuses[d].sent_at > since]
+        if len(fresh) < len(alive):
+            return False
+        _note_merges(run, op.statuses)
+        return divided or {s.digest for s in fresh} == {op.kb.state.digest()}
+
+    await op.wait_until(settled, SETTLE_WAIT_S)
+    for ledger in run.ledgers:
+        ledger.close()
 
 
 def _finished(run: SimRun, op: OperatorLink) -> bool:
