@@ -58,18 +58,19 @@ def _ms(fn: Callable[[], object], repeats: int) -> float:
 
 def _paired_ms(ours: Callable[[], object], base: Callable[[], object],
                repeats: int) -> tuple[float, float, float, float]:
-    """Median and best ms of `ours` and `base`, timed alternately so that both see the
-    same load on a shared machine."""
-    ours()
-    base()
-    a, b = [], []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        ours()
-        middle = time.perf_counter()
-        base()
-        a.append(middle - start)
-        b.append(time.perf_counter() - middle)
+    """Median and best ms of `ours` and `base`, timed in alternating blocks so that both
+    see the same load on a shared machine (per-call alternation would let each evict the
+    other's caches)."""
+    block = max(1, repeats // 4)
+    a: list[float] = []
+    b: list[float] = []
+    for _ in range(4):
+        for fn, times in ((ours, a), (base, b)):
+            fn()
+            for _ in range(block):
+                start = time.perf_counter()
+                fn()
+                times.append(time.perf_counter() - start)
     return (statistics.median(a) * 1e3, min(a) * 1e3, statistics.median(b) * 1e3,
             min(b) * 1e3)
 
@@ -81,8 +82,8 @@ def _laplacian_variance(frame: NDArray[np.generic]) -> float:
 
 
 def speed() -> None:
-    print("speed (ms per frame, 1 OpenCV thread; median and best of the repeats, timed "
-          "alternately with the baseline)")
+    print("speed (ms per frame, 1 OpenCV thread; median and best of the repeats, timed in "
+          "alternating blocks with the baseline)")
     thermal = render("thermal", 640, 512, seed=1)
     small = render("rgb", 1000, 750, seed=1)
     big = np.ascontiguousarray(cv2.resize(small, (4000, 3000), interpolation=cv2.INTER_CUBIC))
