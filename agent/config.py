@@ -51,8 +51,8 @@ class CameraConfig(_Table):
     source: Literal["sim", "dir", "opencv"] = "sim"
     kind: Literal["rgb", "thermal"] = "rgb"
     path: str = ""
-    width: Annotated[int, msgspec.Meta(ge=16, le=20_000)] = 640
-    height: Annotated[int, msgspec.Meta(ge=16, le=20_000)] = 512
+    width: Annotated[int, msgspec.Meta(ge=32, le=10_000)] = 640
+    height: Annotated[int, msgspec.Meta(ge=32, le=10_000)] = 512
     timeout_s: PositiveFloat = 10.0
 
 

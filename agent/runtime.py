@@ -58,7 +58,7 @@ def quality_thresholds(config: AgentConfig) -> quality.Thresholds:
     try:
         return quality.from_mapping(config.camera.kind, table)
     except ValueError as exc:
-        raise ConfigError(f"quality.{config.camera.kind}: {exc}") from None
+        raise ConfigError(str(exc)) from None
 
 
 class Agent:

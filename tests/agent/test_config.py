@@ -82,3 +82,11 @@ def test_data_dir_defaults_to_systemd_state_directory(
         load_config(write(tmp_path, text))
     monkeypatch.setenv("STATE_DIRECTORY", "/var/lib/pvswarm")
     assert load_config(write(tmp_path, text)).data_dir == "/var/lib/pvswarm"
+
+
+def test_quality_thresholds_are_checked_when_the_agent_starts(tmp_path: Path) -> None:
+    from agent.runtime import Agent
+
+    cfg = load_config(write(tmp_path, MINIMAL + "[quality.rgb]\nmin_sharpnes = 0.5\n"))
+    with pytest.raises(ConfigError, match=r"quality\.rgb\.min_sharpnes"):
+        Agent(cfg)
