@@ -168,11 +168,12 @@ class Coordinator:
         """A peer's auction already under way likely answers the same event: let it finish
         first, then judge what is still needed (saves N-1 competing starts per event)."""
         run = self.behaviour.core.current
-        if run is None or not run.active:
-            return
-        self._auction_done.clear()
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(self._auction_done.wait(), AUCTION_WAIT_S)
+        if run is not None and run.active:
+            self._auction_done.clear()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._auction_done.wait(), AUCTION_WAIT_S)
+        if self._tasks:  # an agreed auction not yet in the knowledge base: judge after it is
+            await asyncio.wait(set(self._tasks))
 
     def _still_needed(self, trigger: Trigger) -> bool:
         state = self.kb.state

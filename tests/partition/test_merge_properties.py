@@ -188,8 +188,8 @@ def test_the_highest_claim_of_either_side_owns_each_waypoint(
             for a in facts.assignments:
                 claims.setdefault(a.waypoint_id, []).append(a)
     heal(replicas, order, by_bucket=False)
-    for w, facts in claims.items():
-        assert replicas[0].state.assignment(w) == max(facts, key=AssignmentFact.version)
+    for w, made in claims.items():
+        assert replicas[0].state.assignment(w) == max(made, key=AssignmentFact.version)
 
 
 @settings(max_examples=80, deadline=None)
