@@ -49,6 +49,16 @@ class JournalPrefixed:
         return f"<{_PRIORITY.get(level, 6)}>{line}"
 
 
+class _CurrentStderr:
+    """Whatever `sys.stderr` is at the time of writing (a test or a daemon may replace it)."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+
 def configure_logging(fmt: LogFormat = "auto", level: str | int = "INFO") -> None:
     """Configure structlog once for this process; log lines go to stderr."""
     if isinstance(level, str):
@@ -72,6 +82,6 @@ def configure_logging(fmt: LogFormat = "auto", level: str | int = "INFO") -> Non
     structlog.configure(
         processors=[*shared, renderer],
         wrapper_class=structlog.make_filtering_bound_logger(level),
-        logger_factory=structlog.PrintLoggerFactory(file=sys.stderr),
+        logger_factory=structlog.PrintLoggerFactory(file=_CurrentStderr()),  # type: ignore[arg-type]
         cache_logger_on_first_use=False,
     )
