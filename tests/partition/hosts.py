@@ -122,9 +122,10 @@ class HostDrone:
             "digest": state.digest() if state.spec else "",
             "remaining": state.remaining(MAX_ATTEMPTS),
             "route": self.route(),
-            "inspected": sorted(
-                w for w in state.waypoints
-                if any(i.drone_id == self.drone_id for i in state.inspections(w))),
+            "inspections": {w: sorted({i.drone_id for i in state.inspections(w)})
+                            for w in state.waypoints if state.inspections(w)},
+            "owners": {w: a.drone_id for w in state.remaining(MAX_ATTEMPTS)
+                       if (a := state.assignment(w)) is not None},
             "auctions": sorted([a.auction_id, a.reason, list(a.participants)]
                                for a in state.auctions()),
             "retired": {d: state.retired(d) for d in state.drones() if state.retired(d)},
