@@ -24,6 +24,7 @@ from auction.events import AuctionConverged, AuctionEnded, AuctionStarted
 from auction.geo import LocalFrame, path_length
 from auction.messages import AuctionDigest, Bid
 from auction.model import Assignment, AuctionId, Participant, Waypoint, sort_drones
+from auction.registry import DEFAULT_COST, DEFAULT_PLUGIN
 from auction.run import CoreConfig
 from auction.scope import Scope, merge_routes, plan_reauction
 from swarmlink import InProcNetwork, InProcNode, MembershipEvent
@@ -43,8 +44,8 @@ class RunRequest:
 
     waypoints: tuple[Waypoint, ...]
     drones: tuple[Participant, ...]
-    plugin: str = "sga"
-    cost: str = "euclidean"
+    plugin: str = DEFAULT_PLUGIN
+    cost: str = DEFAULT_COST
     starters: tuple[str, ...] = ()
     kills: tuple[tuple[str, KillAt], ...] = ()
     scope: Scope = "orphaned"
@@ -411,3 +412,14 @@ def fleet_at(launch: tuple[float, float], n: int, **state: Any) -> tuple[Partici
     """`n` drones d1..dn at `launch` (state: battery_pct, speed_m_s, ... for every drone)."""
     return tuple(msgspec.structs.replace(Participant(f"d{i + 1}", launch[0], launch[1]), **state)
                  for i in range(n))
+
+
+def fleet_spread(waypoints: Sequence[Waypoint], n: int, **state: Any) -> tuple[Participant, ...]:
+    """`n` drones d1..dn on the ground spread over the plant: drone i below waypoint i*M/n
+    (as drones already out at a re-auction would be)."""
+    if not waypoints:
+        raise ValueError("no waypoints to spread the drones over")
+    m = len(waypoints)
+    return tuple(msgspec.structs.replace(
+        Participant(f"d{i + 1}", waypoints[i * m // n].lat, waypoints[i * m // n].lon), **state)
+        for i in range(n))

@@ -36,9 +36,19 @@ _EXIT_TIMEOUT_S = 10.0
 
 
 def free_loopback_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    return free_loopback_ports(1)[0]
+
+
+def free_loopback_ports(n: int) -> list[int]:
+    """`n` distinct loopback TCP ports free now (all held open while choosing)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_STREAM) for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [int(s.getsockname()[1]) for s in socks]
+    finally:
+        for s in socks:
+            s.close()
 
 
 class ZenohFleet:
@@ -56,9 +66,53 @@ class ZenohFleet:
         self._ready_event = asyncio.Event()
 
     async def start(self) -> None:
+        """Start every worker and wait until each sees all the others; a fleet that fails to
+        form (a port taken meanwhile, a worker that died) is torn down and tried once more."""
+        for attempt in (1, 2):
+            try:
+                await self._start_once()
+                return
+            except RuntimeError:
+                if attempt == 2:
+                    raise
+                await self._stop_workers()
+
+    async def _stop_workers(self) -> None:
+        for proc in self.procs.values():
+            if proc.returncode is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(proc.wait(), 5.0)
+        for task in self._readers:
+            task.cancel()
+        for task in self._readers:
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        for log in self._logs:
+            log.close()
+        self.procs.clear()
+        self._readers.clear()
+        self._logs.clear()
+        self._ready.clear()
+        self._ready_event.clear()
+        self.exited.clear()
+        while not self.events.empty():
+            self.events.get_nowait()
+
+    def _log_tails(self) -> str:
+        tails = []
+        for d in sorted(self.procs):
+            path = self._dir / f"{d}.log"
+            text = path.read_text(errors="replace").strip().splitlines() if path.exists() else []
+            if text:
+                tails.append(f"{d}: {text[-1][-300:]}")
+        return "; ".join(tails[:5])
+
+    async def _start_once(self) -> None:
         req = self.request
         ids = [d.id for d in req.drones]
-        ports = {d: free_loopback_port() for d in ids}
+        ports = dict(zip(ids, free_loopback_ports(len(ids)), strict=True))
         secret = os.urandom(32).hex()
         fleet = f"auction-{os.getpid()}-{int(time.monotonic() * 1000) % 10**8}"
         kills = dict(req.kills)
@@ -80,11 +134,14 @@ class ZenohFleet:
                 start_new_session=True,
             )
             self._readers.append(asyncio.get_running_loop().create_task(self._read(d)))
-        try:
-            await asyncio.wait_for(self._ready_event.wait(), _READY_TIMEOUT_S)
-        except TimeoutError:
-            missing = sorted(set(ids) - self._ready)
-            raise RuntimeError(f"zenoh workers not ready: {missing}; logs in {self._dir}") from None
+        deadline = time.monotonic() + _READY_TIMEOUT_S
+        while not self._ready_event.is_set():
+            if self.exited or time.monotonic() > deadline:
+                missing = sorted(set(ids) - self._ready)
+                raise RuntimeError(f"zenoh workers not ready: {missing} (exited: "
+                                   f"{sorted(self.exited)}); {self._log_tails()}")
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._ready_event.wait(), 0.2)
 
     async def _read(self, drone: str) -> None:
         proc = self.procs[drone]

@@ -18,7 +18,9 @@ from auction.geo import Vec3
 @dataclass(frozen=True)
 class DroneState:
     """A drone's state in the auction's local frame: where it is after the waypoints it has won
-    so far, how far that took it, and what its battery allows."""
+    so far, how far that took it, and what its battery allows. `committed_m` is work it must
+    finish before starting what it wins here (it delays its finish; its battery already
+    accounts for it)."""
 
     drone_id: str
     position: Vec3
@@ -28,6 +30,7 @@ class DroneState:
     endurance_s: float = 1800.0
     reserve_pct: float = 25.0
     travelled_m: float = 0.0
+    committed_m: float = 0.0
 
     @property
     def range_m(self) -> float:
@@ -40,7 +43,7 @@ class DroneState:
         leg = float(np.linalg.norm(np.subtract(point, self.position)))
         return DroneState(
             self.drone_id, point, self.home, self.battery_pct, self.speed_m_s,
-            self.endurance_s, self.reserve_pct, self.travelled_m + leg,
+            self.endurance_s, self.reserve_pct, self.travelled_m + leg, self.committed_m,
         )
 
 

@@ -9,6 +9,7 @@ from typing import Literal
 
 from auction.messages import AuctionMessage
 from auction.model import Assignment, AuctionId, Participant, Waypoint
+from auction.registry import DEFAULT_COST, DEFAULT_PLUGIN
 
 # ---- inputs -------------------------------------------------------------------------------
 
@@ -28,8 +29,8 @@ class StartLocal:
     waypoints: Sequence[Waypoint]
     participants: Sequence[Participant]
     reason: str = ""
-    plugin: str = "sga"
-    cost: str = "euclidean"
+    plugin: str = DEFAULT_PLUGIN
+    cost: str = DEFAULT_COST
     origin: tuple[float, float, float] | None = None
     stamp: int = 0
     epoch: int | None = None

@@ -51,6 +51,9 @@ class Participant(msgspec.Struct, frozen=True, array_like=True):
 
     `endurance_s` is flight time at `speed_m_s` on a full battery; `reserve_pct` is the share of
     battery that must be left on return; `home` defaults to the current position.
+    `committed_m` is route the drone flies before what it wins here (a re-auction that keeps
+    its route and appends to it): it delays the drone's finish, and `battery_pct` should
+    already be net of it.
     """
 
     id: DroneId
@@ -62,6 +65,7 @@ class Participant(msgspec.Struct, frozen=True, array_like=True):
     endurance_s: Annotated[float, msgspec.Meta(gt=0.0, le=1e6)] = 1800.0
     reserve_pct: Percent = 25.0
     home: tuple[Lat, Lon, Alt] | None = None
+    committed_m: Annotated[float, msgspec.Meta(ge=0.0, le=1e7)] = 0.0
 
     @property
     def home_position(self) -> tuple[float, float, float]:

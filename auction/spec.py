@@ -47,6 +47,7 @@ def drone_state(frame: LocalFrame, p: Participant) -> DroneState:
         speed_m_s=p.speed_m_s,
         endurance_s=p.endurance_s,
         reserve_pct=p.reserve_pct,
+        committed_m=p.committed_m,
     )
 
 

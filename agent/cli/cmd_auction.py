@@ -25,9 +25,17 @@ def add_parser(subparsers: Any) -> None:
                         help="a PV-plant-like layout of M row waypoints")
     run.add_argument("--drones", type=int, required=True, metavar="N")
     run.add_argument("--seed", type=int, default=0, help="layout seed for --random")
-    run.add_argument("--launch", metavar="LAT,LON",
-                     help="where every drone starts (default: south-west corner of the waypoints)")
-    run.add_argument("--plugin", default="sga", help="allocation plugin (default: sga)")
+    starts = run.add_mutually_exclusive_group()
+    starts.add_argument("--launch", metavar="LAT,LON",
+                        help="where every drone starts (default: south-west corner of the "
+                             "waypoints)")
+    starts.add_argument("--spread", action="store_true",
+                        help="drones start spread over the plant (drone i below waypoint i*M/N), "
+                             "as at a re-auction")
+    run.add_argument("--objective", choices=["makespan", "total-distance"], default="makespan",
+                     help="makespan: the shortest mission (plugin minmax, default); "
+                          "total-distance: the paper's sequential greedy auction (plugin sga)")
+    run.add_argument("--plugin", help="allocation plugin by name (overrides --objective)")
     run.add_argument("--cost", default="euclidean", help="cost function: euclidean or energy")
     run.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc")
     run.add_argument("--alt", type=float, default=20.0, metavar="M",
@@ -72,19 +80,20 @@ def _parse_kills(specs: list[str], drones: int) -> list[tuple[str, int | str]]:
 def _run(args: argparse.Namespace) -> int:
     import asyncio
 
-    from agent.auction_runner import RunRequest, fleet_at, run_auction_offline
+    from agent.auction_runner import RunRequest, fleet_at, fleet_spread, run_auction_offline
     from agent.logs import configure_logging
     from agent.plan_file import PlanError, read_plan
     from agent.pv_layout import pv_plant_layout
     from auction.geo import south_west_corner
-    from auction.registry import COSTS, PLUGINS
+    from auction.registry import COSTS, PLUGINS, plugin_for_objective
 
     if not args.verbose and str(args.log_level).upper() == "INFO":
         configure_logging(args.log_format, "WARNING")
     if not 1 <= args.drones <= 256:
         return _fail("--drones must be in 1..256")
-    if args.plugin not in PLUGINS:
-        return _fail(f"unknown plugin {args.plugin!r}; known: {', '.join(sorted(PLUGINS))}")
+    plugin = args.plugin or plugin_for_objective(args.objective)
+    if plugin not in PLUGINS:
+        return _fail(f"unknown plugin {plugin!r}; known: {', '.join(sorted(PLUGINS))}")
     if args.cost not in COSTS:
         return _fail(f"unknown cost {args.cost!r}; known: {', '.join(sorted(COSTS))}")
     try:
@@ -110,12 +119,13 @@ def _run(args: argparse.Namespace) -> int:
         launch = south_west_corner((w.lat, w.lon) for w in waypoints)
     else:
         return _fail("no waypoints and no --launch")
-    drones = fleet_at(launch, args.drones)
+    drones = fleet_spread(waypoints, args.drones) if args.spread else fleet_at(launch,
+                                                                              args.drones)
     starters = tuple(s.strip() for s in args.starters.split(",")) if args.starters else ()
     unknown = [s for s in starters if s not in {d.id for d in drones}]
     if unknown:
         return _fail(f"--starters names unknown drones: {', '.join(unknown)}")
-    request = RunRequest(waypoints, drones, plugin=args.plugin, cost=args.cost,
+    request = RunRequest(waypoints, drones, plugin=plugin, cost=args.cost,
                          starters=starters, kills=tuple(kills),  # type: ignore[arg-type]
                          scope=args.scope, timeout_s=args.timeout)
     result = asyncio.run(run_auction_offline(request, args.transport))
@@ -124,9 +134,9 @@ def _run(args: argparse.Namespace) -> int:
 
         draw_routes(
             args.plot, {w.id: (w.lat, w.lon) for w in waypoints}, result.routes,
-            starts={d.id: launch for d in drones if d.id not in result.killed},
+            starts={d.id: (d.lat, d.lon) for d in drones if d.id not in result.killed},
             unassigned=result.unassigned,
-            title=f"{args.plugin}: {args.drones} drones, {len(waypoints)} waypoints - makespan "
+            title=f"{plugin}: {args.drones} drones, {len(waypoints)} waypoints - makespan "
                   f"{result.makespan_m:.0f} m, total {result.total_distance_m:.0f} m",
         )
     if args.json:

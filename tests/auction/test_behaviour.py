@@ -24,6 +24,7 @@ from swarmlink import InProcNetwork, InProcNode
 from tests.auction.instances import drones, waypoints
 
 TIMEOUT_S = 20.0
+SGA = "sga"  # these tests compare with the paper's rule computed centrally
 
 
 @dataclass
@@ -97,7 +98,7 @@ async def start_all(f: Fleet, **kw: object) -> None:
 
 async def test_five_drones_agree_and_every_drone_hears_of_the_auction(fleet: Fleet) -> None:
     await start_all(fleet)
-    got = await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "initial")
+    got = await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "initial", plugin=SGA)
     final = await fleet.settled()
     assert got == final and dict(final.routes) == over_survivors(fleet, final)
     for drone, events in fleet.events.items():
@@ -111,7 +112,7 @@ async def test_a_drone_killed_mid_auction_leaves_the_survivors_agreed_without_it
         fleet: Fleet) -> None:
     await start_all(fleet)
     fleet.kill_on_round("d3", 10)
-    await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "initial")
+    await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "initial", plugin=SGA)
     final = await fleet.settled()
     assert final.excluded == ("d3",) and "d3" not in final.routes
     assert dict(final.routes) == over_survivors(fleet, final)
@@ -121,7 +122,8 @@ async def test_the_initiator_killed_mid_auction_changes_nothing_for_the_others(
         fleet: Fleet) -> None:
     await start_all(fleet)
     fleet.kill_on_round("d1", 4)
-    task = asyncio.create_task(fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "x"))
+    task = asyncio.create_task(
+        fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "x", plugin=SGA))
     final = await fleet.settled()
     task.cancel()
     with contextlib.suppress(asyncio.CancelledError):
@@ -133,8 +135,8 @@ async def test_the_initiator_killed_mid_auction_changes_nothing_for_the_others(
 async def test_two_simultaneous_starts_return_one_assignment_to_both(fleet: Fleet) -> None:
     await start_all(fleet)
     a, b = await asyncio.gather(
-        fleet.behaviours["d4"].run_auction(fleet.wps, fleet.parts, "peer-lost"),
-        fleet.behaviours["d2"].run_auction(fleet.wps, fleet.parts, "peer-lost"),
+        fleet.behaviours["d4"].run_auction(fleet.wps, fleet.parts, "peer-lost", plugin=SGA),
+        fleet.behaviours["d2"].run_auction(fleet.wps, fleet.parts, "peer-lost", plugin=SGA),
     )
     assert a == b and a.auction_id.initiator == "d2"
     assert await fleet.settled() == a
@@ -142,10 +144,10 @@ async def test_two_simultaneous_starts_return_one_assignment_to_both(fleet: Flee
 
 async def test_jitter_and_retransmitted_losses_do_not_change_the_result(fleet: Fleet) -> None:
     await start_all(fleet)
-    clean = await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "a")
+    clean = await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "a", plugin=SGA)
     fleet.network.set_delay(0.0005, jitter_s=0.003)
     fleet.network.set_loss(0.05, retransmit_s=0.01)
-    noisy = await fleet.behaviours["d5"].run_auction(fleet.wps, fleet.parts, "b")
+    noisy = await fleet.behaviours["d5"].run_auction(fleet.wps, fleet.parts, "b", plugin=SGA)
     assert noisy.auction_id.epoch == clean.auction_id.epoch + 1
     assert dict(noisy.routes) == dict(clean.routes)
 
@@ -154,7 +156,8 @@ async def test_a_participant_that_joins_late_takes_part(fleet: Fleet) -> None:
     for p in fleet.parts[:4]:
         await fleet.add(p.id)
     await fleet.network.settle()
-    task = asyncio.create_task(fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "x"))
+    task = asyncio.create_task(
+        fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "x", plugin=SGA))
     await asyncio.sleep(0.05)
     await fleet.add("d5")
     got = await asyncio.wait_for(task, TIMEOUT_S)
@@ -167,7 +170,8 @@ async def test_a_fresher_own_state_shapes_only_that_drones_bids(fleet: Fleet) ->
     for p in fleet.parts:
         await fleet.add(p.id, my_state=(lambda: flat) if p.id == "d2" else None)
     await fleet.network.settle()
-    got = await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "x", cost="energy")
+    got = await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "x", plugin=SGA,
+                                                   cost="energy")
     assert got.route("d2") == () and not got.unassigned
 
 
@@ -178,7 +182,7 @@ async def test_an_auction_that_cannot_finish_raises_auction_failed(fleet: Fleet)
     await fleet.network.settle()
     fleet.network.partition([{"d1", "d2"}, {"d3"}])  # d3 is lost only after its lease (1 s)
     with pytest.raises(AuctionFailed, match="timed out"):
-        await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts[:3], "x")
+        await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts[:3], "x", plugin=SGA)
 
 
 async def test_a_bad_request_is_a_value_error_before_anything_is_sent(fleet: Fleet) -> None:
@@ -191,9 +195,12 @@ async def test_a_bad_request_is_a_value_error_before_anything_is_sent(fleet: Fle
 async def test_same_event_starts_collapse_to_the_lower_id_even_when_one_hears_first(
         fleet: Fleet) -> None:
     await start_all(fleet)
-    first = await fleet.behaviours["d4"].run_auction(fleet.wps, fleet.parts, "x", epoch=1)
-    late = await fleet.behaviours["d5"].run_auction(fleet.wps, fleet.parts, "x", epoch=1)
+    first = await fleet.behaviours["d4"].run_auction(fleet.wps, fleet.parts, "x", plugin=SGA,
+                                                      epoch=1)
+    late = await fleet.behaviours["d5"].run_auction(fleet.wps, fleet.parts, "x", plugin=SGA,
+                                                      epoch=1)
     assert late == first and fleet.behaviours["d5"].metrics.sent["auction.start"] == 0
-    lower = await fleet.behaviours["d2"].run_auction(fleet.wps, fleet.parts, "x", epoch=1)
+    lower = await fleet.behaviours["d2"].run_auction(fleet.wps, fleet.parts, "x", plugin=SGA,
+                                                      epoch=1)
     assert lower.auction_id.epoch == 1 and lower.auction_id.initiator == "d2"
     assert await fleet.settled() == lower

@@ -14,7 +14,7 @@ def test_json_has_the_promised_keys_and_every_waypoint_once(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     png = tmp_path / "map.png"
     assert main(["auction", "run", "--random", "24", "--drones", "4", "--seed", "2",
-                 "--plot", str(png), "--json", "--kill", "d2@5"]) == 0
+                 "--plot", str(png), "--json", "--kill", "d2@1"]) == 0
     out = json.loads(capsys.readouterr().out)
     for key in ("plugin", "drones", "waypoints", "routes", "total_distance_m", "makespan_m",
                 "messages", "rounds", "converged", "wall_s"):

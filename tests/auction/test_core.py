@@ -31,7 +31,7 @@ def fleet(n: int, m: int, seed: int = 1, **kw: object) -> tuple[SimNet, StartLoc
     rng = random.Random(seed)
     wps, parts = waypoints(rng, m), drones(rng, n, spread=True)
     net = SimNet([p.id for p in parts], rng, **kw)  # type: ignore[arg-type]
-    return net, StartLocal(0.0, wps, parts, reason="initial")
+    return net, StartLocal(0.0, wps, parts, reason="initial", plugin="sga")
 
 
 def agreed(net: SimNet) -> Assignment:
@@ -101,7 +101,7 @@ def test_a_late_joiner_is_sent_the_auction_and_takes_part() -> None:
     cores = {p.id: AuctionCore(p.id) for p in parts}
     out = cores["d1"].handle(PeerJoined(0.0, "d2"))
     out = cores["d2"].handle(PeerJoined(0.0, "d1"))
-    out = cores["d1"].handle(StartLocal(0.0, wps, parts))
+    out = cores["d1"].handle(StartLocal(0.0, wps, parts, plugin="sga"))
     assert not any(isinstance(o, Send) and o.to == frozenset({"d3"}) for o in out)
     out = cores["d1"].handle(PeerJoined(0.5, "d3"))
     pushed = [o.message for o in out if isinstance(o, Send) and o.to == frozenset({"d3"})]
@@ -139,7 +139,7 @@ def test_every_wait_ends_an_auction_that_cannot_progress_fails_after_its_timeout
     rng = random.Random(2)
     parts = drones(rng, 2, spread=True)
     core.handle(PeerJoined(0.0, "d2"))
-    core.handle(StartLocal(0.0, waypoints(rng, 5), parts))
+    core.handle(StartLocal(0.0, waypoints(rng, 5), parts, plugin="sga"))
     deadline = core.next_deadline()
     assert deadline is not None and deadline <= 10.0
     out: list[object] = []
@@ -187,7 +187,8 @@ def test_a_newer_epoch_supersedes_a_running_auction() -> None:
     net, start = fleet(3, 12)
     net.start("d1", start)
     net.step_until(bid_queued("d1", "d2", 4))
-    net.start("d3", StartLocal(net.now, start.waypoints[:5], start.participants, reason="again"))
+    net.start("d3", StartLocal(net.now, start.waypoints[:5], start.participants, reason="again",
+                                 plugin="sga"))
     net.run()
     final = agreed(net)
     assert final.auction_id.epoch == 2 and final.auction_id.initiator == "d3"
@@ -199,7 +200,7 @@ def test_a_drone_still_on_an_older_auction_is_told_of_the_newer_one() -> None:
     wps, parts = waypoints(rng, 4), drones(rng, 2, spread=False)
     d1 = AuctionCore("d1", min_epoch=6)
     d1.handle(PeerJoined(0.0, "d2"))
-    d1.handle(StartLocal(0.0, wps, parts))
+    d1.handle(StartLocal(0.0, wps, parts, plugin="sga"))
     old = StartAuction(auction=AuctionId(2, "d2"), origin=(*ORIGIN, 0.0), waypoints=wps,
                        participants=parts)
     out = d1.handle(Received(0.1, old, "d2"))
@@ -215,7 +216,7 @@ def test_no_waypoints_and_a_single_drone_converge_at_once() -> None:
         core = AuctionCore("d1")
         for p in parts[1:]:
             core.handle(PeerJoined(0.0, p.id))
-        out = core.handle(StartLocal(0.0, waypoints(rng, m), parts))
+        out = core.handle(StartLocal(0.0, waypoints(rng, m), parts, plugin="sga"))
         if n == 1:
             got = [o for o in out if isinstance(o, AuctionConverged)]
             assert got and len(got[0].assignment.route("d1")) == m
@@ -266,7 +267,7 @@ def test_energy_aware_cost_declines_what_a_drone_cannot_reach_and_reports_it() -
     parts = [Participant("d1", *ORIGIN, battery_pct=50.0, endurance_s=600.0),
              Participant("d2", *ORIGIN, battery_pct=40.0, endurance_s=600.0)]
     net = SimNet(["d1", "d2"], random.Random(0))
-    net.start("d1", StartLocal(0.0, wps, parts, cost="energy"))
+    net.start("d1", StartLocal(0.0, wps, parts, cost="energy", plugin="sga"))
     net.run()
     final = agreed(net)
     assert final.unassigned == ("far",)

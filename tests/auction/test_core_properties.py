@@ -1,6 +1,8 @@
-"""Property tests of the sans-IO core over a simulated fleet: random instances, random
-interleavings across senders, random kills (the initiator too) at random rounds with the
-dying drone's traffic cut at random points, and concurrent or superseding starts."""
+"""Property tests of the sans-IO core over a simulated fleet, for every allocation plugin:
+random instances, random interleavings across senders, random kills (the initiator too) at
+random rounds with the dying drone's traffic cut at random points, and concurrent or
+superseding starts. The survivors' result must be the plugin's own allocation over them,
+computed in one place (`auction.lockstep`)."""
 
 from __future__ import annotations
 
@@ -12,8 +14,10 @@ from hypothesis import strategies as st
 
 from auction.costs import EuclideanCost
 from auction.events import Send, StartLocal
+from auction.lockstep import run_lockstep
 from auction.messages import AuctionDigest
-from auction.model import Assignment, sort_drones
+from auction.model import Assignment, AuctionId, sort_drones
+from auction.plugin import AuctionContext
 from auction.registry import COSTS, PLUGINS
 from auction.sga import greedy_reference
 from auction.spec import prepare
@@ -32,19 +36,33 @@ class Scenario:
     kills: tuple[tuple[int, int], ...]      # (drone index, round at which it dies; -1 = at once)
     starters: tuple[int, ...]               # drones that start the first auction together
     late_start: tuple[int, int] | None      # (drone index, round of d1's run) for a newer start
+    plugin: str = "sga"
 
 
 @st.composite
-def scenarios(draw: st.DrawFn, max_n: int = 20, max_m: int = 500, budget: int = 1500) -> Scenario:
+def scenarios(draw: st.DrawFn, max_n: int = 20, max_m: int = 500, budget: int = 1500,
+              plugin: str = "sga") -> Scenario:
     n = draw(st.integers(1, max_n))
     m = draw(st.integers(0, min(max_m, max(budget // n, 1))))
     victims = draw(st.lists(st.integers(0, n - 1), unique=True, max_size=min(3, n - 1)))
-    rounds = st.one_of(st.just(-1), st.integers(0, m + 1), st.just(AFTER_AGREEMENT))
+    last = m + 1 if plugin == "sga" else PLUGINS[plugin](_probe()).max_rounds()
+    rounds = st.one_of(st.just(-1), st.integers(0, last), st.just(AFTER_AGREEMENT))
     kills = tuple((v, draw(rounds)) for v in victims)
     starters = tuple(draw(st.lists(st.integers(0, n - 1), unique=True, min_size=1, max_size=3)))
-    late = draw(st.none() | st.tuples(st.integers(0, n - 1), st.integers(0, max(m, 1))))
+    late = draw(st.none() | st.tuples(st.integers(0, n - 1), st.integers(0, max(min(m, last), 1))))
     return Scenario(n, m, draw(st.integers(0, 2**32 - 1)), draw(st.booleans()), kills,
-                    starters, late)
+                    starters, late, plugin)
+
+
+def _probe() -> AuctionContext:
+    """A one-drone, no-waypoint context: enough to ask a plugin for its round bound."""
+    import numpy as np
+
+    from auction.costs import DroneState
+
+    state = DroneState("d1", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    return AuctionContext(AuctionId(1, "d1"), "d1", ("d1",), (), np.zeros((0, 3)),
+                          {"d1": state}, state, EuclideanCost())
 
 
 def simulate(sc: Scenario) -> SimNet:
@@ -54,7 +72,7 @@ def simulate(sc: Scenario) -> SimNet:
     ids = [p.id for p in parts]
     net = SimNet(ids, rng)
     for s in sc.starters:
-        net.start(ids[s], StartLocal(net.now, wps, parts, reason="initial"))
+        net.start(ids[s], StartLocal(net.now, wps, parts, reason="initial", plugin=sc.plugin))
     pending = [(ids[v], r) for v, r in sc.kills]
     for victim in [v for v, r in pending if r == -1]:
         net.kill(victim)
@@ -77,7 +95,8 @@ def simulate(sc: Scenario) -> SimNet:
             run = net.cores[ids[0]].current
             if ids[who] in net.alive and run is not None and run.round >= at:
                 subset = wps[: max(1, len(wps) // 2)] if wps else wps
-                net.start(ids[who], StartLocal(net.now, subset, parts, reason="late"))
+                net.start(ids[who], StartLocal(net.now, subset, parts, reason="late",
+                                               plugin=sc.plugin))
                 late = None
 
     net.run(before_step=trigger)
@@ -89,7 +108,7 @@ def check_assignment_covers(a: Assignment, waypoint_ids: tuple[str, ...]) -> Non
     assert len(assigned) == len(set(assigned)), "a waypoint is in two routes"
     assert not set(assigned) & set(a.unassigned)
     assert sorted(assigned + list(a.unassigned)) == sorted(waypoint_ids)
-    assert a.unassigned == (), "euclidean cost never leaves a waypoint unassigned"
+    assert a.unassigned == (), "every test drone can reach every waypoint"
 
 
 def check_outputs_were_checked(net: SimNet) -> None:
@@ -131,11 +150,16 @@ def check(net: SimNet) -> None:
         for i in survivors:
             first = min(t for t, a in net.logs[i].converged() if a.digest == final.digest)
             assert first <= net.logs[i].lost_seen[dead], f"{i} knew {dead} was lost yet kept it"
-    # The result is the paper's rule over the final members, computed centrally.
+    # The result is the plugin's own allocation over the final members, computed centrally
+    # (for sga also the paper's rule as written out in greedy_reference).
     spec = prepare(run.spec.start, survivors[0], None, PLUGINS, COSTS)
-    ref = greedy_reference({m: spec.states[m] for m in final.members}, spec.enu, EuclideanCost())
     ids = spec.waypoint_ids
+    ref = run_lockstep(PLUGINS[spec.start.plugin], spec, final.members).allocation
     assert {m: tuple(ids[i] for i in r) for m, r in ref.routes.items()} == dict(final.routes)
+    if spec.start.plugin == "sga":
+        paper = greedy_reference({m: spec.states[m] for m in final.members}, spec.enu,
+                                 EuclideanCost())
+        assert paper.routes == ref.routes
     assert final.members == sort_drones(final.members)
 
 
@@ -151,8 +175,22 @@ def test_large_fleets_agree_too(sc: Scenario) -> None:
     check(simulate(sc))
 
 
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(max_n=10, max_m=120, budget=600, plugin="minmax"))
+def test_minmax_survivors_agree_on_an_exactly_once_allocation(sc: Scenario) -> None:
+    check(simulate(sc))
+
+
+@settings(max_examples=2, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(max_n=20, max_m=400, budget=4000, plugin="minmax").filter(
+    lambda s: s.n * s.m >= 1500))
+def test_minmax_large_fleets_agree_too(sc: Scenario) -> None:
+    check(simulate(sc))
+
+
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(scenarios(max_n=8, max_m=60))
+@given(st.sampled_from(["sga", "minmax"]).flatmap(lambda p: scenarios(max_n=8, max_m=60,
+                                                                      plugin=p)))
 def test_same_inputs_give_same_outputs(sc: Scenario) -> None:
     a, b = simulate(sc), simulate(sc)
     assert a.final_assignments() == b.final_assignments()

@@ -66,7 +66,7 @@ def test_cli_converges_over_zenoh_with_every_waypoint_once(procs: ProcessGroup) 
 ])
 async def test_a_kill_at_any_moment_leaves_every_waypoint_assigned_once(
         victim: str, at: int | str) -> None:
-    request = RunRequest(WAYPOINTS, DRONES, kills=((victim, at),), timeout_s=60.0)  # type: ignore[arg-type]
+    request = RunRequest(WAYPOINTS, DRONES, plugin="sga", kills=((victim, at),), timeout_s=60.0)  # type: ignore[arg-type]
     result = await run_auction_offline(request, "zenoh")
     assert_exactly_once(result)
     assert result.killed == [victim]
@@ -82,7 +82,7 @@ async def test_a_kill_at_any_moment_leaves_every_waypoint_assigned_once(
 
 
 async def test_two_simultaneous_starts_collapse_into_one_auction() -> None:
-    request = RunRequest(WAYPOINTS, DRONES, starters=("d4", "d2"), timeout_s=60.0)
+    request = RunRequest(WAYPOINTS, DRONES, plugin="sga", starters=("d4", "d2"), timeout_s=60.0)
     result = await run_auction_offline(request, "zenoh")
     assert_exactly_once(result)
     assert result.auction_id.split("/")[:2] == ["1", "d2"], "same epoch: the lower id wins"

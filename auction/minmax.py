@@ -1,0 +1,344 @@
+"""Plugin `minmax`: allocation for the shortest mission (makespan), the fleet's default.
+
+Why not the paper's rule. `sga` gives each waypoint to whoever is nearest to it, one per
+round; from a common launch point the drone that wins first stays nearest to everything and
+takes almost all (measured: 101 of 108 waypoints to one of 6 drones, makespan 3.2x what a
+centralized min-max solver reaches), and its 1000 lock-step rounds took 76 s for N=20/M=1000
+over Zenoh.
+
+What it does instead, in a handful of lock-step rounds (the core makes every member hold every
+member's bid of a round before closing it, so whatever follows deterministically from the
+StartAuction and the rounds' bids is computed identically by every member; work that only
+shapes one member's bid is divided among members):
+
+* round 0 — state: each member bids its own fresh state (position, home, energy range,
+  speed, committed work) in integers, so routes start where the drones are now;
+* round 1 — construction, divided: the first few members each build a candidate from a
+  different nearest-neighbour tour through all waypoints, cut into one arc per drone by
+  bisection on the makespan (`auction.minmax_split`), and bid it whole; every member scores
+  all candidates exactly and keeps the best (ties: lower member);
+* rounds 2.. — exchange, divided: from the agreed routes every member derives the same plan:
+  routes by time, longest first, each paired with the least-loaded route that could still
+  help it (its time plus the gap between the two below the longer one's time); the pair's
+  lower member runs the pair search (`auction.minmax_pairs`: moves of 1-3 waypoints, swaps,
+  tail exchanges, 2-opt/Or-opt) and bids both new routes; an unpaired member bids its own
+  route after 2-opt/Or-opt. Each proposal is checked by everyone (same waypoints, energy,
+  strictly better for its pair) and applied; a pair that could not improve is not planned
+  again until one of its routes changes. It ends when the plan is empty or after
+  `IMPROVE_ROUNDS` rounds; then any idle drone takes one waypoint from a busy one if that
+  does not lengthen the mission (no drone idles beside an overloaded one).
+
+Measured on PV-plant layouts against OR-Tools min-max routing given 60 s (bench/
+bench_auction.py prints the table): the construction alone reaches the farthest-waypoint
+lower bound from a common launch point at N=10/M=200 and N=20/M=1000, and with the exchange
+rounds the makespan is within a few per cent of OR-Tools on the small instances and well
+below it where OR-Tools does not converge; N=20/M=1000 needs about eight rounds in all.
+A min-max sequential insertion auction (bid = route time after inserting the waypoint) was
+measured first and discarded: 2-3x the lower bound, because far waypoints are left to the
+end. Messages: N per round, so O(N) per auction instead of `sga`'s O(N*M).
+
+Energy: a route is only ever kept if its drone can fly it and home with its reserve; a
+waypoint no drone can reach so is left unassigned. Decisions use integer centimetres and
+ticks only (see `auction.routes`), so members on different CPUs agree bit for bit; the
+digest check catches any divergence.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import ClassVar
+
+import msgspec
+import numpy as np
+from numpy.typing import NDArray
+
+from auction.costs import DroneState
+from auction.minmax_fleet import Drone, Fleet, Score
+from auction.minmax_pairs import improve_pair, improve_route
+from auction.minmax_plan import Plan, PlanHistory, plan_round, settle_idle
+from auction.minmax_split import (
+    cut_tour,
+    insert_left_out,
+    nearest_neighbour_tour,
+    rotations_for,
+)
+from auction.plugin import Allocation, AuctionContext, AuctionPlugin, BidChoice, ReceivedBid
+from auction.routes import Ints, distances, to_cm
+
+IMPROVE_ROUNDS = 3
+PAIR_BUDGET = 40
+
+
+def builders(n: int, m: int) -> int:
+    """How many members build a candidate in round 0 (the first ones in member order)."""
+    return min(n, 4 if m <= 300 else 2)
+
+
+class _State(msgspec.Struct, array_like=True, frozen=True):
+    start: tuple[int, int, int]
+    home: tuple[int, int, int]
+    range_cm: int
+    speed_mm_s: int
+    committed_cm: int
+
+
+class _Routes(msgspec.Struct, array_like=True, frozen=True):
+    """Routes for some members: `members[i]` flies `counts[i]` waypoints, in order, taken from
+    `flat` (little-endian uint16 waypoint indices)."""
+
+    members: list[int]
+    counts: list[int]
+    flat: bytes
+
+
+class _Opening(msgspec.Struct, array_like=True, frozen=True):
+    """A member's round-0 bid: its own state, and a candidate construction if it builds one."""
+
+    state: _State
+    candidate: _Routes | None = None
+
+
+def _routes_msg(routes: dict[int, Ints]) -> _Routes:
+    members = sorted(routes)
+    flat = np.concatenate([routes[k] for k in members] or [np.zeros(0, dtype=np.int64)])
+    return _Routes(members, [len(routes[k]) for k in members], flat.astype("<u2").tobytes())
+
+
+def encode_routes(routes: dict[int, Ints]) -> bytes:
+    return msgspec.msgpack.encode(_routes_msg(routes))
+
+
+def _unpack(msg: _Routes, m: int) -> dict[int, Ints] | None:
+    if len(msg.flat) % 2:
+        return None
+    flat = np.frombuffer(msg.flat, dtype="<u2").astype(np.int64)
+    if (len(msg.members) != len(msg.counts) or len(set(msg.members)) != len(msg.members)
+            or any(c < 0 for c in msg.counts) or sum(msg.counts) != len(flat)
+            or (len(flat) and int(flat.max()) >= m)):
+        return None
+    out, at = {}, 0
+    for k, c in zip(msg.members, msg.counts, strict=True):
+        out[k] = flat[at:at + c]
+        at += c
+    return out
+
+
+def decode_routes(extra: bytes, m: int) -> dict[int, Ints] | None:
+    """The routes in a bid's `extra`, or None if it is not a well-formed proposal."""
+    try:
+        return _unpack(msgspec.msgpack.decode(extra, type=_Routes), m)
+    except msgspec.DecodeError:
+        return None
+
+
+class MinMaxAuction(AuctionPlugin):
+    """Plugin `minmax`; see the module docstring."""
+
+    name: ClassVar[str] = "minmax"
+
+    def __init__(self, ctx: AuctionContext) -> None:
+        super().__init__(ctx)
+        self.members = ctx.members
+        self.n = len(ctx.members)
+        self.me = ctx.members.index(ctx.self_id) if ctx.self_id in ctx.members else -1
+        self.points = to_cm(ctx.waypoints_enu).reshape(-1, 3)
+        self.m = len(self.points)
+        self.round = 0
+        self.fleet = Fleet(self.points, tuple(Drone.of(ctx.states[m]) for m in ctx.members))
+        self.routes: list[Ints] = [np.zeros(0, dtype=np.int64) for _ in ctx.members]
+        self.lengths: Ints = np.zeros(self.n, dtype=np.int64)
+        self.left_out: Ints = np.arange(self.m, dtype=np.int64)
+        self.plan: Plan | None = None
+        self.history = PlanHistory(self.n)
+        self._bids: list[ReceivedBid] = []
+        self._done = False
+
+    # ---- the plugin interface -------------------------------------------------------------
+
+    def compute_bid(self, unclaimed: NDArray[np.intp], my_state: DroneState) -> BidChoice:
+        if self.round == 0:
+            return BidChoice(None, None, self._opening(Drone.of(my_state)))
+        work = self.plan.work_of(self.me) if self.plan is not None else None
+        if work is None:
+            return BidChoice.decline()
+        if len(work) == 2:
+            a, b = work
+            ra, rb = improve_pair(self.fleet, a, self.routes[a], b, self.routes[b],
+                                  budget=PAIR_BUDGET)
+            return BidChoice(None, None, encode_routes({a: ra, b: rb}))
+        (k,) = work
+        return BidChoice(None, None, encode_routes({k: improve_route(self.fleet, k,
+                                                                      self.routes[k])}))
+
+    def on_bid_received(self, bid: ReceivedBid) -> None:
+        self._bids.append(bid)
+        if len(self._bids) == self.n:
+            bids = {b.bidder: b.extra for b in self._bids}
+            self._bids = []
+            self._close([bids.get(m, b"") for m in self.members])
+
+    def check_convergence(self) -> bool:
+        return self._done
+
+    def unclaimed(self) -> NDArray[np.intp]:
+        return np.sort(self.left_out).astype(np.intp)
+
+    def my_state(self) -> DroneState:
+        if self.ctx.my_state is None:
+            raise RuntimeError("an observer has no state to bid from")
+        return self.ctx.my_state
+
+    def allocation(self) -> Allocation:
+        return Allocation(
+            routes={m: tuple(int(w) for w in self.routes[k]) for k, m in enumerate(self.members)},
+            unassigned=tuple(int(w) for w in np.sort(self.left_out)),
+        )
+
+    def max_rounds(self) -> int:
+        return 1 + IMPROVE_ROUNDS + 1
+
+    # ---- round 0: states and candidate constructions --------------------------------------
+
+    def _opening(self, mine: Drone) -> bytes:
+        state = _State(mine.start, mine.home, mine.range_cm, mine.speed_mm_s, mine.committed_cm)
+        candidate = None
+        if self.me < builders(self.n, self.m):
+            drones = list(self.fleet.drones)
+            drones[self.me] = mine
+            routes, _ = build_candidate(Fleet(self.points, tuple(drones)), self.me)
+            candidate = _routes_msg(dict(enumerate(routes)))
+        return msgspec.msgpack.encode(_Opening(state, candidate))
+
+    def _close(self, extras: list[bytes]) -> None:
+        if self.round == 0:
+            self._open(extras)
+        else:
+            self._apply(extras)
+        self.round += 1
+        self._next_plan()
+
+    def _open(self, extras: list[bytes]) -> None:
+        openings: list[_Opening | None] = []
+        for extra in extras:
+            try:
+                openings.append(msgspec.msgpack.decode(extra, type=_Opening))
+            except msgspec.DecodeError:
+                openings.append(None)
+        self.fleet = Fleet(self.points, tuple(
+            _drone(o.state) if o is not None and _sane(o.state) else self.fleet.drones[k]
+            for k, o in enumerate(openings)))
+        best: tuple[Score, int, list[Ints], Ints] | None = None
+        for k, o in enumerate(openings[:builders(self.n, self.m)]):
+            got = _unpack(o.candidate, self.m) if o is not None and o.candidate else None
+            if got is None or sorted(got) != list(range(self.n)):
+                continue
+            routes = [got[i] for i in range(self.n)]
+            flat = np.concatenate(routes) if routes else np.zeros(0, dtype=np.int64)
+            lengths, fit = self.fleet.lengths_and_fit(routes)
+            if not fit or len(np.unique(flat)) != len(flat):
+                continue
+            score = (self.m - len(flat), int(self.fleet.ticks(lengths).max(initial=0)),
+                     int(lengths.sum()))
+            if best is None or (score, k) < (best[0], best[1]):
+                best = (score, k, routes, lengths)
+        if best is None:  # no usable candidate arrived: every member builds the same one
+            routes = build_candidate(self.fleet, 0)[0]
+            lengths = self.fleet.lengths_and_fit(routes)[0]
+        else:
+            routes, lengths = best[2], best[3]
+        self.routes, self.lengths = routes, lengths
+        taken = np.zeros(self.m, dtype=bool)
+        for r in routes:
+            taken[r] = True
+        self.left_out = np.flatnonzero(~taken).astype(np.int64)
+        self.history.changed(range(self.n), polished=False)
+
+    # ---- exchange rounds ------------------------------------------------------------------
+
+    def _apply(self, extras: list[bytes]) -> None:
+        fleet, plan = self.fleet, self.plan
+        assert plan is not None
+        for k, extra in enumerate(extras):
+            work = plan.work_of(k)
+            if work is None:
+                continue
+            got = decode_routes(extra, self.m)
+            if got is None or sorted(got) != sorted(work) or not self._same_waypoints(work, got):
+                self.history.failed(work)
+                continue
+            new = [got[i] for i in work]
+            lengths = [fleet.length(i, r) for i, r in zip(work, new, strict=True)]
+            if not all(fleet.fits(i, r, x) for i, r, x in zip(work, new, lengths, strict=True)):
+                self.history.failed(work)
+                continue
+            if self._pair_key(work, lengths) < self._pair_key(work, self.lengths[list(work)]):
+                for i, r, x in zip(work, new, lengths, strict=True):
+                    self.routes[i] = r
+                    self.lengths[i] = x
+                self.history.changed(work, polished=True)
+            else:
+                self.history.failed(work)
+
+    def _same_waypoints(self, work: tuple[int, ...], got: dict[int, Ints]) -> bool:
+        old = np.sort(np.concatenate([self.routes[i] for i in work]))
+        new = np.sort(np.concatenate([got[i] for i in work]))
+        return len(old) == len(new) and bool((old == new).all()) and len(np.unique(new)) == len(
+            new)
+
+    def _pair_key(self, work: tuple[int, ...], lengths: Sequence[int] | Ints) -> tuple[int, int]:
+        drones = self.fleet.drones
+        span = max(int(drones[i].ticks(int(x))) for i, x in zip(work, lengths, strict=True))
+        return span, sum(int(x) for x in lengths)
+
+    def _next_plan(self) -> None:
+        plan = plan_round(self.fleet, self.routes, self.lengths, self.history)
+        if plan.empty or self.round > IMPROVE_ROUNDS:
+            self.routes = settle_idle(self.fleet, self.routes, self.lengths)
+            self.plan = None
+            self._done = True
+        else:
+            self.plan = plan
+
+
+def _drone(s: _State) -> Drone:
+    return Drone(s.start, s.home, s.range_cm, s.speed_mm_s, s.committed_cm)
+
+
+def _sane(s: _State) -> bool:
+    return s.speed_mm_s >= 1 and s.range_cm >= 0 and s.committed_cm >= 0 and all(
+        abs(v) < 10**10 for v in (*s.start, *s.home))
+
+
+def build_candidate(fleet: Fleet, variant: int) -> tuple[list[Ints], Ints]:
+    """Candidate construction number `variant` (tours from different first points): routes in
+    member order and the waypoints left out."""
+    nodes, unreachable = reachable(fleet)
+    if not len(nodes):
+        return [np.zeros(0, dtype=np.int64) for _ in fleet.drones], unreachable
+    tour = nearest_neighbour_tour(fleet, nodes, first_point(fleet, nodes, variant))
+    split = cut_tour(fleet, tour, rotations_for(fleet, tour))
+    routes, out = insert_left_out(fleet, list(split.routes), split.left_out)
+    return routes, np.sort(np.concatenate([unreachable, out]))
+
+
+def reachable(fleet: Fleet) -> tuple[Ints, Ints]:
+    """(waypoints some drone can fly to and home from with its reserve, the others)."""
+    m = len(fleet.points)
+    if not m or not fleet.drones:
+        return np.arange(m, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    out_leg = distances(fleet.starts[:, None, :], fleet.points[None, :, :])
+    back = distances(fleet.homes[:, None, :], fleet.points[None, :, :])
+    limit = np.array([d.range_cm for d in fleet.drones], dtype=np.int64)[:, None]
+    ok = ((out_leg + back) <= limit).any(axis=0)
+    return np.flatnonzero(ok).astype(np.int64), np.flatnonzero(~ok).astype(np.int64)
+
+
+def first_point(fleet: Fleet, nodes: Ints, variant: int) -> Ints:
+    """Where candidate `variant`'s tour begins: 0 the first drone's start, 1 the waypoint
+    farthest from it, then the starts of other drones spread over the member order."""
+    starts = fleet.starts
+    if variant == 1 and len(nodes):
+        far = int(distances(fleet.points[nodes], starts[0]).argmax())
+        return np.asarray(fleet.points[nodes[far]], dtype=np.int64)
+    at = 0 if variant <= 1 else (variant * len(starts)) // 4 % len(starts)
+    return np.asarray(starts[at], dtype=np.int64)
