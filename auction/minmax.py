@@ -294,6 +294,10 @@ class MinMaxAuction(AuctionPlugin):
         plan = plan_round(self.fleet, self.routes, self.lengths, self.history)
         if plan.empty or self.round > IMPROVE_ROUNDS:
             self.routes = settle_idle(self.fleet, self.routes, self.lengths)
+            if len(self.left_out):  # routes changed since: what fits now goes in
+                self.routes, self.left_out = insert_left_out(self.fleet, self.routes,
+                                                             self.left_out)
+            self.lengths = self.fleet.lengths_and_fit(self.routes)[0]
             self.plan = None
             self._done = True
         else:

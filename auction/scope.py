@@ -3,8 +3,9 @@ result combines with the routes the survivors already hold.
 
 * `orphaned` (the paper's §III-C): only the lost drones' unfinished waypoints (and any
   remaining waypoint nobody holds) are auctioned. Survivors keep their routes and bid from
-  the end of them, with the battery those routes will use already spent; what they win is
-  appended. Few messages, small disruption; the survivors' existing routes are not revisited.
+  the end of them, with the battery those routes will use already spent and their length as
+  `committed_m` (so a makespan-aware plugin gives less to a drone that is busy longer); what
+  they win is appended. Few messages, small disruption; existing routes are not revisited.
 * `remaining` (the paper's abstract): every remaining waypoint is auctioned again among the
   survivors from where they are now; the result replaces every route. More messages, a
   fresh allocation for the whole rest of the mission.
@@ -47,12 +48,13 @@ def _route_end(
     frame = LocalFrame(drone.lat, drone.lon, drone.alt_m)
     pts = frame.to_enu([drone.lat] + [w.lat for w in stops], [drone.lon] + [w.lon for w in stops],
                        [drone.alt_m] + [w.alt_m for w in stops])
-    spent_pct = 100.0 * path_length(pts) / (drone.endurance_s * drone.speed_m_s)
+    flown = path_length(pts)
+    spent_pct = 100.0 * flown / (drone.endurance_s * drone.speed_m_s)
     last = stops[-1]
     return msgspec.structs.replace(
         drone, lat=last.lat, lon=last.lon, alt_m=last.alt_m,
         battery_pct=float(np.clip(drone.battery_pct - spent_pct, 0.0, 100.0)),
-        home=drone.home_position,
+        home=drone.home_position, committed_m=min(drone.committed_m + flown, 1e7),
     )
 
 

@@ -175,7 +175,7 @@ def test_large_fleets_agree_too(sc: Scenario) -> None:
     check(simulate(sc))
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios(max_n=10, max_m=120, budget=600, plugin="minmax"))
 def test_minmax_survivors_agree_on_an_exactly_once_allocation(sc: Scenario) -> None:
     check(simulate(sc))
