@@ -3,16 +3,19 @@ auction becomes knowledge-base facts.
 
 Triggers — the mission arriving, a peer lost or (re)joining, a grace period running out, a
 capture rejected, this drone retiring — are collected for a short settle time and checked
-against the knowledge base before anything is started: only work that still needs an owner
-is auctioned. Every drone that notices a fleet event starts an auction with the same epoch
-(one more than the highest it knows), so the auction layer collapses the starts into one.
+against the knowledge base (once every auction already agreed is written to it) before
+anything is started: only work that still needs an owner is auctioned. Every drone that
+notices a fleet event starts an auction with the same epoch (one more than the highest it
+knows), so the auction layer collapses the starts into one.
 Agreed assignments, this drone's own auctions and its peers' alike, are written as
 AssignmentFacts; the lowest member broadcasts them for drones that did not take part.
 
 Partition policy for a lost peer's unfinished route: `optimistic` re-auctions it at once
 (no hole, duplicates possible if the peer is alive on the other side of a partition);
-`conservative` leaves it with its owner for `partition_grace_s` (simulated seconds) first,
-which costs nothing while the others are busy with their own routes anyway.
+`conservative` leaves it with its owner for `partition_grace_s` (simulated seconds) first:
+no duplicate when the link comes back within the grace, but a crashed drone's route waits
+that long (README, "Network partitions", has the measured trade-off). A peer that rejoins
+while work remains triggers one auction over the merged fleet.
 """
 
 from __future__ import annotations

@@ -5,17 +5,18 @@ A black-holed link carries nothing but stays open, as a radio link out of range 
 peers are then lost when the lease of the silent side runs out, not at once. Healing
 closes the dead connections; Zenoh's connect retries then open fresh ones. (Zenoh's
 gossip is turned off in partitioned runs, so no drone learns a way around the relays.)
+The switch needs only each drone's listen port, so the partition benchmark uses it too.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-from collections.abc import Collection
+from collections.abc import Collection, Mapping
 
 import structlog
 
-from agent.sim.fleet import SimFleet, free_loopback_port
+from agent.ports import free_loopback_port
 
 log = structlog.get_logger(__name__)
 CHUNK = 65536
@@ -25,6 +26,7 @@ class _Relay:
     """One direction-agnostic relay from `port` to the listening drone's Zenoh port."""
 
     def __init__(self, dialer: str, listener: str, port: int, target_port: int) -> None:
+        self.dialer = dialer
         self.pair = frozenset((dialer, listener))
         self.port = port
         self.target_port = target_port
@@ -85,28 +87,26 @@ class _Relay:
 
 
 class PartitionSwitch:
-    """Relays for every pair of drones; `split(groups)` cuts the links between groups."""
+    """Relays for every pair of drones; `split(groups)` cuts the links between groups.
 
-    def __init__(self, fleet: SimFleet) -> None:
-        self.fleet = fleet
+    `listen_ports` maps each drone to the loopback port its Zenoh node listens on, in the
+    fleet's order: each drone dials the drones before it, through their relays.
+    """
+
+    def __init__(self, listen_ports: Mapping[str, int]) -> None:
+        self.drones = list(listen_ports)
         self.relays: list[_Relay] = []
-        drones = sorted(fleet.drones.values(), key=lambda d: d.instance)
-        for j, dialer in enumerate(drones):
-            for listener in drones[:j]:
-                self.relays.append(_Relay(dialer.drone_id, listener.drone_id,
-                                          free_loopback_port(), listener.zenoh_port))
+        for j, dialer in enumerate(self.drones):
+            for listener in self.drones[:j]:
+                self.relays.append(_Relay(dialer, listener, free_loopback_port(),
+                                          listen_ports[listener]))
 
     def connect_map(self) -> dict[str, list[str]]:
-        """Each drone dials its lower-numbered peers through their relays."""
-        dial: dict[str, list[str]] = {d: [] for d in self.fleet.drones}
+        """The endpoints each drone dials: its lower-numbered peers' relays."""
+        dial: dict[str, list[str]] = {d: [] for d in self.drones}
         for relay in self.relays:
-            dialer = next(iter(relay.pair - {self._listener_of(relay)}))
-            dial[dialer].append(f"tcp/127.0.0.1:{relay.port}")
+            dial[relay.dialer].append(f"tcp/127.0.0.1:{relay.port}")
         return dial
-
-    def _listener_of(self, relay: _Relay) -> str:
-        return next(d.drone_id for d in self.fleet.drones.values()
-                    if d.zenoh_port == relay.target_port)
 
     async def start(self) -> None:
         for relay in self.relays:

@@ -121,7 +121,9 @@ async def run_simulation(
         plugin=options.plugin, objective=options.objective, autopilots=options.autopilots,
         gossip=not options.partitions,
     ))
-    switch = PartitionSwitch(fleet) if options.partitions else None
+    switch = PartitionSwitch({
+        d.drone_id: d.zenoh_port for d in sorted(fleet.drones.values(), key=lambda d: d.instance)
+    }) if options.partitions else None
     fleet.write_configs(switch.connect_map() if switch else None)
     spec = MissionSpec.create("sim", options.name, time.time(), options.altitude_m,
                               options.waypoints)
