@@ -12,7 +12,7 @@ import hashlib
 import itertools
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -92,7 +92,7 @@ def makespan_lower_bound(inst: Instance) -> float:
     return max(farthest, total / n)
 
 
-def route_lengths(inst: Instance, routes: dict[str, Sequence[str]]) -> dict[str, float]:
+def route_lengths(inst: Instance, routes: Mapping[str, Sequence[str]]) -> dict[str, float]:
     dist = distance_matrix(inst)
     n = inst.n
     index = {w.id: n + i for i, w in enumerate(inst.waypoints)}

@@ -13,6 +13,12 @@ and which re-auction scope gives the shorter mission. All baselines are measured
 3. Scope: drones spread over the plant; a drone is lost at 40 % of its route; the survivors
    re-auction only its waypoints (`orphaned`) or every remaining one (`remaining`); the
    remaining mission (longest and total remaining route) and the messages are compared.
+   Sections 1-3 measure the paper's rule (`sga`): the baseline of the allocation work.
+4-6. The makespan-aware default (`minmax`) against sga and OR-Tools min-max routing, its
+   convergence over Zenoh, and the CLI (see `bench.auction_makespan`).
+7. Scope again, with minmax allocating and re-auctioning.
+
+OR-Tools results are cached per instance under bench/.cache/ (see `bench.auction_reference`).
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from auction.registry import COSTS, PLUGINS
 from auction.scope import Scope, merge_routes, plan_reauction
 from auction.sga import greedy_reference
 from auction.spec import default_origin, prepare
+from bench import auction_reference as reference
 
 CASES = ((5, 30), (10, 200), (20, 1000))
 ORTOOLS_LIMIT_S = {30: 3, 200: 10, 1000: 20}
@@ -57,50 +64,6 @@ def enu_points(wps: Sequence[Waypoint], launch: Participant) -> NDArray[np.float
                        min([w.lon for w in wps] + [launch.lon]), 0.0)
     return frame.to_enu([launch.lat] + [w.lat for w in wps], [launch.lon] + [w.lon for w in wps],
                         [launch.alt_m] + [w.alt_m for w in wps])
-
-
-def route_metrics(
-    routes: Sequence[Sequence[int]], dist: NDArray[np.float64]
-) -> tuple[float, float]:
-    """(total, makespan) of open routes from node 0 through the given node indices."""
-    lengths = [sum(dist[a, b] for a, b in itertools.pairwise([0, *r])) for r in routes]
-    return float(sum(lengths)), float(max(lengths, default=0.0))
-
-
-def ortools_routes(dist: NDArray[np.float64], n: int, objective: str,
-                   limit_s: float) -> list[list[int]]:
-    """Open routes for `n` vehicles from node 0 minimising total distance or the longest route."""
-    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
-
-    size = len(dist)
-    end = size  # a dummy end node reached at no cost: routes are open
-    matrix = np.zeros((size + 1, size + 1), dtype=np.int64)
-    matrix[:size, :size] = np.rint(dist * 100).astype(np.int64)
-    manager = pywrapcp.RoutingIndexManager(size + 1, n, [0] * n, [end] * n)
-    routing = pywrapcp.RoutingModel(manager)
-    transit = routing.RegisterTransitMatrix(matrix.tolist())
-    routing.SetArcCostEvaluatorOfAllVehicles(transit)
-    if objective == "makespan":
-        routing.AddDimension(transit, 0, int(matrix.sum()) + 1, True, "distance")
-        routing.GetDimensionOrDie("distance").SetGlobalSpanCostCoefficient(100)
-    params = pywrapcp.DefaultRoutingSearchParameters()
-    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
-    params.local_search_metaheuristic = (
-        routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH)
-    params.time_limit.FromMilliseconds(int(limit_s * 1000))
-    solution = routing.SolveWithParameters(params)
-    if solution is None:
-        raise RuntimeError("OR-Tools found no solution")
-    routes = []
-    for v in range(n):
-        index, route = routing.Start(v), []
-        while not routing.IsEnd(index):
-            node = manager.IndexToNode(index)
-            if node != 0:
-                route.append(node)
-            index = solution.Value(routing.NextVar(index))
-        routes.append(route)
-    return routes
 
 
 def exact_routes(dist: NDArray[np.float64], n: int) -> tuple[float, float]:
@@ -157,7 +120,7 @@ def convergence() -> dict[tuple[int, int], RunResult]:
     for n, m in CASES:
         wps, drones = instance(n, m)
         ref, took = centralized(wps, drones)
-        zenoh = run(RunRequest(wps, drones, timeout_s=300.0), "zenoh")
+        zenoh = run(RunRequest(wps, drones, plugin="sga", timeout_s=300.0), "zenoh")
         results[(n, m)] = zenoh
         print(f"{n:>3} {m:>5} {zenoh.wall_s:>8.3f} {took:>9.3f} "
               f"{zenoh.wall_s / max(took, 1e-9):>7.1f} {zenoh.messages:>9} "
@@ -173,10 +136,11 @@ def quality(results: dict[tuple[int, int], RunResult]) -> None:
     n, m = 3, 8
     wps, drones = instance(n, m, seed=5)
     dist = _matrix(wps, drones[0])
-    sga = run(RunRequest(wps, drones), "inproc")
+    sga = run(RunRequest(wps, drones, plugin="sga"), "inproc")
     s_total, s_span = sga.total_distance_m, sga.makespan_m
-    o_total = route_metrics(ortools_routes(dist, n, "total", 2), dist)[0]
-    o_span = route_metrics(ortools_routes(dist, n, "makespan", 2), dist)[1]
+    tiny = reference.Instance("3/8 common", wps, drones)
+    o_total = reference.ortools_reference(tiny, 2, "total").total_m
+    o_span = reference.ortools_reference(tiny, 2, "makespan").makespan_m
     e_total, e_span = exact_routes(dist, n)
     print(f"{n:>3} {m:>5} {2:>7} {s_total:>10.1f} {o_total:>10.1f} {s_total / o_total:>6.2f} "
           f"{s_span:>9.1f} {o_span:>9.1f} {s_span / o_span:>6.2f} {dist[0].max():>8.1f}"
@@ -187,8 +151,9 @@ def quality(results: dict[tuple[int, int], RunResult]) -> None:
         wps, drones = instance(n, m)
         dist = _matrix(wps, drones[0])
         limit = ORTOOLS_LIMIT_S[m]
-        o_total = route_metrics(ortools_routes(dist, n, "total", limit), dist)[0]
-        o_span = route_metrics(ortools_routes(dist, n, "makespan", limit), dist)[1]
+        inst = reference.Instance(f"{n}/{m} common", wps, drones)
+        o_total = reference.ortools_reference(inst, limit, "total").total_m
+        o_span = reference.ortools_reference(inst, limit, "makespan").makespan_m
         print(f"{n:>3} {m:>5} {limit:>7} {res.total_distance_m:>10.1f} {o_total:>10.1f} "
               f"{res.total_distance_m / o_total:>6.2f} {res.makespan_m:>9.1f} {o_span:>9.1f} "
               f"{res.makespan_m / o_span:>6.2f} {dist[0].max():>8.1f}   busy drones: "
@@ -200,16 +165,17 @@ def _matrix(wps: Sequence[Waypoint], launch: Participant) -> NDArray[np.float64]
     return np.asarray(np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2), np.float64)
 
 
-def scope_comparison() -> None:
-    print(f"\n[3] re-auction scope: a drone with work is lost at {PROGRESS:.0%} of its route "
-          "(remaining mission after the loss; mean over each such drone)")
+def scope_comparison(plugin: str, section: int) -> None:
+    print(f"\n[{section}] re-auction scope with {plugin}: a drone with work is lost at "
+          f"{PROGRESS:.0%} of its route (remaining mission after the loss; mean over each such "
+          "drone)")
     print(f"{'N':>3} {'M':>5} {'scope':>10} {'makespan m':>11} {'total m':>9} {'messages':>9} "
           f"{'wins':>5}")
     for n, m in ((5, 30), (10, 200)):
         wps, drones = instance(n, m, seed=SEED + 1)
         spread = tuple(Participant(d.id, w.lat, w.lon, 0.0)
                        for d, w in zip(drones, wps[:: max(1, m // n)], strict=False))
-        first = run(RunRequest(wps, spread), "inproc")
+        first = run(RunRequest(wps, spread, plugin=plugin), "inproc")
         by_id = {w.id: w for w in wps}
         stats: dict[Scope, list[tuple[float, float, int]]] = {"orphaned": [], "remaining": []}
         for lost in [d for d, r in first.routes.items() if r]:
@@ -220,7 +186,7 @@ def scope_comparison() -> None:
             for scope in ("orphaned", "remaining"):
                 plan = plan_reauction(scope, remaining, todo, here, [lost])
                 res = run(RunRequest(tuple(plan.waypoints), tuple(plan.participants),
-                                     starters=(here[0].id,)), "inproc")
+                                     plugin=plugin, starters=(here[0].id,)), "inproc")
                 routes = merge_routes(scope, todo, _assignment(res), [lost])
                 starts = {d.id: d for d in here}
                 lengths = [_length(starts[d], r, by_id) for d, r in routes.items()]
@@ -267,10 +233,14 @@ def main() -> None:
     import structlog
 
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING))
+    from bench import auction_makespan
+
     started = time.perf_counter()
     results = convergence()
     quality(results)
-    scope_comparison()
+    scope_comparison("sga", 3)
+    auction_makespan.main()
+    scope_comparison("minmax", 7)
     print(f"\nbench_auction total {time.perf_counter() - started:.0f} s")
 
 

@@ -64,3 +64,32 @@ def test_kills_at_every_moment_still_assign_every_waypoint_once(
     assert out["converged"] and sorted(assigned) == sorted(set(assigned)) and len(assigned) == 20
     victim = kill.partition("@")[0]
     assert out["killed"] == [victim] and victim not in out["routes"]
+
+
+@pytest.mark.parametrize(("args", "plugin"), [
+    ([], "minmax"),
+    (["--objective", "makespan"], "minmax"),
+    (["--objective", "total-distance"], "sga"),
+    (["--objective", "makespan", "--plugin", "sga"], "sga"),
+])
+def test_the_objective_chooses_the_plugin(capsys: pytest.CaptureFixture[str], args: list[str],
+                                          plugin: str) -> None:
+    assert main(["auction", "run", "--random", "20", "--drones", "3", "--json", *args]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["plugin"] == plugin and out["converged"]
+
+
+def test_spread_drones_start_over_the_plant(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["auction", "run", "--random", "40", "--drones", "4", "--spread", "--json"]) == 0
+    spread = json.loads(capsys.readouterr().out)
+    assert main(["auction", "run", "--random", "40", "--drones", "4", "--json"]) == 0
+    common = json.loads(capsys.readouterr().out)
+    assert spread["converged"] and spread["makespan_m"] < common["makespan_m"]
+    assert all(spread["routes"].values())
+
+
+def test_an_unknown_objective_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["auction", "run", "--random", "5", "--drones", "2", "--objective", "fastest"])
+    assert exc.value.code == 2
+    assert "invalid choice: 'fastest'" in capsys.readouterr().err

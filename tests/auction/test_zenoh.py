@@ -1,4 +1,6 @@
-"""The Auction Behavior over real Zenoh: one process per drone on loopback (N=5, M=30)."""
+"""The Auction Behavior over real Zenoh: one process per drone on loopback (N=5, M=30), with
+the paper's rule (`sga`, checked against greedy_reference) and the default (`minmax`, checked
+against the same plugin computed in one place)."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import pytest
 from agent.auction_runner import RunRequest, RunResult, fleet_at, run_auction_offline
 from agent.pv_layout import pv_plant_layout
 from auction.costs import EuclideanCost
+from auction.lockstep import run_lockstep
 from auction.messages import StartAuction
 from auction.model import AuctionId, Participant, Waypoint
 from auction.registry import COSTS, PLUGINS
@@ -39,9 +42,18 @@ def assert_exactly_once(result: RunResult) -> None:
     assert not set(result.routes) & set(result.killed)
 
 
+def minmax_over(members: list[str]) -> dict[str, list[str]]:
+    start = StartAuction(auction=AuctionId(1, "d1"), plugin="minmax",
+                         origin=default_origin(WAYPOINTS, DRONES), waypoints=list(WAYPOINTS),
+                         participants=list(DRONES))
+    spec = prepare(start, "x", None, PLUGINS, COSTS)
+    alloc = run_lockstep(PLUGINS["minmax"], spec, members).allocation
+    return {d: [spec.waypoint_ids[i] for i in r] for d, r in alloc.routes.items()}
+
+
 def test_cli_converges_over_zenoh_with_every_waypoint_once(procs: ProcessGroup) -> None:
     proc = procs.pvswarm("auction", "run", "--random", "30", "--drones", "5", "--seed", "7",
-                         "--transport", "zenoh", "--json")
+                         "--transport", "zenoh", "--json", "--objective", "total-distance")
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err.decode()[-2000:]
     result = json.loads(out)
@@ -87,3 +99,33 @@ async def test_two_simultaneous_starts_collapse_into_one_auction() -> None:
     assert_exactly_once(result)
     assert result.auction_id.split("/")[:2] == ["1", "d2"], "same epoch: the lower id wins"
     assert result.routes == sga_over([d.id for d in DRONES])
+
+
+def test_the_default_converges_over_zenoh_in_a_few_rounds(procs: ProcessGroup) -> None:
+    proc = procs.pvswarm("auction", "run", "--random", "30", "--drones", "5", "--seed", "7",
+                         "--transport", "zenoh", "--json")
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err.decode()[-2000:]
+    result = json.loads(out)
+    assert result["plugin"] == "minmax" and result["converged"]
+    assert result["routes"] == minmax_over([d.id for d in DRONES])
+    assert all(result["routes"].values()), "no drone idles"
+    assert result["rounds"] <= 6 and result["messages"] < 5 * 30
+
+
+@pytest.mark.parametrize(("victim", "at"), [
+    ("d1", "start"),    # the initiator, as it joins
+    ("d1", 0),          # the initiator, on the states and candidates round
+    ("d2", 1),          # a pair's worker, mid-exchange
+    ("d3", "digest"),
+    ("d4", "agreed"),   # after agreement: the survivors re-auction its route
+])
+async def test_minmax_survives_a_kill_at_any_moment(victim: str, at: int | str) -> None:
+    request = RunRequest(WAYPOINTS, DRONES, plugin="minmax", kills=((victim, at),),
+                         timeout_s=60.0)  # type: ignore[arg-type]
+    result = await run_auction_offline(request, "zenoh")
+    assert_exactly_once(result)
+    assert result.killed == [victim]
+    if at not in ("agreed", "digest", "start"):
+        assert result.excluded == [victim]
+        assert result.routes == minmax_over([d.id for d in DRONES if d.id != victim])
