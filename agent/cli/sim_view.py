@@ -74,6 +74,17 @@ class SimView:
                            ("recovery_latency_s", "survivors agreed after")):
             for drone, seconds in summary[key].items():
                 out.print(f"Drone {drone} lost: {label} {seconds:.2f} s (wall)")
+        for merge in summary.get("partition_merges", []):
+            groups = " | ".join(",".join(g) for g in merge["groups"])
+            if merge["healed_mission_s"] is None:
+                end = "never healed"
+            elif merge["merged_after_s"] is None:
+                end = "healed"
+            else:
+                end = f"one digest {merge['merged_after_s']} s (wall) after the heal"
+            out.print(f"Partition {groups}: {merge['merge_conflicts']} merge conflicts, {end}")
+        equal = "[green]all equal[/]" if summary["knowledge_bases_equal"] else "[red]differ[/]"
+        out.print(f"Knowledge bases: {equal}")
         table = Table(title="per drone")
         for column in ("drone", "state", "assigned", "inspected", "distance"):
             table.add_column(column)
