@@ -36,7 +36,7 @@ from agent.sync import MissionSync
 from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed
 from auction.events import AuctionConverged, AuctionEnded, AuctionStarted
 from auction.model import Assignment, AuctionId, Participant, Waypoint, drone_order_key
-from auction.registry import DEFAULT_PLUGIN
+from auction.registry import plugin_for_objective
 from auction.scope import Scope, plan_reauction
 from swarmlink import MembershipEvent
 
@@ -304,7 +304,8 @@ class Coordinator:
         try:
             await self.behaviour.run_auction(
                 plan.waypoints, plan.participants, reason, epoch=self._next_epoch(),
-                plugin=self.config.auction.plugin or DEFAULT_PLUGIN,
+                plugin=(self.config.auction.plugin
+                        or plugin_for_objective(self.config.auction.objective)),
             )
             self._failures = 0
         except AuctionFailed as exc:
