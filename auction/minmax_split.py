@@ -2,8 +2,9 @@
 one arc per drone (route first, cluster second).
 
 The cut is found by bisection on the makespan T: walking along the tour, the arc starting at
-position `a` goes to the unused drone nearest to the waypoint there, and grows as long as that
-drone can fly it (entering at the nearer end) within T and home with its reserve. The
+position `a` goes to the unused drone nearest to the waypoint there (or, if it cannot fly even
+that one, the next nearest of a few), and grows as long as that drone can fly it (entering at
+the nearer end) within T and home with its reserve. The
 smallest T whose walk covers the tour wins. From a common launch point this alone reaches the
 farthest-waypoint bound on PV layouts; from spread starts the drone-nearest-to-the-arc rule
 keeps approach legs short. A tour can be cut anywhere (it is treated as a cycle): each
@@ -21,6 +22,8 @@ from auction.minmax_fleet import MM_PER_M, TICKS_PER_S, Drone, Fleet, Score
 from auction.routes import CM_PER_M, Ints, distances
 
 BIG = np.iinfo(np.int64).max // 4
+MAX_ROTATIONS = 24
+CANDIDATES = 8  # unused drones nearest to an arc's start that may take it
 
 
 def nearest_neighbour_tour(fleet: Fleet, nodes: Ints, first: Ints) -> Ints:
@@ -77,12 +80,17 @@ class _Cutter:
         a = 0
         while a < m:
             chosen = None
+            tried = 0
             for k in self.nearest[a]:
-                if not used[k]:
-                    arc = self._longest(int(k), a, caps[k])
-                    if arc is not None:
-                        chosen = (int(k), *arc)
-                        break
+                if used[k]:
+                    continue
+                arc = self._longest(int(k), a, caps[k])
+                if arc is not None:
+                    chosen = (int(k), *arc)
+                    break
+                tried += 1
+                if tried == CANDIDATES:
+                    break
             if chosen is None:
                 if not skip:
                     return [], [a]
@@ -183,17 +191,16 @@ def cut_tour(fleet: Fleet, tour: Ints, rotations: Sequence[int]) -> Split:
     return best
 
 
-def rotations_for(fleet: Fleet, tour: Ints) -> list[int]:
+def rotations_for(fleet: Fleet, tour: Ints, most: int = MAX_ROTATIONS) -> list[int]:
     """Candidate cut positions: the tour's own start, then where it passes nearest each
-    drone's start (ascending, without repeats)."""
+    drone's start (ascending, without repeats), thinned evenly to at most `most`."""
     if not len(tour):
         return [0]
     near = distances(fleet.starts[:, None, :], fleet.points[tour][None, :, :]).argmin(axis=1)
-    out = [0]
-    for p in sorted({int(x) for x in near}):
-        if p not in out:
-            out.append(p)
-    return out
+    found = sorted({int(x) for x in near} - {0})
+    if len(found) > most - 1:
+        found = [found[(i * len(found)) // (most - 1)] for i in range(most - 1)]
+    return [0, *found]
 
 
 def insert_left_out(fleet: Fleet, routes: list[Ints], left_out: Ints) -> tuple[list[Ints], Ints]:
