@@ -65,8 +65,14 @@ from auction.minmax_split import (
 from auction.plugin import Allocation, AuctionContext, AuctionPlugin, BidChoice, ReceivedBid
 from auction.routes import Ints, distances, to_cm
 
-IMPROVE_ROUNDS = 3
+IMPROVE_ROUNDS = 6
 PAIR_BUDGET = 40
+
+
+def improve_rounds(n: int, m: int) -> int:
+    """Exchange rounds at most: enough for small fleets to try most pairs (a pair per two
+    drones per round), fewer for large instances, where rounds cost the most."""
+    return IMPROVE_ROUNDS if n * m <= 5000 else 3
 
 
 def builders(n: int, m: int) -> int:
@@ -195,7 +201,7 @@ class MinMaxAuction(AuctionPlugin):
         )
 
     def max_rounds(self) -> int:
-        return 1 + IMPROVE_ROUNDS + 1
+        return 1 + improve_rounds(self.n, self.m) + 1
 
     # ---- round 0: states and candidate constructions --------------------------------------
 
@@ -292,7 +298,7 @@ class MinMaxAuction(AuctionPlugin):
 
     def _next_plan(self) -> None:
         plan = plan_round(self.fleet, self.routes, self.lengths, self.history)
-        if plan.empty or self.round > IMPROVE_ROUNDS:
+        if plan.empty or self.round > improve_rounds(self.n, self.m):
             self.routes = settle_idle(self.fleet, self.routes, self.lengths)
             if len(self.left_out):  # routes changed since: what fits now goes in
                 self.routes, self.left_out = insert_left_out(self.fleet, self.routes,
