@@ -316,7 +316,7 @@ def _drone(s: _State) -> Drone:
 
 def _sane(s: _State) -> bool:
     return s.speed_mm_s >= 1 and s.range_cm >= 0 and s.committed_cm >= 0 and all(
-        abs(v) < 10**10 for v in (*s.start, *s.home))
+        abs(v) < 5 * 10**8 for v in (*s.start, *s.home))
 
 
 def build_candidate(fleet: Fleet, variant: int) -> tuple[list[Ints], Ints]:
