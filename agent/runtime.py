@@ -38,7 +38,8 @@ from swarmlink import SwarmLinkNode
 
 log = structlog.get_logger(__name__)
 
-STATUS_INTERVAL_S = 1.0
+STATUS_INTERVAL_S = 1.0  # in simulated seconds, but never faster than MIN_STATUS_WALL_S
+MIN_STATUS_WALL_S = 0.2
 SIM_FAULT_FILE = "sim-camera.json"
 
 
@@ -228,7 +229,7 @@ class Mission:
             )
             with contextlib.suppress(ValueError, RuntimeError):
                 self.client.forward(DroneStatus, status)
-            await asyncio.sleep(STATUS_INTERVAL_S)
+            await asyncio.sleep(max(MIN_STATUS_WALL_S, STATUS_INTERVAL_S / self.config.time_scale))
 
 
 def self_participant(config: AgentConfig, t: Telemetry) -> Participant | None:

@@ -12,44 +12,19 @@ import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from agent.ports import free_loopback_port, free_loopback_ports
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
-_handed_out: set[int] = set()
 
 
 def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    """A loopback port that is free now for both TCP and UDP and not yet handed out here."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, kind) as s:
-            s.bind(("127.0.0.1", 0))
-            port = int(s.getsockname()[1])
-        other = socket.SOCK_DGRAM if kind == socket.SOCK_STREAM else socket.SOCK_STREAM
-        try:
-            with socket.socket(socket.AF_INET, other) as s:
-                s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        if port not in _handed_out:
-            _handed_out.add(port)
-            return port
-    raise RuntimeError("no free loopback port found")
+    """A loopback port free for both TCP and UDP (outside the ephemeral range)."""
+    return free_loopback_port()
 
 
 def free_port_block(count: int) -> int:
     """First of `count` consecutive loopback ports that are free (TCP and UDP)."""
-    for _ in range(200):
-        base = free_port()
-        ok = True
-        for port in range(base + 1, base + count):
-            for kind in (socket.SOCK_STREAM, socket.SOCK_DGRAM):
-                try:
-                    with socket.socket(socket.AF_INET, kind) as s:
-                        s.bind(("127.0.0.1", port))
-                except OSError:
-                    ok = False
-        if ok and not (_handed_out & set(range(base + 1, base + count))):
-            _handed_out.update(range(base, base + count))
-            return base
-    raise RuntimeError(f"no block of {count} free loopback ports found")
+    return free_loopback_ports(count)[0]
 
 
 class ProcessGroup:

@@ -55,7 +55,8 @@ class SimCamera:
     """Renders the synthetic PV frame of each waypoint (the same scene for the same waypoint).
 
     Defects come from a JSON fault file the fleet simulation writes, read at each shot:
-    {"blur": true} for motion blur, {"glare": true} for sun glare on the panels.
+    {"blur": N} for motion blur and {"glare": N} for sun glare on the panels, each from the
+    N-th shot of this camera on (N = 0: at once).
     """
 
     def __init__(self, kind: Kind, width: int, height: int, executor: Executor,
@@ -73,8 +74,12 @@ class SimCamera:
                 faults = json.loads(self._fault_file.read_text())
             except (OSError, ValueError) as exc:
                 log.warning("sim_camera_fault_file_unreadable", error=str(exc))
-        motion = 16.0 if faults.get("blur") else 0.0
-        glare = (Glare(x=0.45, y=0.5, radius=0.045, intensity=4.0),) if faults.get("glare") else ()
+        def active(kind: str) -> bool:
+            start = faults.get(kind)
+            return isinstance(start, int) and not isinstance(start, bool) and self._shots >= start
+
+        motion = 16.0 if active("blur") else 0.0
+        glare = (Glare(x=0.45, y=0.5, radius=0.045, intensity=4.0),) if active("glare") else ()
         if self.kind == "thermal":
             glare = ()
         return Defects(motion_px=motion, motion_angle_deg=25.0, glare=glare)

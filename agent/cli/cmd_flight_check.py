@@ -8,10 +8,10 @@ stub autopilot on free loopback ports with time acceleration and flies that.
 from __future__ import annotations
 
 import argparse
+import asyncio
 import contextlib
 import json
 import math
-import socket
 import subprocess
 import sys
 import time
@@ -19,6 +19,8 @@ from collections.abc import AsyncIterator, Iterator
 from typing import Any
 
 import structlog
+
+from agent.ports import free_loopback_port
 
 log = structlog.get_logger()
 
@@ -61,7 +63,7 @@ class Report:
 
 
 def run(args: argparse.Namespace) -> int:
-    import asyncio
+
 
     from mavsdk import log_unsubscribe
 
@@ -85,7 +87,7 @@ def _autopilot(args: argparse.Namespace, report: Report) -> Iterator[str]:
         report.step(f"using autopilot at {args.autopilot}")
         yield args.autopilot
         return
-    port = _free_udp_port()
+    port = free_loopback_port()
     cmd = [
         sys.executable,
         "-m",
@@ -124,12 +126,6 @@ def _autopilot(args: argparse.Namespace, report: Report) -> Iterator[str]:
         report.step(f"stub autopilot stopped (exit {proc.returncode})")
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 async def _first(stream: AsyncIterator[Any], accept: Any = lambda _: True) -> Any:
     async for value in stream:
         if accept(value):
@@ -150,6 +146,10 @@ async def _fly(url: str, args: argparse.Namespace, report: Report) -> int:
         system = await mavsdk.first_autopilot(timeout_s=30.0)
         if system is None:
             raise RuntimeError("no autopilot found within 30 s")
+        for _ in range(50):  # the type is known once MAVSDK has parsed a full heartbeat
+            if (await system.autopilot_type()).name != "UNKNOWN":
+                break
+            await asyncio.sleep(0.05)
         report.step(
             f"connected: system {await system.get_system_id()}, autopilot "
             f"{(await system.autopilot_type()).name}, vehicle {(await system.vehicle_type()).name}"

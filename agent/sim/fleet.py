@@ -14,24 +14,18 @@ import json
 import os
 import secrets
 import signal
-import socket
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import structlog
 
+from agent.ports import free_loopback_port
+
 log = structlog.get_logger(__name__)
 
 PR_SET_PDEATHSIG = 1
 PVSWARM = [sys.executable, "-m", "agent.cli.main", "--log-format", "json"]
-
-
-def free_loopback_port(kind: int = socket.SOCK_STREAM) -> int:
-    """A port free on 127.0.0.1 now (TCP for Zenoh, UDP for MAVLink)."""
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass
@@ -93,7 +87,7 @@ class SimFleet:
             drone_id = str(i + 1)
             self.drones[drone_id] = SimDrone(
                 drone_id, i, work / f"drone-{drone_id}",
-                free_loopback_port(socket.SOCK_DGRAM), free_loopback_port(),
+                free_loopback_port(), free_loopback_port(),
             )
         self.zenoh_config = work / "zenoh-sim.json5"
         self._drains: set[asyncio.Task[None]] = set()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,6 +33,7 @@ from auction.geo import LocalFrame, south_west_corner
 log = structlog.get_logger(__name__)
 
 POLL_S = 0.2
+CAMERA_FAULTS = ("blur", "glare")
 RESTART_DELAY_S = 1.0
 MAX_ATTEMPTS = 3
 SETTLE_WAIT_S = 15.0
@@ -204,7 +206,10 @@ async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
             if status is None or status.mission_id != run.spec.mission_id:
                 continue
             work = status.inspected + status.assigned
-            if work and status.inspected / work >= fault.fraction - 1e-9:
+            if work and fault.kind in CAMERA_FAULTS:
+                pending.remove(fault)  # the camera itself degrades from the right shot on
+                _degrade_camera(run, fault, math.ceil(fault.fraction * work - 1e-9), mission_s)
+            elif work and status.inspected / work >= fault.fraction - 1e-9:
                 pending.remove(fault)
                 await _apply(run, fault, mission_s)
         state = op.kb.state
@@ -314,13 +319,6 @@ async def _apply(run: SimRun, fault: DroneFault, mission_s: float) -> None:
         fleet.kill(fault.drone_id, vehicle=False)
         await asyncio.sleep(RESTART_DELAY_S)
         await fleet.restart_agent(fault.drone_id)
-    elif fault.kind in ("blur", "glare"):
-        path = drone.folder / "sim-camera.json"
-        faults = json.loads(path.read_text()) if path.exists() else {}
-        faults[fault.kind] = True
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(faults))
-        tmp.replace(path)
     elif fault.kind == "battery":
         from mavlink_sim.control import send
 
@@ -329,6 +327,19 @@ async def _apply(run: SimRun, fault: DroneFault, mission_s: float) -> None:
         )
         if not reply.get("ok"):
             log.error("fault_not_applied", fault=fault.describe(), reply=reply)
+
+
+def _degrade_camera(run: SimRun, fault: DroneFault, from_shot: int, mission_s: float) -> None:
+    """Tell the drone's simulated camera to blur or glare its captures from `from_shot` on."""
+    path = run.fleet.drones[fault.drone_id].folder / "sim-camera.json"
+    faults = json.loads(path.read_text()) if path.exists() else {}
+    faults[fault.kind] = from_shot
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(faults))
+    tmp.replace(path)
+    log.warning("fault_scheduled", fault=fault.describe(), from_shot=from_shot)
+    run.events.append(FaultEvent(f"{fault.describe()} (from capture {from_shot + 1})",
+                                 fault.drone_id, time.time(), mission_s))
 
 
 def _collect(run: SimRun, op: OperatorLink) -> None:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import pymap3d
 import pytest
 
 from tests.support import ProcessGroup
@@ -79,52 +80,70 @@ def test_a_bad_plan_file_names_the_feature(procs: ProcessGroup, tmp_path: Path) 
     assert "feature 1: lat 137.44 outside" in stderr.decode()
 
 
-SMALL = ["--drones", "3", "--waypoints", "12", "--speedup", "20"]
+def cluster_plan(tmp_path: Path) -> Path:
+    """Three clusters of four rows, far apart: every drone of three gets one cluster."""
+    rows = []
+    for name, (east, north) in {"A": (100, 0), "B": (0, 100), "C": (85, 85)}.items():
+        for k in range(4):
+            lat, lon, _ = pymap3d.enu2geodetic(east, north + 7 * k, 0, 37.4419, -5.9876, 0)
+            rows.append(f"{name}{k + 1},{lat:.7f},{lon:.7f}")
+    path = tmp_path / "clusters.csv"
+    path.write_text("id,lat,lon\n" + "\n".join(rows) + "\n")
+    return path
+
+
+def small(tmp_path: Path) -> list[str]:
+    return ["--drones", "3", "--plan", str(cluster_plan(tmp_path)), "--speedup", "20"]
 
 
 def test_a_killed_drone_s_work_is_finished_by_the_survivors(
     procs: ProcessGroup, tmp_path: Path,
 ) -> None:
-    summary = run_sim(procs, tmp_path, *SMALL, "--kill", "3@0.4")
+    summary = run_sim(procs, tmp_path, *small(tmp_path), "--kill", "2@0.4")
     assert summary["faults_not_applied"] == []
     assert summary["completed"]
     assert summary["waypoints_inspected"] == 12
     assert summary["waypoints_duplicated"] == 0
-    assert summary["per_drone"]["3"]["state"] == "killed"
-    assert summary["detection_latency_s"]["3"] < 2.0
-    assert "3" in summary["recovery_latency_s"]
+    assert summary["per_drone"]["2"]["state"] == "killed"
+    assert summary["detection_latency_s"]["2"] < 2.0
+    assert "2" in summary["recovery_latency_s"]
     assert summary["knowledge_bases_equal"]
 
 
-def test_blurred_captures_are_reassigned_and_all_end_accepted(
+def test_blurred_captures_are_reassigned_until_the_camera_is_judged_bad(
     procs: ProcessGroup, tmp_path: Path,
 ) -> None:
-    summary = run_sim(procs, tmp_path, *SMALL, "--blur", "3@0.3")
+    summary = run_sim(procs, tmp_path, *small(tmp_path), "--blur", "2@0")
     assert summary["completed"]
     assert summary["captures_rejected"] >= 1
     assert summary["waypoints_inspected"] == 12
     assert summary["waypoints_failed"] == 0
     assert summary["auctions"] >= 2
-    assert summary["per_drone"]["3"]["state"].startswith("retired: bad camera")
+    captures = [json.loads(p.read_text()) for p in Path(summary["captures"]).rglob("*.json")]
+    rejected = {c["waypoint_id"] for c in captures if not c["ok"]}
+    assert rejected and all(c["drone_id"] == "2" for c in captures if not c["ok"])
+    accepted_by = {c["waypoint_id"]: c["drone_id"] for c in captures if c["ok"]}
+    assert all(accepted_by[w] != "2" for w in rejected)  # another drone re-flew each one
+    assert summary["per_drone"]["2"]["state"].startswith("retired: bad camera")
 
 
 def test_low_battery_hands_off_and_returns(procs: ProcessGroup, tmp_path: Path) -> None:
-    summary = run_sim(procs, tmp_path, *SMALL, "--battery", "3@0.3:30")
+    summary = run_sim(procs, tmp_path, *small(tmp_path), "--battery", "2@0.3:30")
     assert summary["completed"]  # completed includes: every living drone back on the ground
     assert summary["waypoints_inspected"] == 12
     assert summary["waypoints_duplicated"] == 0
-    assert summary["per_drone"]["3"]["state"].startswith("retired: low battery")
+    assert summary["per_drone"]["2"]["state"].startswith("retired: low battery")
 
 
 def test_an_agent_killed_and_restarted_resumes_from_its_knowledge_base(
     procs: ProcessGroup, tmp_path: Path,
 ) -> None:
-    summary = run_sim(procs, tmp_path, *SMALL, "--restart", "3@0.4")
+    summary = run_sim(procs, tmp_path, *small(tmp_path), "--restart", "2@0.4")
     assert summary["completed"]
     assert summary["waypoints_inspected"] == 12
     assert summary["waypoints_duplicated"] == 0
     events = [json.loads(line) for line in
-              (tmp_path / "fleet" / "drone-3" / "agent.log").read_text().splitlines()
+              (tmp_path / "fleet" / "drone-2" / "agent.log").read_text().splitlines()
               if line.startswith("{")]
     ready = [i for i, e in enumerate(events) if e.get("event") == "agent_ready"]
     assert len(ready) == 2
