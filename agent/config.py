@@ -138,6 +138,11 @@ def _check_semantics(cfg: AgentConfig) -> None:
         raise ConfigError(str(exc)) from None
     if cfg.camera.source in ("dir", "opencv") and not cfg.camera.path:
         raise ConfigError(f"camera.path: required when camera.source = {cfg.camera.source!r}")
+    from auction.registry import PLUGINS
+
+    if cfg.auction.plugin and cfg.auction.plugin not in PLUGINS:
+        raise ConfigError(f"auction.plugin: {cfg.auction.plugin!r} is not one of "
+                          f"{', '.join(sorted(PLUGINS))} (or leave it empty: auction.objective)")
     unknown_kinds = set(cfg.quality) - {"rgb", "thermal"}
     if unknown_kinds:
         raise ConfigError(f"quality: unknown table(s) {sorted(unknown_kinds)}; use rgb or thermal")

@@ -44,6 +44,8 @@ def test_minimal_config_loads_with_defaults_and_resolved_paths(tmp_path: Path) -
         ('[camera]\nsource = "usb"', "camera.source"),
         ("[quality.infrared]\nx = 1", "quality"),
         ('[mission]\npartition_policy = "yolo"', "mission.partition_policy"),
+        ('[auction]\nplugin = "cbba"', "auction.plugin"),
+        ('[auction]\nobjective = "fastest"', "auction.objective"),
     ],
 )
 def test_mistakes_are_named_by_key(tmp_path: Path, extra: str, message: str) -> None:
