@@ -1,8 +1,9 @@
 """The Auction Behavior: distributed allocation of inspection waypoints among drones.
 
 `AuctionBehaviour` wires the sans-IO `AuctionCore` to a SwarmLinkClient; the bidding strategy
-is an `AuctionPlugin` (`sga`, the paper's sequential greedy auction, by default) with a
-pluggable cost function. See `auction.core` for the protocol and its correctness argument.
+is an `AuctionPlugin`: `minmax` (the shortest mission, the default; `auction.minmax`) or `sga`
+(the paper's sequential greedy auction), chosen by objective with `plugin_for_objective`.
+See `auction.core` for the protocol and its correctness argument.
 """
 
 from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed, AuctionMetrics
@@ -20,15 +21,27 @@ from auction.events import (
     StartLocal,
     Tick,
 )
+from auction.lockstep import LockstepResult, run_lockstep
 from auction.messages import AuctionDigest, AuctionQuery, Bid, StartAuction
+from auction.minmax import MinMaxAuction
 from auction.model import Assignment, AuctionId, Participant, Waypoint, drone_order_key
 from auction.plugin import Allocation, AuctionContext, AuctionPlugin, BidChoice, ReceivedBid
-from auction.registry import COSTS, PLUGINS
+from auction.registry import (
+    COSTS,
+    DEFAULT_OBJECTIVE,
+    DEFAULT_PLUGIN,
+    OBJECTIVES,
+    PLUGINS,
+    plugin_for_objective,
+)
 from auction.scope import SCOPES, ReauctionPlan, Scope, merge_routes, plan_reauction
 from auction.sga import SequentialGreedy, greedy_reference
 
 __all__ = [
     "COSTS",
+    "DEFAULT_OBJECTIVE",
+    "DEFAULT_PLUGIN",
+    "OBJECTIVES",
     "PLUGINS",
     "SCOPES",
     "Abort",
@@ -54,6 +67,8 @@ __all__ = [
     "DroneState",
     "EnergyAwareCost",
     "EuclideanCost",
+    "LockstepResult",
+    "MinMaxAuction",
     "Participant",
     "PeerJoined",
     "PeerLost",
@@ -71,4 +86,6 @@ __all__ = [
     "greedy_reference",
     "merge_routes",
     "plan_reauction",
+    "plugin_for_objective",
+    "run_lockstep",
 ]

@@ -2,45 +2,51 @@
 
 Why not the paper's rule. `sga` gives each waypoint to whoever is nearest to it, one per
 round; from a common launch point the drone that wins first stays nearest to everything and
-takes almost all (measured: 101 of 108 waypoints to one of 6 drones, makespan 3.2x what a
-centralized min-max solver reaches), and its 1000 lock-step rounds took 76 s for N=20/M=1000
-over Zenoh.
+takes almost all (6 drones, 108 rows: one drone gets 101, makespan 3.3x OR-Tools min-max
+routing), and its one-claim rounds cost N=20/M=1000 about a minute over Zenoh.
 
-What it does instead, in a handful of lock-step rounds (the core makes every member hold every
-member's bid of a round before closing it, so whatever follows deterministically from the
-StartAuction and the rounds' bids is computed identically by every member; work that only
-shapes one member's bid is divided among members):
+The core makes every member hold every member's bid of a round before it closes the round, so
+whatever follows deterministically from the StartAuction and the rounds' bids is computed the
+same by every member; work that only shapes one member's own bid is divided among members.
+The rounds:
 
-* round 0 — state: each member bids its own fresh state (position, home, energy range,
-  speed, committed work) in integers, so routes start where the drones are now;
-* round 1 — construction, divided: the first few members each build a candidate from a
-  different nearest-neighbour tour through all waypoints, cut into one arc per drone by
-  bisection on the makespan (`auction.minmax_split`), and bid it whole; every member scores
-  all candidates exactly and keeps the best (ties: lower member);
-* rounds 2.. — exchange, divided: from the agreed routes every member derives the same plan:
-  routes by time, longest first, each paired with the least-loaded route that could still
-  help it (its time plus the gap between the two below the longer one's time); the pair's
-  lower member runs the pair search (`auction.minmax_pairs`: moves of 1-3 waypoints, swaps,
-  tail exchanges, 2-opt/Or-opt) and bids both new routes; an unpaired member bids its own
-  route after 2-opt/Or-opt. Each proposal is checked by everyone (same waypoints, energy,
-  strictly better for its pair) and applied; a pair that could not improve is not planned
-  again until one of its routes changes. It ends when the plan is empty or after
-  `IMPROVE_ROUNDS` rounds; then any idle drone takes one waypoint from a busy one if that
-  does not lengthen the mission (no drone idles beside an overloaded one).
+* round 0, states and candidates: every member bids its own fresh state (position, home,
+  energy range, speed, committed work; integers), so routes start where the drones are now.
+  The first `builders()` members also each bid a whole candidate allocation: a
+  nearest-neighbour tour through every waypoint from a different first point, cut into one
+  arc per drone by bisection on the makespan (`auction.minmax_split`). Every member scores
+  the candidates exactly with the agreed states and keeps the best (ties: lower member).
+* exchange rounds (at most `improve_rounds()`): from the agreed routes every member derives
+  the same plan (`auction.minmax_plan`): longest route first, each paired with the route that
+  could help it most; the pair's lower member runs the pair search (`auction.minmax_pairs`:
+  moves of 1-3 waypoints, swaps, tail exchanges, 2-opt/Or-opt) and bids both new routes; an
+  unpaired drone bids its own route after 2-opt/Or-opt. Everyone checks each proposal (the
+  same waypoints, within energy, strictly better (longer time, total) for its pair) and
+  applies it. It ends when nothing is left to try or the rounds are used up; then an idle
+  drone takes a waypoint from a busy one if the makespan does not grow, and waypoints left
+  out for energy are tried once more.
 
-Measured on PV-plant layouts against OR-Tools min-max routing given 60 s (bench/
-bench_auction.py prints the table): the construction alone reaches the farthest-waypoint
-lower bound from a common launch point at N=10/M=200 and N=20/M=1000, and with the exchange
-rounds the makespan is within a few per cent of OR-Tools on the small instances and well
-below it where OR-Tools does not converge; N=20/M=1000 needs about eight rounds in all.
-A min-max sequential insertion auction (bid = route time after inserting the waypoint) was
-measured first and discarded: 2-3x the lower bound, because far waypoints are left to the
-end. Messages: N per round, so O(N) per auction instead of `sga`'s O(N*M).
+Evidence (bench/bench_auction.py, sections 4-7, PV-plant layouts, OR-Tools min-max routing
+with guided local search given 60 s per instance, 300 s at M=1000):
+* the construction does the work: from a common launch point it reaches the lower bound
+  (farthest waypoint) at N=5/M=30, N=10/M=200 and N=20/M=1000 and is 1.02x OR-Tools at
+  N=6/M=108; from spread starts 1.00x, 1.04x and 0.89x OR-Tools at M=30, 108, 200. Trying
+  every drone's projection onto the tour as the cut point was worth up to 6 % at M=1000.
+* the exchange rounds did not shorten the makespan on those instances; they balance the
+  other routes (leximax: the pair's longer route first), which is what keeps drones from
+  idling beside loaded ones, at a cost in total distance (up to 1.47x OR-Tools' total where
+  the makespan is already at the bound). They are kept few on large instances.
+* rejected: a min-max sequential insertion auction (each waypoint to the drone whose route
+  time after inserting it is lowest) reached 2.1-2.9x the lower bound, because far waypoints
+  are left to the end; re-cutting the union of two routes along a fresh tour improved some
+  pairs but never the makespan (N=6/M=108, N=10/M=200).
+* convergence over Zenoh on loopback (2 cores): N=20/M=1000 in about 1 s with ~135 messages
+  (N per round: O(N) per auction, against sga's N*M).
 
-Energy: a route is only ever kept if its drone can fly it and home with its reserve; a
-waypoint no drone can reach so is left unassigned. Decisions use integer centimetres and
-ticks only (see `auction.routes`), so members on different CPUs agree bit for bit; the
-digest check catches any divergence.
+Energy: a route is only kept if its drone can fly it and get home with its reserve; a
+waypoint that fits nowhere is left unassigned. Decisions use integer centimetres and ticks
+(`auction.routes`), so members on different CPUs agree bit for bit; the digest check
+catches any divergence.
 """
 
 from __future__ import annotations

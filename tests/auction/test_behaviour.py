@@ -14,6 +14,7 @@ import pytest
 from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed
 from auction.costs import EuclideanCost
 from auction.events import AuctionConverged, AuctionStarted
+from auction.lockstep import run_lockstep
 from auction.messages import Bid
 from auction.model import Assignment, Participant, Waypoint
 from auction.registry import COSTS, PLUGINS
@@ -204,3 +205,37 @@ async def test_same_event_starts_collapse_to_the_lower_id_even_when_one_hears_fi
                                                       epoch=1)
     assert lower.auction_id.epoch == 1 and lower.auction_id.initiator == "d2"
     assert await fleet.settled() == lower
+
+
+def minmax_over(f: Fleet, final: Assignment) -> dict[str, tuple[str, ...]]:
+    spec = prepare(next(b for b in f.behaviours.values()).core.current.spec.start,  # type: ignore[union-attr]
+                   "x", None, PLUGINS, COSTS)
+    alloc = run_lockstep(PLUGINS["minmax"], spec, final.members).allocation
+    return {d: tuple(spec.waypoint_ids[i] for i in r) for d, r in alloc.routes.items()}
+
+
+async def test_the_default_plugin_agrees_in_a_few_rounds_of_one_bid_each(fleet: Fleet) -> None:
+    await start_all(fleet)
+    got = await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "initial")
+    final = await fleet.settled()
+    assert got == final and dict(final.routes) == minmax_over(fleet, final)
+    bids = sum(b.metrics.sent["auction.bid"] for b in fleet.behaviours.values())
+    assert bids == 5 * final.rounds and final.rounds <= 8
+
+
+async def test_the_default_plugin_survives_a_member_killed_mid_exchange(fleet: Fleet) -> None:
+    await start_all(fleet)
+    fleet.kill_on_round("d3", 1)
+    await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "initial")
+    final = await fleet.settled()
+    assert final.excluded == ("d3",) and "d3" not in final.routes
+    assert dict(final.routes) == minmax_over(fleet, final)
+
+
+async def test_the_default_plugin_ignores_jitter_and_retransmitted_losses(fleet: Fleet) -> None:
+    await start_all(fleet)
+    clean = await fleet.behaviours["d1"].run_auction(fleet.wps, fleet.parts, "a")
+    fleet.network.set_delay(0.0005, jitter_s=0.003)
+    fleet.network.set_loss(0.05, retransmit_s=0.01)
+    noisy = await fleet.behaviours["d5"].run_auction(fleet.wps, fleet.parts, "b")
+    assert dict(noisy.routes) == dict(clean.routes)
