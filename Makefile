@@ -21,7 +21,7 @@ $(BENCH_STAMP): $(STAMP)
 	@touch $@
 
 demo: $(STAMP)
-	$(BIN)/pvswarm flight-check
+	$(BIN)/pvswarm sim --drones 5 --waypoints 30 --kill 2@0.4 --out $(DEMO_OUT)
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest $(PYTEST_ARGS)

@@ -83,7 +83,7 @@ def _options(args: argparse.Namespace) -> Any:
     if not points:
         raise ValueError("the mission has no waypoints")
     waypoints = tuple(points)
-    out = args.out or Path(tempfile.mkdtemp(prefix="pvswarm-sim-"))
+    out = (args.out or Path(tempfile.mkdtemp(prefix="pvswarm-sim-"))).resolve()
     return SimOptions(
         drones=args.drones, waypoints=waypoints, out=out, speedup=args.speedup,
         altitude_m=args.altitude, faults=tuple(faults), partitions=tuple(partitions),

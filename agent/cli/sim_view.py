@@ -71,9 +71,15 @@ class SimView:
                   f"total distance {summary['total_distance_m']} m, "
                   f"makespan {summary['makespan_m']} m")
         for key, label in (("detection_latency_s", "failure detected after"),
-                           ("recovery_latency_s", "survivors agreed after")):
+                           ("recovery_latency_s", "survivors agreed on its work after")):
             for drone, seconds in summary[key].items():
                 out.print(f"Drone {drone} lost: {label} {seconds:.2f} s (wall)")
+        if summary["recovery_latency_s"] and summary["partition_policy"] == "conservative":
+            out.print(f"  (conservative partition policy: a lost drone keeps its route for "
+                      f"{summary['partition_grace_s']:g} s simulated, "
+                      f"{summary['partition_grace_s'] / summary['speedup']:g} s wall here, in "
+                      f"case it is only out of radio range; --partition-policy optimistic "
+                      f"re-auctions at once)")
         for merge in summary.get("partition_merges", []):
             groups = " | ".join(",".join(g) for g in merge["groups"])
             if merge["healed_mission_s"] is None:

@@ -104,6 +104,8 @@ def summarise(run: SimRun) -> dict[str, Any]:
         "mission_time_s": round((run.ended_at - run.started_at) * run.options.speedup, 1),
         "wall_time_s": round(run.ended_at - run.started_at, 1),
         "speedup": run.options.speedup,
+        "partition_policy": run.options.partition_policy,
+        "partition_grace_s": run.options.partition_grace_s,
         "total_distance_m": round(sum(distances), 1),
         "makespan_m": round(max(distances, default=0.0), 1),
         "per_drone": per_drone,

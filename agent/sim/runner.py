@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -114,7 +115,8 @@ def launch_point(waypoints: tuple[Waypoint, ...]) -> tuple[float, float]:
 async def run_simulation(
     options: SimOptions, on_progress: Callable[[SimProgress], None] | None = None
 ) -> SimRun:
-    work = options.out / "fleet"
+    work = options.out.resolve() / "fleet"
+    _clear_previous_run(options.out)
     launch = launch_point(options.waypoints)
     fleet = SimFleet(work, FleetOptions(
         drones=options.drones, speedup=options.speedup, home=(launch[0], launch[1], 50.0),
@@ -156,6 +158,17 @@ async def run_simulation(
             if switch is not None:
                 await switch.stop()
     return run
+
+
+def _clear_previous_run(out: Path) -> None:
+    """A report folder used before holds that run's fleet (knowledge bases!) and captures:
+    start afresh. Only what a simulation writes is removed."""
+    for name in ("fleet", "captures"):
+        folder = out / name
+        if folder.is_dir():
+            shutil.rmtree(folder)
+    for name in ("summary.json", "map.png"):
+        (out / name).unlink(missing_ok=True)
 
 
 async def _wait_for_fleet(op: OperatorLink, fleet: SimFleet, options: SimOptions) -> None:
