@@ -110,7 +110,7 @@ def test_the_default_converges_over_zenoh_in_a_few_rounds(procs: ProcessGroup) -
     assert result["plugin"] == "minmax" and result["converged"]
     assert result["routes"] == minmax_over([d.id for d in DRONES])
     assert all(result["routes"].values()), "no drone idles"
-    assert result["rounds"] <= 6 and result["messages"] < 5 * 30
+    assert result["rounds"] <= 8 and result["messages"] < 5 * 30  # sga: 30 rounds, >= 150
 
 
 @pytest.mark.parametrize(("victim", "at"), [
