@@ -136,6 +136,7 @@ async def _serve(args: argparse.Namespace) -> None:
     config = SwarmLinkConfig(
         drone_id=args.id, fleet_id="lab", fleet_secret=bytes.fromhex(args.secret),
         listen=(args.listen,), connect=tuple(args.connect), lease_ms=args.lease_ms,
+        zenoh_config=Path(args.zenoh_config) if args.zenoh_config else None,
     )
     loop = asyncio.get_running_loop()
     reader = asyncio.StreamReader()
@@ -181,6 +182,7 @@ def main() -> None:
     p.add_argument("--lease-ms", type=int, default=500)
     p.add_argument("--data-dir", required=True)
     p.add_argument("--secret", required=True, help="fleet secret, hex")
+    p.add_argument("--zenoh-config", default="", help="a Zenoh json5 file")
     args = p.parse_args()
     configure_logging("json")  # stderr: stdout carries the status lines
     asyncio.run(_serve(args))

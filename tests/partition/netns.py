@@ -29,6 +29,7 @@ from tests.support import REPO_ROOT, ProcessGroup
 
 SUBNET = "10.88.0"
 ZENOH_PORT = 7447
+GOSSIP = os.environ.get("PVSWARM_LAB_GOSSIP", "0") == "1"
 _NAME = re.compile(r"^pvlab(\d+)x[0-9a-f]{4}-")
 
 
@@ -170,6 +171,17 @@ class NetnsLab:
 
     # -- hosts ------------------------------------------------------------------------------
 
+    @property
+    def zenoh_config(self) -> Path:
+        """Gossip off, as in the simulation's partitioned runs: every host dials every host
+        started before it, so the mesh is whole without it. (With gossip on, a cut link was
+        seen lost by some peers only after about 20 s, against about 10 s without it.)"""
+        path = self.workdir / "zenoh-lab.json5"
+        if not path.exists():
+            path.write_text(json.dumps({"scouting": {"multicast": {"enabled": False},
+                                                     "gossip": {"enabled": GOSSIP}}}))
+        return path
+
     def start_host(self, drone_id: str, *, policy: str, grace_s: float = 60.0,
                    lease_ms: int = 500) -> Host:
         """Start a drone host in its namespace; it dials every host started before it."""
@@ -183,7 +195,7 @@ class NetnsLab:
              "--id", drone_id, "--listen", f"tcp/{self.address(drone_id)}:{ZENOH_PORT}",
              *connect, "--policy", policy, "--grace", str(grace_s),
              "--lease-ms", str(lease_ms), "--data-dir", str(self.workdir / f"h{drone_id}"),
-             "--secret", self.secret],
+             "--secret", self.secret, "--zenoh-config", str(self.zenoh_config)],
             cwd=REPO_ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log.fileno(),
         )
         host = self.hosts[drone_id] = Host(drone_id, ns, proc)
