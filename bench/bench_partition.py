@@ -13,6 +13,11 @@ partition costs a mission under each policy. Baselines are measured in the same 
    deterministic); mission time against the mean of the two baseline runs, whose spread
    shows how much of a time difference is machine load. Duplicates, merge conflicts and
    the merge delay come from each run's summary.
+3. Real links (root and iproute2 only): five drone hosts in network namespaces
+   (tests/partition/netns.py), split 3|2 by taking the link between their bridges down;
+   timed from the cut until each host sees only its own side (fastest and slowest host),
+   and from the restore until every host sees every other and holds one digest. With
+   Zenoh gossip off (as the simulation's partitioned runs) and on (as the field examples).
 """
 
 from __future__ import annotations
@@ -170,6 +175,48 @@ def missions(work: Path) -> None:
     print(f"   allocation: plugin {DEFAULT_PLUGIN!r}; each run's summary.json is under {work}")
 
 
+def real_links(work: Path) -> None:
+    from tests.partition.netns import LabUnavailable, NetnsLab, check_lab_possible
+    from tests.partition.test_netns_partition import agreed, sees, start_fleet
+
+    try:
+        check_lab_possible()
+    except LabUnavailable as exc:
+        print(f"\n3. real links: skipped ({exc})")
+        return
+    sides = [{"1", "2", "3"}, {"4", "5"}]
+    everyone = sides[0] | sides[1]
+    print("\n3. real links: network namespaces, 5 hosts, bridges joined by a link taken down")
+    for gossip, trials in ((False, 2), (True, 2)):
+        cut: list[tuple[float, float]] = []
+        back: list[tuple[float, float]] = []
+        folder = work / f"lab-{'gossip' if gossip else 'plain'}"
+        folder.mkdir()
+        with NetnsLab({"A": ["1", "2", "3"], "B": ["4", "5"]}, folder, gossip=gossip) as lab:
+            start_fleet(lab, "optimistic", waypoints=20)
+            for _ in range(trials):
+                lab.set_trunk("A", "B", up=False)
+                start = time.monotonic()
+                seen: dict[str, float] = {}
+                while len(seen) < len(everyone) and time.monotonic() - start < 60:
+                    for drone, host in lab.hosts.items():
+                        side = next(g for g in sides if drone in g)
+                        if drone not in seen and set(host.latest()["peers"]) == side - {drone}:
+                            seen[drone] = time.monotonic() - start
+                    time.sleep(0.01)
+                cut.append((min(seen.values()), max(seen.values())))
+                time.sleep(1.0)
+                lab.set_trunk("A", "B", up=True)
+                rejoined = lab.wait(lambda s: sees(s, [everyone]), 60, "everyone again")
+                merged = rejoined + lab.wait(agreed, 60, "one digest")
+                back.append((rejoined, merged))
+                time.sleep(1.0)
+        print(f"   gossip {'on ' if gossip else 'off'}, {trials} cuts: loss seen after "
+              f"{' / '.join(f'{a:.1f}-{b:.1f} s' for a, b in cut)} (fastest-slowest host); "
+              f"restore -> every peer {' / '.join(f'{a:.1f}' for a, _ in back)} s, "
+              f"-> one digest {' / '.join(f'{b:.1f}' for _, b in back)} s", flush=True)
+
+
 def main() -> None:
     import logging
 
@@ -187,6 +234,7 @@ def main() -> None:
         print(f"   {label:40} median {statistics.median(values):6.2f} s   "
               f"max {max(values):6.2f} s")
     missions(work)
+    real_links(work)
     print(f"\nbench_partition total {time.perf_counter() - started:.0f} s")
 
 

@@ -29,7 +29,6 @@ from tests.support import REPO_ROOT, ProcessGroup
 
 SUBNET = "10.88.0"
 ZENOH_PORT = 7447
-GOSSIP = os.environ.get("PVSWARM_LAB_GOSSIP", "0") == "1"
 _NAME = re.compile(r"^pvlab(\d+)x[0-9a-f]{4}-")
 
 
@@ -103,7 +102,9 @@ class Host:
 class NetnsLab:
     """`with NetnsLab(segments, workdir) as lab:` builds the lab; leaving tears it all down."""
 
-    def __init__(self, segments: dict[str, list[str]], workdir: Path) -> None:
+    def __init__(self, segments: dict[str, list[str]], workdir: Path, *,
+                 gossip: bool = False) -> None:
+        self.gossip = gossip
         self.prefix = f"pvlab{os.getpid()}x{secrets.token_hex(2)}"
         self.segments = segments
         self.workdir = workdir
@@ -173,13 +174,13 @@ class NetnsLab:
 
     @property
     def zenoh_config(self) -> Path:
-        """Gossip off, as in the simulation's partitioned runs: every host dials every host
-        started before it, so the mesh is whole without it. (With gossip on, a cut link was
-        seen lost by some peers only after about 20 s, against about 10 s without it.)"""
+        """Gossip off by default, as in the simulation's partitioned runs: every host dials
+        every host started before it, so the mesh is whole without it. (With gossip on, a cut
+        link was seen lost by some peers only after about 20 s, against about 10 s without.)"""
         path = self.workdir / "zenoh-lab.json5"
         if not path.exists():
             path.write_text(json.dumps({"scouting": {"multicast": {"enabled": False},
-                                                     "gossip": {"enabled": GOSSIP}}}))
+                                                     "gossip": {"enabled": self.gossip}}}))
         return path
 
     def start_host(self, drone_id: str, *, policy: str, grace_s: float = 60.0,
