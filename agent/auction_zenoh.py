@@ -18,7 +18,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import sys
 import tempfile
 import time
@@ -29,26 +28,11 @@ from typing import IO, Any
 import msgspec
 
 from agent.auction_runner import Event, RunRequest, assignment_event, ended_event
+from agent.ports import free_loopback_ports
 from auction.model import Participant, Waypoint
 
 _READY_TIMEOUT_S = 60.0
 _EXIT_TIMEOUT_S = 10.0
-
-
-def free_loopback_port() -> int:
-    return free_loopback_ports(1)[0]
-
-
-def free_loopback_ports(n: int) -> list[int]:
-    """`n` distinct loopback TCP ports free now (all held open while choosing)."""
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_STREAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [int(s.getsockname()[1]) for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 class ZenohFleet:

@@ -193,7 +193,7 @@ class AuctionBehaviour:
             assert isinstance(first, Send) and isinstance(first.message, StartAuction)
             target = first.message.auction
             try:
-                self.client.forward(StartAuction, first.message)
+                self.client.forward(StartAuction, first.message, self.client.peers)
             except (ValueError, RuntimeError) as exc:
                 self._dispatch(rest + self.core.handle(Abort(self._now(), f"not sent: {exc}")))
                 raise ValueError(f"cannot send the auction: {exc}") from exc
@@ -242,7 +242,9 @@ class AuctionBehaviour:
     def _send(self, out: Send) -> None:
         msg = out.message
         try:
-            self.client.forward(type(msg), msg, out.to)
+            # Auctions are between drones: a broadcast goes to the drone peers, not operators.
+            to = self.client.peers if out.to is None else out.to
+            self.client.forward(type(msg), msg, to)
         except (ValueError, RuntimeError) as exc:
             self.metrics.send_errors += 1
             self.log.warning("auction_send_failed", type=msg.TYPE, error=str(exc))
