@@ -177,6 +177,9 @@ class MissionExecutor:
         altitude = waypoint.alt_m if waypoint.alt_m is not None else state.spec.altitude_m
         self._set_state(self._progress_text())
         await self.autopilot.goto(waypoint.lat, waypoint.lon, altitude)
+        if self._commanded_return:  # leaving our own return: RTL from now on is a failsafe
+            await self.autopilot.wait_for(lambda t: t.flight_mode not in FAILSAFE_MODES, 3.0)
+            self._commanded_return = False
         telemetry = self.autopilot.telemetry
         distance = telemetry.distance_to(waypoint.lat, waypoint.lon)
         speed = self.config.flight.cruise_speed_m_s
@@ -235,12 +238,18 @@ class MissionExecutor:
         return f"inspecting {done}/{done + len(self.route())}"
 
     async def _return_and_land(self) -> None:
+        """Return home, but take any work the fleet gives meanwhile (e.g. after a merge)."""
         self._set_state("returning")
         self._commanded_return = True
         await self.autopilot.return_to_launch()
-        landed = await self.autopilot.wait_for(lambda t: not t.in_air, self._wall(600.0) + 30.0)
-        if not landed:
-            raise AutopilotError("return to launch: still in the air")
+        deadline = time.monotonic() + self._wall(600.0) + 30.0
+        while self.autopilot.telemetry.in_air:
+            if self.route():
+                self._log.info("new_work_on_the_way_home", route=self.route())
+                return
+            if time.monotonic() > deadline:
+                raise AutopilotError("return to launch: still in the air")
+            await self._wait_change(0.5)
         self._set_state(self._resting_state())
 
     # -- watching the vehicle ---------------------------------------------------------------
