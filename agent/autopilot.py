@@ -49,6 +49,11 @@ def route_mavsdk_logs() -> None:
     log_subscribe(forward)
 
 
+def _destroy_in_order(objects: list[Any]) -> None:
+    for obj in objects:
+        obj.destroy()
+
+
 class AutopilotError(Exception):
     """A command the autopilot did not carry out, after retries; the message says why."""
 
@@ -104,6 +109,7 @@ class Autopilot:
         self._log = log.bind(drone_id=drone_id, autopilot=url)
         self._mavsdk: Mavsdk | None = None
         self._action: ActionAsync | None = None
+        self._telemetry: TelemetryAsync | None = None
         self._tasks: set[asyncio.Task[None]] = set()
         self._changed = asyncio.Condition()
         self._listeners: list[Callable[[Telemetry], None]] = []
@@ -122,7 +128,7 @@ class Autopilot:
         if system is None:
             raise AutopilotError(f"no autopilot answered on {self.url} within {timeout_s:.0f} s")
         self._action = ActionAsync(system)
-        telemetry = TelemetryAsync(system)
+        self._telemetry = telemetry = TelemetryAsync(system)
         self.telemetry.connected = True
         self._own(self._follow(system.is_connected_state(), self._on_connected))
         self._own(self._follow(telemetry.subscribe_position(), self._on_position))
@@ -139,9 +145,12 @@ class Autopilot:
             task.cancel()
         await asyncio.gather(*self._tasks, return_exceptions=True)
         self._tasks.clear()
-        if self._mavsdk is not None:
-            mavsdk, self._mavsdk = self._mavsdk, None
-            await asyncio.get_running_loop().run_in_executor(None, mavsdk.destroy)
+        # Plugins before the instance, one after the other on one thread: a plugin left to
+        # the garbage collector can be destroyed while the instance is, which aborts.
+        doomed = [p for p in (self._telemetry, self._action, self._mavsdk) if p is not None]
+        self._telemetry = self._action = self._mavsdk = None
+        if doomed:
+            await asyncio.get_running_loop().run_in_executor(None, _destroy_in_order, doomed)
 
     def on_update(self, listener: Callable[[Telemetry], None]) -> None:
         """Call `listener` (on the event loop) after every telemetry update."""
