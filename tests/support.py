@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import os
 import signal
@@ -9,7 +10,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 from agent.ports import free_loopback_port, free_loopback_ports
@@ -25,6 +26,17 @@ def free_port(kind: int = socket.SOCK_STREAM) -> int:
 def free_port_block(count: int) -> int:
     """First of `count` consecutive loopback ports that are free (TCP and UDP)."""
     return free_loopback_ports(count)[0]
+
+
+async def eventually(condition: Callable[[], bool], timeout_s: float = 15.0) -> bool:
+    """Poll `condition` on the running loop until it holds or `timeout_s` passes."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    while loop.time() < deadline:
+        if condition():
+            return True
+        await asyncio.sleep(0.05)
+    return condition()
 
 
 class ProcessGroup:

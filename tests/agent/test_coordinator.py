@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +19,7 @@ from agent.sync import MissionSync
 from auction.behaviour import AuctionBehaviour
 from auction.model import Participant
 from swarmlink import InProcNetwork, InProcNode
+from tests.support import eventually
 
 WAYPOINTS = tuple(pv_plant_layout(12, seed=1))
 SPEC = MissionSpec.create("fleet", "test", 1.0, 20.0, WAYPOINTS)
@@ -72,16 +73,6 @@ async def stop_drone(drone: Drone) -> None:
     await drone.sync.stop()
     await drone.node.stop()
     drone.kb.close()
-
-
-async def eventually(condition: Callable[[], bool], timeout_s: float = 10.0) -> bool:
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout_s
-    while loop.time() < deadline:
-        if condition():
-            return True
-        await asyncio.sleep(0.05)
-    return condition()
 
 
 @pytest.fixture

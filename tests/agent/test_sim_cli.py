@@ -92,8 +92,8 @@ def cluster_plan(tmp_path: Path) -> Path:
     return path
 
 
-def small(tmp_path: Path) -> list[str]:
-    return ["--drones", "3", "--plan", str(cluster_plan(tmp_path)), "--speedup", "20"]
+def small(tmp_path: Path, speedup: float = 20) -> list[str]:
+    return ["--drones", "3", "--plan", str(cluster_plan(tmp_path)), "--speedup", f"{speedup:g}"]
 
 
 def test_a_killed_drone_s_work_is_finished_by_the_survivors(
@@ -128,7 +128,8 @@ def test_blurred_captures_are_reassigned_until_the_camera_is_judged_bad(
 
 
 def test_low_battery_hands_off_and_returns(procs: ProcessGroup, tmp_path: Path) -> None:
-    summary = run_sim(procs, tmp_path, *small(tmp_path), "--battery", "2@0.3:30")
+    # A slower clock: the drop must land while drone 2 still has most of its cluster to fly.
+    summary = run_sim(procs, tmp_path, *small(tmp_path, speedup=10), "--battery", "2@0.25:30")
     assert summary["completed"]  # completed includes: every living drone back on the ground
     assert summary["waypoints_inspected"] == 12
     assert summary["waypoints_duplicated"] == 0

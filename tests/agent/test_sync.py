@@ -3,8 +3,6 @@ brings every replica to the same digest."""
 
 from __future__ import annotations
 
-import asyncio
-from collections.abc import Callable
 from pathlib import Path
 
 from agent.kb.facts import Facts, InspectionFact, MissionSpec, Waypoint
@@ -12,19 +10,11 @@ from agent.kb.store import KnowledgeBase
 from agent.messages import MissionStart
 from agent.sync import MissionSync, split_facts
 from swarmlink import InProcNetwork
+from tests.support import eventually
 
 SPEC = MissionSpec.create(
     "fleet", "t", 1.0, 20.0, tuple(Waypoint(f"w{i}", 37.0, -5.0 + i * 1e-4) for i in range(400))
 )
-
-
-async def eventually(condition: Callable[[], bool], timeout_s: float = 5.0) -> bool:
-    deadline = asyncio.get_running_loop().time() + timeout_s
-    while asyncio.get_running_loop().time() < deadline:
-        if condition():
-            return True
-        await asyncio.sleep(0.02)
-    return condition()
 
 
 def inspection(i: int, drone: str = "1") -> InspectionFact:

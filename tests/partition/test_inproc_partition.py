@@ -5,27 +5,18 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-from collections.abc import AsyncIterator, Callable, Collection
+from collections.abc import AsyncIterator, Collection
 from pathlib import Path
 
 from agent.kb.facts import InspectionFact
 from swarmlink import InProcNetwork
 from tests.partition.hosts import HostDrone, lab_mission
+from tests.support import eventually
 
 SPEC = lab_mission(20)
 IDS = ("1", "2", "3", "4", "5")
 SIDE_A, SIDE_B = {"1", "2", "3"}, {"4", "5"}
 LEASE_MS = 200
-
-
-async def eventually(condition: Callable[[], bool], timeout_s: float = 15.0) -> bool:
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout_s
-    while loop.time() < deadline:
-        if condition():
-            return True
-        await asyncio.sleep(0.05)
-    return condition()
 
 
 @contextlib.asynccontextmanager
