@@ -20,7 +20,7 @@ from typing import Any
 from agent.logs import configure_logging
 from agent.pv_layout import pv_plant_layout
 from agent.sim.faults import DroneFault
-from agent.sim.fleet import FleetOptions, SimFleet
+from agent.sim.fleet import AgentSettings, FleetOptions, SimFleet
 from agent.sim.report import summarise
 from agent.sim.runner import SimOptions, SimProgress, launch_point, run_simulation
 
@@ -115,7 +115,8 @@ async def simulate(drones: int, *, faults: tuple[DroneFault, ...] = (),
                    sample: bool = False) -> tuple[dict[str, Any], tuple[float, float] | None]:
     with tempfile.TemporaryDirectory() as tmp:
         options = SimOptions(drones=drones, waypoints=PLANT, out=Path(tmp), speedup=SPEEDUP,
-                             faults=faults, partition_policy=policy, timeout_s=300)
+                             faults=faults, agents=AgentSettings(partition_policy=policy),
+                             timeout_s=300)
         sampled: list[tuple[float, float]] = []
         flying = asyncio.Event()
 

@@ -62,6 +62,7 @@ def add_parser(subparsers: Any) -> None:
 def _options(args: argparse.Namespace) -> Any:
     from agent.plan_file import PlanError, read_plan
     from agent.pv_layout import pv_plant_layout
+    from agent.sim.fleet import AgentSettings
     from agent.sim.runner import SimOptions
 
     if args.drones < 1:
@@ -87,9 +88,12 @@ def _options(args: argparse.Namespace) -> Any:
     return SimOptions(
         drones=args.drones, waypoints=waypoints, out=out, speedup=args.speedup,
         altitude_m=args.altitude, faults=tuple(faults), partitions=tuple(partitions),
-        timeout_s=args.timeout, autopilots=tuple(args.autopilot), camera_kind=args.camera,
-        partition_policy=args.partition_policy, partition_grace_s=args.partition_grace,
-        scope=args.scope, plugin=args.plugin, objective=args.objective,
+        timeout_s=args.timeout, autopilots=tuple(args.autopilot),
+        agents=AgentSettings(
+            camera_kind=args.camera, partition_policy=args.partition_policy,
+            partition_grace_s=args.partition_grace, scope=args.scope, plugin=args.plugin,
+            objective=args.objective,
+        ),
         name=str(args.plan.name) if args.plan else f"generated plant, seed {args.seed}",
     )
 

@@ -61,16 +61,23 @@ class SimDrone:
 
 
 @dataclass(frozen=True)
-class FleetOptions:
-    drones: int
-    speedup: float
-    home: tuple[float, float, float]
+class AgentSettings:
+    """What every simulated agent's config says beyond ids, ports and folders."""
+
     camera_kind: str = "rgb"
     partition_policy: str = "conservative"
     partition_grace_s: float = 60.0
     scope: str = "remaining"
     plugin: str = ""
     objective: str = "makespan"
+
+
+@dataclass(frozen=True)
+class FleetOptions:
+    drones: int
+    speedup: float
+    home: tuple[float, float, float]
+    agents: AgentSettings = field(default_factory=AgentSettings)
     autopilots: tuple[str, ...] = ()
     gossip: bool = True
 
@@ -106,7 +113,7 @@ class SimFleet:
             "scouting": {"multicast": {"enabled": False},
                          "gossip": {"enabled": self.options.gossip}},
         }))
-        o = self.options
+        o, a = self.options, self.options.agents
         for drone in self.drones.values():
             drone.folder.mkdir(parents=True, exist_ok=True)
             drone.connect = (connect or {}).get(drone.drone_id) or [
@@ -134,18 +141,18 @@ lease_ms = 1000
 
 [camera]
 source = "sim"
-kind = "{o.camera_kind}"
+kind = "{a.camera_kind}"
 width = 640
 height = 512
 
 [auction]
-scope = "{o.scope}"
-plugin = "{o.plugin}"
-objective = "{o.objective}"
+scope = "{a.scope}"
+plugin = "{a.plugin}"
+objective = "{a.objective}"
 
 [mission]
-partition_policy = "{o.partition_policy}"
-partition_grace_s = {o.partition_grace_s}
+partition_policy = "{a.partition_policy}"
+partition_grace_s = {a.partition_grace_s}
 """)
 
     # -- processes --------------------------------------------------------------------------

@@ -26,7 +26,7 @@ from agent.kb.state import MissionState, WaypointState
 from agent.messages import DroneStatus, FactsReply, FactsUpdate
 from agent.operator import OperatorLink
 from agent.sim.faults import DroneFault, PartitionFault
-from agent.sim.fleet import FleetOptions, SimFleet
+from agent.sim.fleet import AgentSettings, FleetOptions, SimFleet
 from agent.sim.partition import PartitionSwitch
 from agent.sim.sides import PartitionLedger
 from auction.geo import LocalFrame, south_west_corner
@@ -51,12 +51,7 @@ class SimOptions:
     partitions: tuple[PartitionFault, ...] = ()
     timeout_s: float = 600.0
     autopilots: tuple[str, ...] = ()
-    camera_kind: str = "rgb"
-    partition_policy: str = "conservative"
-    partition_grace_s: float = 60.0
-    scope: str = "remaining"
-    plugin: str = ""
-    objective: str = "makespan"
+    agents: AgentSettings = field(default_factory=AgentSettings)
     name: str = "simulated mission"
 
 
@@ -120,9 +115,7 @@ async def run_simulation(
     launch = launch_point(options.waypoints)
     fleet = SimFleet(work, FleetOptions(
         drones=options.drones, speedup=options.speedup, home=(launch[0], launch[1], 50.0),
-        camera_kind=options.camera_kind, partition_policy=options.partition_policy,
-        partition_grace_s=options.partition_grace_s, scope=options.scope,
-        plugin=options.plugin, objective=options.objective, autopilots=options.autopilots,
+        agents=options.agents, autopilots=options.autopilots,
         gossip=not options.partitions,
     ))
     switch = PartitionSwitch({
