@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 from typing import Any, NoReturn
 
+PEER_SETTLE_S = 1.0
 CONFIG_SEARCH = (Path("~/.config/pvswarm/operator.toml"), Path("/etc/pvswarm/operator.toml"),
                  Path("/etc/pvswarm/agent.toml"))
 
@@ -92,6 +93,7 @@ async def _start(link: Any, spec: Any, wait_s: float) -> int:
     async with OperatorLink(link) as op:
         if not await op.wait_until(lambda: bool(op.drones), wait_s):
             _fail(f"no drone of fleet {link.fleet_id!r} answered within {wait_s:g} s", 1)
+        await asyncio.sleep(PEER_SETTLE_S)  # the other drones' liveliness arrives right after
         await op.start_mission(spec)
 
         def accepted() -> set[str]:

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from agent.sim.fleet import FleetOptions, SimFleet
+from tests.support import eventually
 
 pytestmark = pytest.mark.slow
 HOME = (37.4410, -5.9880, 50.0)
@@ -27,6 +28,10 @@ async def fleet(tmp_path: Path) -> AsyncIterator[tuple[SimFleet, Path]]:
     )
     async with sim:
         await sim.start()
+        ready = await eventually(lambda: all(
+            "agent_ready" in (d.agent_log.read_text() if d.agent_log.exists() else "")
+            for d in sim.drones.values()), 60)
+        assert ready, "the agents did not come up"
         yield sim, operator
 
 
