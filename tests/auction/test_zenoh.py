@@ -85,7 +85,12 @@ async def test_a_kill_at_any_moment_leaves_every_waypoint_assigned_once(
     survivors = [d.id for d in DRONES if d.id != victim]
     if at in ("agreed", "digest"):
         held = bool(sga_over([d.id for d in DRONES])[victim])
-        assert result.auctions in ((1, 2) if at == "digest" and held else (2 if held else 1,))
+        # Killed right after its own agreement, the victim may still be awaited by survivors
+        # that have not agreed yet: they then revise the same auction without it (1 auction)
+        # instead of re-auctioning its route afterwards (2).
+        assert result.auctions in ((1, 2) if held else (1,))
+        if result.auctions == 1 and held:
+            assert result.excluded == [victim]
     else:
         # at "start" the StartAuction may die with its sender: the survivors then start the
         # auction themselves, without the victim as a participant
