@@ -41,8 +41,7 @@ QUICK = bool(os.environ.get("PVSWARM_BENCH_QUICK"))
 SET_SIZE = 60 if QUICK else 500
 EVIDENCE_SIZE = 40 if QUICK else 200
 PV_IMAGES = Path(os.environ.get("PVSWARM_PV_IMAGES",
-                                Path(__file__).resolve().parents[2] / "shared" / "data"
-                                / "pv-images"))
+                                Path(__file__).resolve().parents[1] / "data" / "pv-images"))
 Grey = NDArray[np.float32]
 
 

@@ -26,6 +26,7 @@ from tests.support import REPO_ROOT
 
 NSPAWN = shutil.which("systemd-nspawn")
 HOMES = ("/home/", "/root/", "/run/user/")
+TMPS = ("/tmp/", "/var/tmp/")
 
 pytestmark = [
     pytest.mark.slow,
@@ -91,11 +92,13 @@ def probe_drop_in(mode: str = "") -> str:
         "WatchdogSec=3s",
         "RestartSec=1s",
     ]
-    hidden = [p for p in visible_paths() if str(p).startswith(HOMES)]
-    if hidden:
+    under_home = [p for p in visible_paths() if str(p).startswith(HOMES)]
+    if under_home:
         # This machine's Python lives under a home directory; a drone's is /usr/bin/python3.
         lines.append("ProtectHome=tmpfs")
-        lines += [f"BindReadOnlyPaths={p}" for p in hidden]
+    under_tmp = [p for p in visible_paths() if str(p).startswith(TMPS)]
+    # A checkout under /tmp is hidden by the unit's PrivateTmp=; bind it back, read-only.
+    lines += [f"BindReadOnlyPaths={p}" for p in [*under_home, *under_tmp]]
     return "\n".join(lines) + "\n"
 
 

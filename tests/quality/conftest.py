@@ -14,7 +14,7 @@ from quality.synth import optics
 
 PV_IMAGES = Path(os.environ.get(
     "PVSWARM_PV_IMAGES",
-    Path(__file__).resolve().parents[3] / "shared" / "data" / "pv-images",
+    Path(__file__).resolve().parents[2] / "data" / "pv-images",
 ))
 
 REAL_RGB = PV_IMAGES / "rgb" / "quadcropper_rgb_000000.jpg"
@@ -26,8 +26,7 @@ REAL_THERMAL_PREVIEW = PV_IMAGES / "thermal" / "rentadrone_DJI_20220902151742_00
 
 
 def _read(path: Path) -> NDArray[np.generic]:
-    if not path.is_file():
-        pytest.skip(f"real PV frames not available at {path}")
+    assert path.is_file(), f"real PV frame missing: {path}"
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     assert image is not None, path
     return np.asarray(image)
