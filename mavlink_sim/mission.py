@@ -187,42 +187,16 @@ class MissionItem:
         frame = self.frame
         if self.is_global:
             frame = _frame_for_mode(self.relative_alt, int_mode)
+        x: float = self.x
+        y: float = self.y
+        build = M.MAVLink_mission_item_message
         if int_mode:
             scale = 1e7 if self.is_global else 1.0
             x, y = _to_int32(self.x * scale), _to_int32(self.y * scale)
-            return M.MAVLink_mission_item_int_message(
-                target[0],
-                target[1],
-                self.seq,
-                frame,
-                self.command,
-                current,
-                self.autocontinue,
-                self.param1,
-                self.param2,
-                self.param3,
-                self.param4,
-                x,
-                y,
-                self.z,
-                self.mission_type,
-            )
-        return M.MAVLink_mission_item_message(
-            target[0],
-            target[1],
-            self.seq,
-            frame,
-            self.command,
-            current,
-            self.autocontinue,
-            self.param1,
-            self.param2,
-            self.param3,
-            self.param4,
-            self.x,
-            self.y,
-            self.z,
-            self.mission_type,
+            build = M.MAVLink_mission_item_int_message
+        return build(
+            target[0], target[1], self.seq, frame, self.command, current, self.autocontinue,
+            self.param1, self.param2, self.param3, self.param4, x, y, self.z, self.mission_type,
         )
 
     def with_seq(self, seq: int) -> MissionItem:

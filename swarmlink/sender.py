@@ -33,7 +33,7 @@ class FrameSender:
         *,
         drain_s: float,
         direct: bool = True,
-        burst_gap_s: float = 0.001,
+        burst_gap_s: float = 0.0002,
         slow_put_s: float = 0.005,
         suspend_s: float = 30.0,
         on_slow_put: Callable[[float], None] | None = None,
