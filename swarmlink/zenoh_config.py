@@ -1,13 +1,34 @@
-"""Turn a SwarmLinkConfig into a zenoh.Config: an optional json5 file, then our keys on top."""
+"""Turn a SwarmLinkConfig into a zenoh.Config: an optional json5 file, then our keys on top;
+and size Zenoh's receive runtime before the process opens its first session."""
 
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import MutableMapping
 from typing import Any
 
 import zenoh
 
 from swarmlink.config import SwarmLinkConfig
+
+RUNTIME_ENV = "ZENOH_RUNTIME"
+RX_WORKERS = 16
+
+
+def prepare_runtime(environ: MutableMapping[str, str] = os.environ) -> None:
+    """Give Zenoh's receive runtime enough workers that a lost peer cannot stall the others.
+
+    Zenoh closes a dead TCP link with a blocking close() under SO_LINGER, fixed at
+    10 s in its build, on one of its receive workers (2 by default). When a
+    partition cuts more links at once than there are workers, the surplus links'
+    leases, and every live peer's messages, wait up to 10 s for a worker. With
+    RX_WORKERS workers a fleet of up to that many drones can lose all its other
+    members at once and still see every loss at the lease. Zenoh reads the variable
+    once, when the process opens its first session; an operator's own
+    ZENOH_RUNTIME is left as it is.
+    """
+    environ.setdefault(RUNTIME_ENV, f"(rx: (worker_threads: {RX_WORKERS}))")
 
 
 def build_zenoh_config(config: SwarmLinkConfig) -> Any:

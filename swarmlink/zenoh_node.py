@@ -37,7 +37,7 @@ from swarmlink.core import NodeCore
 from swarmlink.membership import fleet_prefix, token_key, token_selector
 from swarmlink.node import BaseNode
 from swarmlink.sender import FrameSender
-from swarmlink.zenoh_config import build_zenoh_config
+from swarmlink.zenoh_config import build_zenoh_config, prepare_runtime
 
 _DRAIN_BATCH = 256
 _FLUSH_TIMEOUT_S = 2.0
@@ -86,6 +86,7 @@ class SwarmLinkNode(BaseNode):
         """Open the session and declare everything; raises ConnectionError if Zenoh refuses."""
         self._loop = asyncio.get_running_loop()
         zconf = build_zenoh_config(self.config)
+        prepare_runtime()
         self._core.start()
         try:
             self._session = await asyncio.to_thread(zenoh.open, zconf)

@@ -175,8 +175,7 @@ class NetnsLab:
     @property
     def zenoh_config(self) -> Path:
         """Gossip off by default, as in the simulation's partitioned runs: every host dials
-        every host started before it, so the mesh is whole without it. (With gossip on, a cut
-        link was seen lost by some peers only after about 20 s, against about 10 s without.)"""
+        every host started before it, so the mesh is whole without it."""
         path = self.workdir / "zenoh-lab.json5"
         if not path.exists():
             path.write_text(json.dumps({"scouting": {"multicast": {"enabled": False},

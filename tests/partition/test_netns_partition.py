@@ -86,8 +86,10 @@ def test_a_3_2_split_by_a_cut_trunk_keeps_both_sides_working_and_merges_on_resto
     with NetnsLab({"A": sorted(side_a), "B": sorted(side_b)}, lab_dir) as lab:
         start_fleet(lab, "optimistic", waypoints=20)
         lab.set_trunk("A", "B", up=False)
-        # usually the lease (0.5 s); some peers of a real cut link take about 10 s
-        lab.wait(lambda s: sees(s, [side_a, side_b]), 40, "each side to lose the other")
+        # Within the lease (0.5 s) plus scheduling slack. Hosts of side B lose three links at
+        # once: on Zenoh's default two receive workers the third waited 10 s (see
+        # swarmlink.zenoh_config.prepare_runtime).
+        lab.wait(lambda s: sees(s, [side_a, side_b]), 5, "each side to lose the other")
         lab.wait(lambda s: side_owns_all_it_knows(s, side_a)
                  and side_owns_all_it_knows(s, side_b), 20,
                  "each side to take over all the work it knows of")
@@ -117,7 +119,7 @@ def test_a_host_cut_off_alone_keeps_working_and_merges_back(lab_dir: Path) -> No
     with NetnsLab({"A": ["1", "2", "3"]}, lab_dir) as lab:
         start_fleet(lab, "conservative", waypoints=12, grace_s=2.0)
         lab.set_port("3", up=False)
-        lab.wait(lambda s: sees(s, [{"1", "2"}, {"3"}]), 40, "host 3 and the others apart")
+        lab.wait(lambda s: sees(s, [{"1", "2"}, {"3"}]), 5, "host 3 and the others apart")
         lab.wait(lambda s: side_owns_all_it_knows(s, {"3"}), 20,
                  "host 3 to take all it knows of once the grace is over")
         lab.hosts["3"].send(op="inspect", n=3)

@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from swarmlink import SwarmLinkConfig
-from swarmlink.zenoh_config import build_zenoh_config
+from swarmlink.zenoh_config import RX_WORKERS, build_zenoh_config, prepare_runtime
+from tests.support import REPO_ROOT, free_port
 
 SECRET = b"s" * 16
 
@@ -95,3 +99,38 @@ def test_a_broken_json5_file_is_a_clear_error(tmp_path: Path) -> None:
         build_zenoh_config(config(zenoh_config=path))
     with pytest.raises(ValueError, match=r"missing\.json5"):
         build_zenoh_config(config(zenoh_config=tmp_path / "missing.json5"))
+
+
+def test_zenoh_gets_a_receive_worker_per_peer_unless_the_operator_chose() -> None:
+    environ: dict[str, str] = {}
+    prepare_runtime(environ)
+    assert environ == {"ZENOH_RUNTIME": f"(rx: (worker_threads: {RX_WORKERS}))"}
+    chosen = {"ZENOH_RUNTIME": "(rx: (worker_threads: 4))"}
+    prepare_runtime(chosen)
+    assert chosen == {"ZENOH_RUNTIME": "(rx: (worker_threads: 4))"}
+
+
+def test_a_node_process_runs_zenoh_with_the_larger_receive_runtime() -> None:
+    """The variable is in place before the first session opens (Zenoh reads it only then)."""
+    port = free_port()
+    child = (
+        "import asyncio, os\n"
+        "from swarmlink import SwarmLinkConfig, SwarmLinkNode\n"
+        "def node(name, **kw):\n"
+        "    return SwarmLinkNode(SwarmLinkConfig(drone_id=name, fleet_id='f',\n"
+        "                                         fleet_secret=b's' * 32, **kw))\n"
+        "async def main():\n"
+        f"    a = node('a', listen=('tcp/127.0.0.1:{port}',))\n"
+        f"    b = node('b', connect=('tcp/127.0.0.1:{port}',))\n"
+        "    async with a, b:\n"
+        "        while 'a' not in b.client().peers:\n"
+        "            await asyncio.sleep(0.01)\n"
+        "        names = [open(f'/proc/self/task/{t}/comm').read().strip()\n"
+        "                 for t in os.listdir('/proc/self/task')]\n"
+        "    print(sum(n.startswith('rx-') for n in names))\n"
+        "asyncio.run(main())\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
+    done = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True,
+                          env=env, timeout=60, check=True, cwd=REPO_ROOT)
+    assert int(done.stdout.split()[-1]) == RX_WORKERS
