@@ -47,7 +47,8 @@ def build_camera(config: AgentConfig, executor: ThreadPoolExecutor) -> Camera:
     cam = config.camera
     if cam.source == "sim":
         return SimCamera(cam.kind, cam.width, cam.height, executor,
-                         fault_file=Path(config.data_dir) / SIM_FAULT_FILE)
+                         fault_file=Path(config.data_dir) / SIM_FAULT_FILE,
+                         viewpoint=config.drone_id)
     if cam.source == "dir":
         return DirectoryCamera(cam.kind, Path(cam.path), executor, cam.timeout_s)
     return OpenCVCamera(cam.kind, cam.path, executor)

@@ -52,7 +52,9 @@ class Camera(Protocol):
 
 
 class SimCamera:
-    """Renders the synthetic PV frame of each waypoint (the same scene for the same waypoint).
+    """Renders a synthetic PV frame for each shot, drawn from the waypoint, the shot count and
+    the camera's `viewpoint` (its drone): two drones over one waypoint see different frames,
+    as their real cameras would, so one drone's unlucky frame is not every drone's.
 
     Defects come from a JSON fault file the fleet simulation writes, read at each shot:
     {"blur": N} for motion blur and {"glare": N} for sun glare on the panels, each from the
@@ -60,8 +62,9 @@ class SimCamera:
     """
 
     def __init__(self, kind: Kind, width: int, height: int, executor: Executor,
-                 fault_file: Path | None = None) -> None:
+                 *, fault_file: Path | None = None, viewpoint: str = "") -> None:
         self.kind = kind
+        self._viewpoint = viewpoint
         self.width, self.height = width, height
         self._executor = executor
         self._fault_file = fault_file
@@ -87,7 +90,7 @@ class SimCamera:
     async def grab(self, shot: Shot) -> Frame:
         defects = self._defects()
         self._shots += 1
-        seed = zlib.crc32(shot.waypoint_id.encode()) ^ self._shots
+        seed = zlib.crc32(f"{self._viewpoint}/{shot.waypoint_id}".encode()) ^ self._shots
         loop = asyncio.get_running_loop()
         frame: Frame = await loop.run_in_executor(
             self._executor,

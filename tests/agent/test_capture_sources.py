@@ -1,0 +1,121 @@
+"""The three capture sources on real files, real OpenCV decoding and the real quality check."""
+
+from __future__ import annotations
+
+import asyncio
+import shutil
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import quality
+from agent.capture.sources import CameraError, DirectoryCamera, OpenCVCamera, Shot, SimCamera
+from tests.support import REPO_ROOT
+
+REAL_RGB = REPO_ROOT / "data" / "pv-images" / "rgb" / "quadcropper_rgb_000000.jpg"
+
+
+@pytest.fixture
+def executor() -> Iterator[ThreadPoolExecutor]:
+    with ThreadPoolExecutor(2) as pool:
+        yield pool
+
+
+def shot(waypoint: str = "B1-R1") -> Shot:
+    return Shot(waypoint, 37.44, -5.98, 20.0, 0.0)
+
+
+async def test_sim_frames_depend_on_the_drone_as_well_as_the_waypoint_and_shot(
+    executor: ThreadPoolExecutor,
+) -> None:
+    def camera(viewpoint: str) -> SimCamera:
+        return SimCamera("rgb", 320, 256, executor, viewpoint=viewpoint)
+
+    first, again, other = camera("1"), camera("1"), camera("2")
+    a = await first.grab(shot())
+    assert a.shape == (256, 320, 3) and a.dtype == np.uint8
+    assert np.array_equal(a, await again.grab(shot()))
+    assert not np.array_equal(a, await other.grab(shot()))
+    assert not np.array_equal(a, await first.grab(shot()))  # the next shot of the same drone
+
+
+async def test_a_blur_fault_degrades_the_sim_camera_from_the_given_shot(
+    executor: ThreadPoolExecutor, tmp_path: Path
+) -> None:
+    faults = tmp_path / "sim-camera.json"
+    faults.write_text('{"blur": 1}')
+    camera = SimCamera("rgb", 640, 512, executor, fault_file=faults, viewpoint="3")
+    clean = await camera.grab(shot("B2-R4"))
+    blurred = await camera.grab(shot("B2-R4"))
+    assert quality.assess(clean, "rgb").ok
+    report = quality.assess(blurred, "rgb")
+    assert not report.ok and any("blur" in r for r in report.reasons)
+
+
+async def test_an_unreadable_fault_file_is_logged_and_the_frames_stay_clean(
+    executor: ThreadPoolExecutor, tmp_path: Path
+) -> None:
+    faults = tmp_path / "sim-camera.json"
+    faults.write_text("{not json")
+    camera = SimCamera("thermal", 320, 256, executor, fault_file=faults)
+    frame = await camera.grab(shot())
+    assert frame.dtype == np.uint16 and frame.shape == (256, 320)
+
+
+async def test_the_directory_source_takes_the_first_new_file_and_ignores_old_ones(
+    executor: ThreadPoolExecutor, tmp_path: Path
+) -> None:
+    shutil.copy(REAL_RGB, tmp_path / "old.jpg")
+    camera = DirectoryCamera("rgb", tmp_path, executor, timeout_s=10.0)
+
+    async def camera_tool_writes() -> None:
+        await asyncio.sleep(0.3)
+        shutil.copy(REAL_RGB, tmp_path / "new.jpg")
+
+    writer = asyncio.create_task(camera_tool_writes())
+    frame = await camera.grab(shot())
+    await writer
+    expected = cv2.imread(str(REAL_RGB))[..., ::-1]
+    assert np.array_equal(frame, expected)  # decoded, and in RGB order
+    with pytest.raises(CameraError, match="no new image"):
+        await DirectoryCamera("rgb", tmp_path, executor, timeout_s=0.3).grab(shot())
+
+
+async def test_the_directory_source_reports_a_corrupt_file_and_a_missing_folder(
+    executor: ThreadPoolExecutor, tmp_path: Path
+) -> None:
+    camera = DirectoryCamera("rgb", tmp_path, executor, timeout_s=5.0)
+    (tmp_path / "broken.jpg").write_bytes(b"\xff\xd8 not a jpeg")
+    with pytest.raises(CameraError, match=r"broken\.jpg"):
+        await camera.grab(shot())
+    with pytest.raises(CameraError, match="camera folder"):
+        DirectoryCamera("rgb", tmp_path / "absent", executor, timeout_s=1.0)
+
+
+async def test_the_opencv_source_reads_a_stream_until_it_ends(
+    executor: ThreadPoolExecutor, tmp_path: Path
+) -> None:
+    video = tmp_path / "stream.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 5.0, (160, 128))
+    assert writer.isOpened()
+    for level in (40, 200):
+        bgr = np.zeros((128, 160, 3), np.uint8)
+        bgr[..., 2] = level  # red in OpenCV's BGR order
+        writer.write(bgr)
+    writer.release()
+
+    camera = OpenCVCamera("rgb", str(video), executor)
+    for level in (40, 200):
+        frame = await camera.grab(shot())
+        assert frame.shape == (128, 160, 3)
+        assert abs(float(frame[..., 0].mean()) - level) < 8  # red first: converted to RGB
+        assert float(frame[..., 2].mean()) < 8
+    with pytest.raises(CameraError, match="returned no frame"):
+        await camera.grab(shot())
+    await camera.close()
+    with pytest.raises(CameraError, match="cannot open"):
+        await OpenCVCamera("rgb", str(tmp_path / "absent.avi"), executor).grab(shot())
