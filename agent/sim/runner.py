@@ -309,8 +309,9 @@ def _finished(run: SimRun, op: OperatorLink) -> bool:
         if not drone.alive:
             continue
         status = op.statuses.get(drone_id)
-        if status is None or status.in_air or status.mission_id != run.spec.mission_id:
-            return False
+        if (status is None or status.in_air or status.state == "returning"
+                or status.mission_id != run.spec.mission_id):
+            return False  # "returning" on the ground: landed, not yet reported at rest
     return True
 
 

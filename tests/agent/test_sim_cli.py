@@ -39,6 +39,7 @@ def test_three_drones_inspect_twelve_waypoints(procs: ProcessGroup, tmp_path: Pa
     assert summary["waypoints_duplicated"] == 0
     assert summary["knowledge_bases_equal"]
     assert sum(d["inspected"] for d in summary["per_drone"].values()) == 12
+    assert {d["state"] for d in summary["per_drone"].values()} == {"done"}  # all landed
     assert Path(summary["map"]).stat().st_size > 10_000
     captures = list(Path(summary["captures"]).rglob("*.json"))
     assert len(captures) >= 12
@@ -105,6 +106,7 @@ def test_a_killed_drone_s_work_is_finished_by_the_survivors(
     assert summary["waypoints_inspected"] == 12
     assert summary["waypoints_duplicated"] == 0
     assert summary["per_drone"]["2"]["state"] == "killed"
+    assert {d["state"] for k, d in summary["per_drone"].items() if k != "2"} == {"done"}
     assert summary["detection_latency_s"]["2"] < 2.0
     assert "2" in summary["recovery_latency_s"]
     assert summary["knowledge_bases_equal"]
