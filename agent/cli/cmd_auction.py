@@ -53,7 +53,7 @@ def add_parser(subparsers: Any) -> None:
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--verbose", action="store_true",
                      help="log every simulated drone's auction events (default: warnings only)")
-    run.set_defaults(handler=_run)
+    run.set_defaults(handler=_run, quiet_log_level="WARNING")
 
 
 def _fail(message: str) -> int:
@@ -81,14 +81,11 @@ def _run(args: argparse.Namespace) -> int:
     import asyncio
 
     from agent.auction_runner import RunRequest, fleet_at, fleet_spread, run_auction_offline
-    from agent.logs import configure_logging
     from agent.plan_file import PlanError, read_plan
     from agent.pv_layout import pv_plant_layout
     from auction.geo import south_west_corner
     from auction.registry import COSTS, PLUGINS, plugin_for_objective
 
-    if not args.verbose and str(args.log_level).upper() == "INFO":
-        configure_logging(args.log_format, "WARNING")
     if not 1 <= args.drones <= 256:
         return _fail("--drones must be in 1..256")
     plugin = args.plugin or plugin_for_objective(args.objective)

@@ -56,7 +56,10 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--timeout", type=float, default=600.0, help="give up after S wall seconds")
     p.add_argument("--out", type=Path, default=None, help="report folder (default: a temp dir)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.set_defaults(handler=run)
+    p.add_argument("--verbose", action="store_true",
+                   help="log the operator link's events here too (default: warnings only; "
+                        "each agent's log is in OUT/fleet/drone-N/agent.log)")
+    p.set_defaults(handler=run, quiet_log_level="WARNING")
 
 
 def _options(args: argparse.Namespace) -> Any:

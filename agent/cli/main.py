@@ -32,11 +32,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--log-format", choices=["auto", "console", "json"], default="auto",
         help="log line format on stderr (auto: console on a terminal, JSON otherwise)",
     )
-    parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
+    parser.add_argument(
+        "--log-level", default=None,
+        help="DEBUG, INFO, WARNING or ERROR (default INFO; commands with a live view of their "
+             "own, such as sim, log warnings only unless --verbose)",
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in subcommand_modules():
         importlib.import_module(f"agent.cli.{name}").add_parser(subparsers)
     return parser
+
+
+def log_level(args: argparse.Namespace) -> str:
+    """The chosen --log-level, else the command's quiet default unless --verbose, else INFO."""
+    if args.log_level:
+        return str(args.log_level)
+    if getattr(args, "verbose", False):
+        return "INFO"
+    return str(getattr(args, "quiet_log_level", "INFO"))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -46,7 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if handler is None:
         parser.print_help()
         return 2
-    configure_logging(args.log_format, args.log_level)
+    configure_logging(args.log_format, log_level(args))
     try:
         return int(handler(args))
     except KeyboardInterrupt:
