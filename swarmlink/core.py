@@ -195,10 +195,15 @@ class NodeCore:
         self.metrics.of(name).delivered += 1
         self._lanes.submit(envelope.sender, handlers, (msg, envelope.sender))
 
-    def _drop(self, rejected: Rejected) -> None:
+    def dropped_unread(self, count: int) -> None:
+        """`count` frames the transport had to drop before reading them (its inbox was full)."""
+        self._drop(Rejected(DropReason.OVERLOAD, f"{count} frames over the inbox limit"), count)
+
+    def _drop(self, rejected: Rejected, count: int = 1) -> None:
         type_name = rejected.type_name
         known = self.registry.knows_name(type_name)
-        self.metrics.of(type_name if known else UNKNOWN_TYPE).dropped[rejected.reason.value] += 1
+        counters = self.metrics.of(type_name if known else UNKNOWN_TYPE)
+        counters.dropped[rejected.reason.value] += count
         self._limited.warning(
             f"drop:{rejected.reason.value}", "swarmlink.dropped",
             reason=rejected.reason.value, type=type_name[:128], detail=rejected.detail[:200],

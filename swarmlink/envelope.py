@@ -55,6 +55,7 @@ class DropReason(enum.StrEnum):
     BAD_VERSION = "bad_version"
     INVALID = "invalid"
     INTERNAL = "internal_error"
+    OVERLOAD = "overload"  # arrived faster than the node could read; dropped unread
 
 
 class Rejected(Exception):

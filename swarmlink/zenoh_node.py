@@ -13,7 +13,10 @@ Wiring, and why:
 * Zenoh runs callbacks on its own threads. They only copy the bytes into an
   inbox; the inbox is drained on the event loop (woken with
   `call_soon_threadsafe`, in bounded batches so a burst cannot starve other
-  work), where all checking and every behaviour callback happen.
+  work), where all checking and every behaviour callback happen. The inbox holds
+  at most `INBOX_LIMIT_BYTES`: frames beyond it (a flood, or a loop stalled for
+  long) are dropped unread and counted as `overload`, so no sender, authentic or
+  not, can make a node run out of memory. Liveliness changes are always kept.
 * Liveliness: a drone declares one token (see `membership`) and watches the
   fleet's tokens with history, so a late joiner sees who is there. The link
   lease is set from `lease_ms`: a frozen node is seen lost after the lease it
@@ -40,6 +43,8 @@ from swarmlink.sender import FrameSender
 from swarmlink.zenoh_config import build_zenoh_config, prepare_runtime
 
 _DRAIN_BATCH = 256
+INBOX_LIMIT_BYTES = 64 * 2**20
+_ITEM_OVERHEAD = 128  # what an inbox entry costs beyond its frame's bytes, roughly
 _FLUSH_TIMEOUT_S = 2.0
 _Item = tuple[str, bytes | bool, str]
 
@@ -65,6 +70,8 @@ class SwarmLinkNode(BaseNode):
         self._sender: FrameSender | None = None
         self._inbox: collections.deque[_Item] = collections.deque()
         self._lock = threading.Lock()
+        self._inbox_bytes = 0
+        self._overflowed = 0
         self._drain_scheduled = False
         self._accepting = False
 
@@ -140,6 +147,7 @@ class SwarmLinkNode(BaseNode):
         with self._lock:
             self._accepting = False
             self._inbox.clear()
+            self._inbox_bytes = 0
         entities, self._entities = self._entities, []
         session, self._session = self._session, None
         if session is not None:
@@ -185,10 +193,15 @@ class SwarmLinkNode(BaseNode):
         self._hand_over(("token", alive, str(sample.key_expr)))
 
     def _hand_over(self, item: _Item) -> None:
+        cost = _cost(item)
         with self._lock:
             if not self._accepting:
                 return
-            self._inbox.append(item)
+            if item[0] == "frame" and self._inbox_bytes + cost > INBOX_LIMIT_BYTES:
+                self._overflowed += 1
+            else:
+                self._inbox.append(item)
+                self._inbox_bytes += cost
             if self._drain_scheduled:
                 return
             self._drain_scheduled = True
@@ -200,10 +213,14 @@ class SwarmLinkNode(BaseNode):
         with self._lock:
             count = min(len(self._inbox), _DRAIN_BATCH)
             batch = [self._inbox.popleft() for _ in range(count)]
+            self._inbox_bytes -= sum(_cost(item) for item in batch)
+            overflowed, self._overflowed = self._overflowed, 0
             more = bool(self._inbox)
             if not more:
                 self._drain_scheduled = False
         core = self._core
+        if overflowed:
+            core.dropped_unread(overflowed)
         head = self._msg_head
         for kind, value, key in batch:
             if kind == "frame":
@@ -214,3 +231,8 @@ class SwarmLinkNode(BaseNode):
                 core.token_changed(bool(value), key)
         if more and self._loop is not None:
             self._loop.call_soon(self._drain)
+
+
+def _cost(item: _Item) -> int:
+    value = item[1]
+    return _ITEM_OVERHEAD + (len(value) if isinstance(value, bytes) else 0)

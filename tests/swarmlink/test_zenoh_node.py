@@ -142,3 +142,47 @@ async def test_a_huge_raw_message_is_refused_and_the_node_carries_on(
         a.client().forward(Note, Note(text="fine"))
         await until(lambda: got == ["fine"])
     assert b.metrics.dropped("oversize") == 1
+
+
+async def test_a_flood_while_the_loop_is_busy_is_dropped_unread_beyond_the_inbox_limit(
+    pair: tuple[SwarmLinkNode, SwarmLinkNode], monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """No sender can make a node buffer without bound; the node keeps working after."""
+    import time
+
+    import swarmlink.zenoh_node
+
+    limit = 2**20
+    monkeypatch.setattr(swarmlink.zenoh_node, "INBOX_LIMIT_BYTES", limit)
+    a, b = pair
+    got: list[str] = []
+    b.client().register(Note, lambda m, _s: got.append(m.text))
+    async with a, b:
+        await until(lambda: b.peers == {"a"})
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("connect/endpoints", json.dumps(list(b.config.listen)))
+        rogue: Any = await asyncio.to_thread(zenoh.open, conf)
+        try:
+            await asyncio.sleep(0.3)
+            frame = b"\1" * 4096
+
+            def flood() -> None:
+                for _ in range(2000):  # 8 MiB, eight times the limit
+                    rogue.put("pvswarm/testfleet/msg/a", frame)
+
+            flooder = threading.Thread(target=flood)
+            flooder.start()
+            time.sleep(1.5)  # noqa: ASYNC251 - the loop is stuck in something slow, on purpose
+            held = b.stats()["inbox"]
+            await asyncio.to_thread(flooder.join, 30)
+        finally:
+            await asyncio.to_thread(rogue.close)
+        assert held * (4096 + 128) <= limit
+        await until(lambda: b.metrics.dropped("overload") > 0)
+        a.client().forward(Note, Note(text="still here"))
+        await until(lambda: got == ["still here"])
+    overload = b.metrics.dropped("overload")
+    read = b.metrics.dropped() - overload  # the frames let in were read and refused
+    assert overload + read == 2000 and read >= 1
