@@ -32,6 +32,25 @@ async def until(predicate: Callable[[], bool], timeout_s: float = 15.0) -> None:
         await asyncio.sleep(0.01)
 
 
+def notes_delivered_to(node: SwarmLinkNode) -> list[str]:
+    """The texts of the Notes `node` delivers, as they arrive."""
+    got: list[str] = []
+    node.client().register(Note, lambda m, _s: got.append(m.text))
+    return got
+
+
+async def open_rogue(target: SwarmLinkNode) -> Any:
+    """A raw Zenoh peer of `target` that can put anything under the fleet's keys."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{free_port()}"]))
+    conf.insert_json5("connect/endpoints", json.dumps(list(target.config.listen)))
+    rogue = await asyncio.to_thread(zenoh.open, conf)
+    await asyncio.sleep(0.3)  # connected
+    return rogue
+
+
 def sender_threads() -> list[threading.Thread]:
     return [t for t in threading.enumerate() if t.name == "swarmlink-send"]
 
@@ -122,18 +141,11 @@ async def test_a_huge_raw_message_is_refused_and_the_node_carries_on(
     pair: tuple[SwarmLinkNode, SwarmLinkNode],
 ) -> None:
     a, b = pair
-    got: list[str] = []
-    b.client().register(Note, lambda m, _s: got.append(m.text))
+    got = notes_delivered_to(b)
     async with a, b:
         await until(lambda: b.peers == {"a"})
-        conf = zenoh.Config()
-        conf.insert_json5("mode", '"peer"')
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{free_port()}"]))
-        conf.insert_json5("connect/endpoints", json.dumps(list(b.config.listen)))
-        rogue: Any = await asyncio.to_thread(zenoh.open, conf)
+        rogue = await open_rogue(b)
         try:
-            await asyncio.sleep(0.3)
             rogue.put("pvswarm/testfleet/msg/a", b"\0" * (4 * 2**20))
             rogue.put("pvswarm/testfleet/msg/a", b"\0" * 70_000)
             await until(lambda: b.metrics.dropped() >= 1)
@@ -155,17 +167,11 @@ async def test_a_flood_while_the_loop_is_busy_is_dropped_unread_beyond_the_inbox
     limit = 2**20
     monkeypatch.setattr(swarmlink.zenoh_node, "INBOX_LIMIT_BYTES", limit)
     a, b = pair
-    got: list[str] = []
-    b.client().register(Note, lambda m, _s: got.append(m.text))
+    got = notes_delivered_to(b)
     async with a, b:
         await until(lambda: b.peers == {"a"})
-        conf = zenoh.Config()
-        conf.insert_json5("mode", '"peer"')
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        conf.insert_json5("connect/endpoints", json.dumps(list(b.config.listen)))
-        rogue: Any = await asyncio.to_thread(zenoh.open, conf)
+        rogue = await open_rogue(b)
         try:
-            await asyncio.sleep(0.3)
             frame = b"\1" * 4096
 
             def flood() -> None:
