@@ -178,20 +178,8 @@ class ZenohFleet:
         return sent
 
     async def close(self) -> None:
-        for d, proc in self.procs.items():
-            if proc.returncode is None:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(proc.pid, signal.SIGKILL)
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(proc.wait(), 5.0)
-            self.exited.add(d)
-        for task in self._readers:
-            task.cancel()
-        for task in self._readers:
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
-        for log in self._logs:
-            log.close()
+        self.exited.update(self.procs)
+        await self._stop_workers()
         shutil.rmtree(self._dir, ignore_errors=True)
 
 
