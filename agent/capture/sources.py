@@ -70,16 +70,18 @@ class SimCamera:
         self._fault_file = fault_file
         self._shots = 0
 
-    def _defects(self) -> Defects:
+    def _defects(self, shots: int) -> Defects:
+        """The defects of the shot after `shots` earlier ones (reads the fault file: blocking)."""
         faults: dict[str, Any] = {}
         if self._fault_file is not None and self._fault_file.exists():
             try:
                 faults = json.loads(self._fault_file.read_text())
             except (OSError, ValueError) as exc:
                 log.warning("sim_camera_fault_file_unreadable", error=str(exc))
+
         def active(kind: str) -> bool:
             start = faults.get(kind)
-            return isinstance(start, int) and not isinstance(start, bool) and self._shots >= start
+            return isinstance(start, int) and not isinstance(start, bool) and shots >= start
 
         motion = 16.0 if active("blur") else 0.0
         glare = (Glare(x=0.45, y=0.5, radius=0.045, intensity=4.0),) if active("glare") else ()
@@ -88,14 +90,15 @@ class SimCamera:
         return Defects(motion_px=motion, motion_angle_deg=25.0, glare=glare)
 
     async def grab(self, shot: Shot) -> Frame:
-        defects = self._defects()
+        earlier = self._shots
         self._shots += 1
         seed = zlib.crc32(f"{self._viewpoint}/{shot.waypoint_id}".encode()) ^ self._shots
-        loop = asyncio.get_running_loop()
-        frame: Frame = await loop.run_in_executor(
-            self._executor,
-            lambda: render(self.kind, self.width, self.height, seed=seed, defects=defects),
-        )
+
+        def shoot() -> Frame:
+            defects = self._defects(earlier)
+            return render(self.kind, self.width, self.height, seed=seed, defects=defects)
+
+        frame: Frame = await asyncio.get_running_loop().run_in_executor(self._executor, shoot)
         return frame
 
     async def close(self) -> None:
