@@ -51,14 +51,14 @@ SIM = ["--drones", "5", "--waypoints", "30", "--speedup", "10", "--seed", "0"]
 SPLIT = "1,2,3|4,5@0.3:60"
 
 
-async def _until(condition: Callable[[], bool], timeout_s: float) -> float:
-    """Seconds until `condition()` holds (polled every 5 ms); inf on timeout."""
+async def _until(condition: Callable[[], bool], timeout_s: float, what: str) -> None:
+    """Wait until `condition()` holds (polled every 5 ms); a timeout is an error, never a
+    figure."""
     start = time.monotonic()
     while not condition():
         if time.monotonic() - start > timeout_s:
-            return float("inf")
+            raise TimeoutError(f"no {what} within {timeout_s:g} s")
         await asyncio.sleep(0.005)
-    return time.monotonic() - start
 
 
 def _side_facts(spec: MissionSpec, side: set[str], trial: int) -> Facts:
@@ -105,21 +105,22 @@ async def merge_on_reconnect(work: Path) -> dict[str, list[float]]:
         for d in DRONES:
             await nodes[d].start()
             await syncs[d].start()
-        await _until(everyone_sees_everyone, 30)
+        await _until(everyone_sees_everyone, 30, "full view")
         await syncs["1"].publish(Facts(spec.mission_id, spec=spec))
-        await _until(one_digest, 30)
+        await _until(one_digest, 30, "one digest")
         for trial in range(TRIALS):
             switch.split(SIDES)
-            await _until(lambda: all(nodes[d].peers == g - {d} for g in SIDES for d in g), 30)
+            await _until(lambda: all(nodes[d].peers == g - {d} for g in SIDES for d in g), 30,
+                         "split")
             for side in SIDES:
                 await syncs[min(side)].publish(_side_facts(spec, side, trial))
             await _until(lambda: all(len({kbs[d].state.digest() for d in g}) == 1
-                                     for g in SIDES), 30)
+                                     for g in SIDES), 30, "one digest per side")
             restored = time.monotonic()
             switch.heal()
-            await _until(everyone_sees_everyone, 60)
+            await _until(everyone_sees_everyone, 60, "full view after the heal")
             times["rejoined"].append(time.monotonic() - restored)
-            await _until(one_digest, 60)
+            await _until(one_digest, 60, "one digest after the heal")
             times["merged"].append(time.monotonic() - restored)
     finally:
         for d in DRONES:
@@ -204,6 +205,8 @@ def real_links(work: Path) -> None:
                         if drone not in seen and set(host.latest()["peers"]) == side - {drone}:
                             seen[drone] = time.monotonic() - start
                     time.sleep(0.01)
+                if len(seen) < len(everyone):
+                    raise TimeoutError(f"hosts {sorted(everyone - set(seen))} never saw the cut")
                 cut.append((min(seen.values()), max(seen.values())))
                 time.sleep(1.0)
                 lab.set_trunk("A", "B", up=True)
