@@ -11,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 
 import structlog
@@ -193,7 +193,7 @@ class AuctionBehaviour:
             assert isinstance(first, Send) and isinstance(first.message, StartAuction)
             target = first.message.auction
             try:
-                self.client.forward(StartAuction, first.message, self.client.peers)
+                self.client.forward(StartAuction, first.message, self._recipients(first.to))
             except (ValueError, RuntimeError) as exc:
                 self._dispatch(rest + self.core.handle(Abort(self._now(), f"not sent: {exc}")))
                 raise ValueError(f"cannot send the auction: {exc}") from exc
@@ -239,12 +239,14 @@ class AuctionBehaviour:
                 self._deliver(out)
         self._schedule()
 
+    def _recipients(self, to: Collection[str] | None) -> Collection[str]:
+        """Auctions are between drones: a broadcast goes to the drone peers, not operators."""
+        return self.client.peers if to is None else to
+
     def _send(self, out: Send) -> None:
         msg = out.message
         try:
-            # Auctions are between drones: a broadcast goes to the drone peers, not operators.
-            to = self.client.peers if out.to is None else out.to
-            self.client.forward(type(msg), msg, to)
+            self.client.forward(type(msg), msg, self._recipients(out.to))
         except (ValueError, RuntimeError) as exc:
             self.metrics.send_errors += 1
             self.log.warning("auction_send_failed", type=msg.TYPE, error=str(exc))

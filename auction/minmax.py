@@ -59,7 +59,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from auction.costs import DroneState
-from auction.minmax_fleet import Drone, Fleet, Score
+from auction.minmax_fleet import Drone, Fleet, Score, pair_key
 from auction.minmax_pairs import improve_pair, improve_route
 from auction.minmax_plan import Plan, PlanHistory, plan_round, settle_idle
 from auction.minmax_split import (
@@ -298,9 +298,7 @@ class MinMaxAuction(AuctionPlugin):
             new)
 
     def _pair_key(self, work: tuple[int, ...], lengths: Sequence[int] | Ints) -> tuple[int, int]:
-        drones = self.fleet.drones
-        span = max(int(drones[i].ticks(int(x))) for i, x in zip(work, lengths, strict=True))
-        return span, sum(int(x) for x in lengths)
+        return pair_key([self.fleet.drones[i] for i in work], lengths)
 
     def _next_plan(self) -> None:
         plan = plan_round(self.fleet, self.routes, self.lengths, self.history)

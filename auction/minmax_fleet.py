@@ -9,11 +9,10 @@ integer arithmetic, so every drone scores a set of routes identically.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from auction.costs import DroneState
 from auction.routes import CM_PER_M, Ints, distances, to_cm
@@ -108,15 +107,14 @@ class Fleet:
         ranges = np.array([self.drones[int(k)].range_cm for k in busy], dtype=np.int64)
         return out, bool((out[busy] + back <= ranges).all())
 
-    def fits(self, k: int, route: Sequence[int] | Ints, length: int | None = None) -> bool:
-        """Whether member k can fly `route` and still get home with its reserve."""
+    def fits(self, k: int, route: Sequence[int] | Ints, length: int) -> bool:
+        """Whether member k can fly `route` (`length` cm) and still get home with its reserve."""
         r = np.asarray(route, dtype=np.int64)
         if len(r) == 0:
             return True
         drone = self.drones[k]
-        total = self.length(k, r) if length is None else length
         back = distances(self.points[r[-1]], np.asarray(drone.home, dtype=np.int64))
-        return bool(total + int(back) <= drone.range_cm)
+        return bool(length + int(back) <= drone.range_cm)
 
     def score(self, routes: Sequence[Ints], unassigned: int = 0) -> Score:
         """(waypoints left out, makespan ticks, total cm): lower is better, in this order."""
@@ -128,6 +126,9 @@ class Fleet:
 Score = tuple[int, int, int]
 
 
-def fleet_of(points_m: NDArray[np.float64], states: Mapping[str, DroneState],
-             members: Sequence[str]) -> Fleet:
-    return Fleet(to_cm(points_m).reshape(-1, 3), tuple(Drone.of(states[m]) for m in members))
+
+def pair_key(drones: Sequence[Drone], lengths: Sequence[int] | Ints) -> tuple[int, int]:
+    """What a pair exchange lowers, lexicographically: (the longer time, the total length).
+    The proposer searches with it and every member checks the result with it."""
+    span = max(int(d.ticks(int(x))) for d, x in zip(drones, lengths, strict=True))
+    return span, sum(int(x) for x in lengths)

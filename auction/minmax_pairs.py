@@ -14,7 +14,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from auction.minmax_fleet import Drone, Fleet
+from auction.minmax_fleet import Drone, Fleet, pair_key
 from auction.routes import Ints, improve_path, matrix_with_end, path_length
 
 TOP = 6  # candidates re-checked exactly per move family
@@ -38,10 +38,11 @@ class PairSearch:
 
     # ---- exact evaluation -------------------------------------------------------------------
 
+    def _within(self, path: Ints, length: int, drone: Drone, home: int) -> bool:
+        return len(path) < 2 or length + int(self.d[path[-1], home]) <= drone.range_cm
+
     def _fits(self, path: Ints, drone: Drone, home: int) -> bool:
-        if len(path) < 2:
-            return True
-        return path_length(self.d, path) + int(self.d[path[-1], home]) <= drone.range_cm
+        return self._within(path, path_length(self.d, path), drone, home)
 
     def fits_a(self, path: Ints) -> bool:
         return self._fits(path, self.da, 2)
@@ -50,8 +51,7 @@ class PairSearch:
         return self._fits(path, self.db, 3)
 
     def key(self, pa: Ints, pb: Ints) -> tuple[int, int]:
-        la, lb = path_length(self.d, pa), path_length(self.d, pb)
-        return max(int(self.da.ticks(la)), int(self.db.ticks(lb))), la + lb
+        return pair_key((self.da, self.db), (path_length(self.d, pa), path_length(self.d, pb)))
 
     def routes(self) -> tuple[Ints, Ints]:
         """The current routes as waypoint indices."""
@@ -81,9 +81,10 @@ class PairSearch:
     def _best_exchange(self, current: tuple[int, int]) -> tuple[Ints, Ints] | None:
         best: tuple[tuple[int, int], Ints, Ints] | None = None
         for pa, pb in self._candidates():
-            if not (self.fits_a(pa) and self.fits_b(pb)):
+            la, lb = path_length(self.d, pa), path_length(self.d, pb)
+            if not (self._within(pa, la, self.da, 2) and self._within(pb, lb, self.db, 3)):
                 continue
-            k = self.key(pa, pb)
+            k = pair_key((self.da, self.db), (la, lb))
             if k < current and (best is None or k < best[0]):
                 best = (k, pa, pb)
         return None if best is None else (best[1], best[2])
