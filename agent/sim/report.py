@@ -96,7 +96,7 @@ def summarise(run: SimRun) -> dict[str, Any]:
         "waypoints_inspected": len(inspected),
         "waypoints_duplicated": len(duplicated),
         "waypoints_failed": len(failed),
-        "captures_rejected": sum(len(state.rejections(s.waypoint_id)) for s in statuses),
+        "captures_rejected": sum(s.rejections for s in statuses),
         "failed": {s.waypoint_id: list(s.reasons) for s in failed},
         "auctions": len({a.auction_id for a in state.auctions()}),
         "detection_latency_s": detection,
@@ -114,7 +114,7 @@ def summarise(run: SimRun) -> dict[str, Any]:
         "faults_not_applied": run.not_applied,
         "partitions": run.partitions_applied,
         "partition_merges": merges,
-        "merge_conflicts": sum(len(ledger.conflicts()) for ledger in run.ledgers),
+        "merge_conflicts": sum(m["merge_conflicts"] for m in merges),
         "knowledge_bases_equal": len(digests) == 1,
         "kb_digest": next(iter(digests)) if len(digests) == 1 else None,
     }

@@ -136,14 +136,15 @@ class PartitionLedger:
         return counts
 
     def summary(self) -> dict[str, object]:
+        conflicts = self.conflicts()
         return {
             "groups": [list(sort_drones(g)) for g in self.groups],
             "split_mission_s": round(self.split_mission_s, 1),
             "healed_mission_s": (None if self.healed_mission_s is None
                                  else round(self.healed_mission_s, 1)),
             "done_at_split": self.done_at_split,
-            "merge_conflicts": len(self.conflicts()),
-            "conflicting_waypoints": self.conflicts(),
+            "merge_conflicts": len(conflicts),
+            "conflicting_waypoints": conflicts,
             "inspected_during": self.inspected_during(),
             "merged_after_s": (None if self.merged_after_s is None
                                else round(self.merged_after_s, 2)),
