@@ -73,7 +73,6 @@ class Coordinator:
         self.fleet = fleet
         self.self_state = self_state
         self.clock = clock
-        self.auctioning = False
         self.auctions_seen: list[tuple[float, Assignment]] = []
         self._triggers: list[Trigger] = []
         self._wake = asyncio.Event()
@@ -170,8 +169,7 @@ class Coordinator:
     async def _join_running_auction(self) -> None:
         """A peer's auction already under way likely answers the same event: let it finish
         first, then judge what is still needed (saves N-1 competing starts per event)."""
-        run = self.behaviour.core.current
-        if run is not None and run.active:
+        if self.behaviour.running:
             self._auction_done.clear()
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._auction_done.wait(), AUCTION_WAIT_S)
@@ -300,7 +298,6 @@ class Coordinator:
             return
         self._log.info("auction_requested", reason=reason, waypoints=len(plan.waypoints),
                        participants=[p.id for p in plan.participants], scope=plan.scope)
-        self.auctioning = True
         try:
             await self.behaviour.run_auction(
                 plan.waypoints, plan.participants, reason, epoch=self._next_epoch(),
@@ -316,8 +313,6 @@ class Coordinator:
                 delay, self.trigger, f"retry after failed auction ({reason})"))
         except ValueError as exc:
             self._log.error("auction_not_started", reason=reason, error=str(exc))
-        finally:
-            self.auctioning = False
 
     # -- what was agreed --------------------------------------------------------------------
 

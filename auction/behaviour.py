@@ -148,6 +148,12 @@ class AuctionBehaviour:
         self._subscribers.append(callback)
 
     @property
+    def running(self) -> bool:
+        """Whether an auction (this drone's or a peer's) is under way here."""
+        run = self.core.current
+        return run is not None and run.active
+
+    @property
     def assignment(self) -> Assignment | None:
         """The agreed assignment of the current auction, if any."""
         return self.core.assignment
