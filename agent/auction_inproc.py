@@ -27,10 +27,10 @@ class InProcFleet:
         self.behaviours: dict[str, AuctionBehaviour] = {}
         self.killed: set[str] = set()
         self._tasks: set[asyncio.Task[None]] = set()
+        self._kills = dict(request.kills)
 
     async def start(self) -> None:
         req = self.request
-        kills = dict(req.kills)
         for d in req.drones:
             node = self.network.node(d.id, lease_ms=req.lease_ms)
             await node.start()
@@ -41,7 +41,7 @@ class InProcFleet:
             beh.subscribe(functools.partial(self._report, d.id))
             self.nodes[d.id].client().on_membership(functools.partial(self._membership, d.id))
             self.behaviours[d.id] = beh
-            at = kills.get(d.id)
+            at = self._kills.get(d.id)
             if isinstance(at, int):
                 self.nodes[d.id].client().register(Bid, functools.partial(self._bid, d.id, at))
             elif at == "digest":
@@ -66,11 +66,11 @@ class InProcFleet:
         now = time.monotonic()
         if isinstance(ev, AuctionStarted):
             self.events.put_nowait({"e": "started", "d": who, "t": now, "sent": sent})
-            if dict(self.request.kills).get(who) == "start":
+            if self._kills.get(who) == "start":
                 self._kill(who)
         elif isinstance(ev, AuctionConverged):
             self.events.put_nowait(assignment_event(who, ev.assignment, now, sent))
-            if dict(self.request.kills).get(who) == "agreed":
+            if self._kills.get(who) == "agreed":
                 self._kill(who)
         elif isinstance(ev, AuctionEnded):
             self.events.put_nowait(ended_event(who, ev, now, sent))

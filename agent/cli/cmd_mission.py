@@ -77,8 +77,6 @@ def run_start(args: argparse.Namespace) -> int:
         waypoints = tuple(read_plan(args.plan))
     except PlanError as exc:
         _fail(f"{exc}; nothing was sent")
-    if not waypoints:
-        _fail(f"{args.plan}: no waypoints; nothing was sent")
     if not 0 < args.altitude <= 120:
         _fail("--altitude must be within (0, 120] m")
     link = _operator(args)
@@ -121,6 +119,7 @@ async def _status(link: Any, wait_s: float, once: bool, as_json: bool) -> int:
     from rich.live import Live
 
     from agent.cli.sim_view import drone_table
+    from agent.config import MissionSettings
     from agent.kb.state import WaypointState
     from agent.operator import OperatorLink
 
@@ -132,7 +131,7 @@ async def _status(link: Any, wait_s: float, once: bool, as_json: bool) -> int:
         def snapshot() -> dict[str, Any]:
             state = op.kb.state
             counts = {s.value: 0 for s in WaypointState}
-            for status in state.statuses(3):
+            for status in state.statuses(MissionSettings().max_attempts):
                 counts[status.state.value] += 1
             return {
                 "mission_id": op.current_mission_id(), "waypoints": counts,
