@@ -110,14 +110,15 @@ class MissionState:
         ]
         auctions = [a for a in facts.auctions if _add_to_set(self._auctions, a)]
         drones = [d for d in facts.drones if _add_to_set(self._drones, d)]
-        if new_spec or assignments or inspections or rejections or failures or auctions or drones:
-            self._digests = None
-        return Facts(
+        changed = Facts(
             mission_id=self.mission_id, spec=new_spec,
             assignments=tuple(assignments), inspections=tuple(inspections),
             rejections=tuple(rejections), failures=tuple(failures),
             auctions=tuple(auctions), drones=tuple(drones),
         )
+        if not changed.is_empty():
+            self._digests = None
+        return changed
 
     def _assign(self, fact: AssignmentFact) -> bool:
         current = self._assignments.get(fact.waypoint_id)
