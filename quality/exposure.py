@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from quality.frames import Grey
 from quality.scratch import buffer
-from quality.sharpness import SMOOTH_KSIZE
+from quality.sharpness import FINE_SIGMA, SMOOTH_KSIZE
 
 HIGH_LEVEL = 250.0 / 255.0
 LOW_LEVEL = 5.0 / 255.0
@@ -39,7 +39,7 @@ SPIKE_RATIO = 4.0
 BAND_FRACTION = 1.0 / 64.0
 
 # Variance of (I - G1*I) for unit white noise, G1 the sigma-1 Gaussian of `smooth`.
-_G1 = cv2.getGaussianKernel(SMOOTH_KSIZE, 1.0)
+_G1 = cv2.getGaussianKernel(SMOOTH_KSIZE, FINE_SIGMA)
 _G1_2D = (_G1 @ _G1.T).astype(np.float64)
 _CENTRE = SMOOTH_KSIZE // 2
 _RESIDUAL_GAIN = float(1.0 - 2.0 * _G1_2D[_CENTRE, _CENTRE] + (_G1_2D**2).sum())

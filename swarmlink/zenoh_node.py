@@ -92,8 +92,8 @@ class SwarmLinkNode(BaseNode):
     async def start(self) -> None:
         """Open the session and declare everything; raises ConnectionError if Zenoh refuses."""
         self._loop = asyncio.get_running_loop()
-        zconf = build_zenoh_config(self.config)
         prepare_runtime()
+        zconf = build_zenoh_config(self.config)
         self._core.start()
         try:
             self._session = await asyncio.to_thread(zenoh.open, zconf)
