@@ -92,6 +92,7 @@ class SimRun:
     partitions_applied: int = 0
     ledgers: list[PartitionLedger] = field(default_factory=list)
     not_applied: list[str] = field(default_factory=list)
+    restarts: set[asyncio.Task[None]] = field(default_factory=set)  # agents coming back
 
     def observe_facts(self, msg: FactsUpdate | FactsReply, _sender: str) -> None:
         """Every fact the launcher hears also goes to the open partitions' side replicas."""
@@ -186,15 +187,38 @@ async def _wait_for_fleet(op: OperatorLink, fleet: SimFleet, options: SimOptions
 
 async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
                on_progress: Callable[[SimProgress], None] | None) -> None:
+    pending = list(run.options.faults)
+    partitions = list(run.options.partitions)
+    deadline = time.monotonic() + run.options.timeout_s
+    try:
+        await _poll(run, op, switch, on_progress, pending=pending, partitions=partitions,
+                    deadline=deadline)
+    finally:
+        for task in run.restarts:
+            task.cancel()
+        await asyncio.gather(*run.restarts, return_exceptions=True)
+    run.ended_at = time.time()
+    run.not_applied = [f.describe() for f in pending] + [p.describe() for p in partitions]
+    for description in run.not_applied:
+        log.warning("fault_never_applied", fault=description,
+                    why="the drone never reached that share of its work")
+
+
+async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
+                on_progress: Callable[[SimProgress], None] | None, *,
+                pending: list[DroneFault], partitions: list[PartitionFault],
+                deadline: float) -> None:
+    """Inject faults and partitions as the mission reaches them, report progress, and
+    return once the mission is finished (or at the deadline)."""
     options, fleet = run.options, run.fleet
-    pending = list(options.faults)
-    partitions = list(options.partitions)
     healing: list[tuple[float, PartitionFault]] = []
     total = len(run.spec.waypoints)
-    deadline = time.monotonic() + options.timeout_s
     last_resend = time.monotonic()
     while time.monotonic() < deadline:
         await asyncio.sleep(POLL_S)
+        for task in [t for t in run.restarts if t.done()]:
+            run.restarts.discard(task)
+            task.result()  # an agent that cannot be restarted fails the run
         now = time.time()
         mission_s = (now - run.started_at) * options.speedup
         statuses = {d: s for d, s in op.statuses.items() if fleet.drones[d].alive}
@@ -244,17 +268,12 @@ async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
                 for d, s in op.statuses.items()
             } | {d: ("killed", 0, 0, 0.0) for d, x in fleet.drones.items() if not x.alive},
                 run.events))
-        if _finished(run, op):
+        if not run.restarts and _finished(run, op):
             for _, partition in healing:  # the mission ended before the partition did
                 if switch is not None:
                     _heal(run, switch, partition, now, mission_s)
             run.completed = True
-            break
-    run.ended_at = time.time()
-    run.not_applied = [f.describe() for f in pending] + [p.describe() for p in partitions]
-    for description in run.not_applied:
-        log.warning("fault_never_applied", fault=description,
-                    why="the drone never reached that share of its work")
+            return
 
 
 def _heal(run: SimRun, switch: PartitionSwitch, partition: PartitionFault, now: float,
@@ -315,6 +334,11 @@ def _finished(run: SimRun, op: OperatorLink) -> bool:
     return True
 
 
+async def _restart_later(fleet: SimFleet, drone_id: str) -> None:
+    await asyncio.sleep(RESTART_DELAY_S)
+    await fleet.restart_agent(drone_id)
+
+
 async def _apply(run: SimRun, fault: DroneFault, mission_s: float) -> None:
     fleet = run.fleet
     drone = fleet.drones[fault.drone_id]
@@ -324,8 +348,9 @@ async def _apply(run: SimRun, fault: DroneFault, mission_s: float) -> None:
         fleet.kill(fault.drone_id, vehicle=not run.options.autopilots)
     elif fault.kind == "restart":
         fleet.kill(fault.drone_id, vehicle=False)
-        await asyncio.sleep(RESTART_DELAY_S)
-        await fleet.restart_agent(fault.drone_id)
+        # Comes back after a pause without holding up the launcher's loop meanwhile.
+        task = asyncio.create_task(_restart_later(fleet, fault.drone_id))
+        run.restarts.add(task)
     elif fault.kind == "battery":
         from mavlink_sim.control import send
 
