@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from agent.ports import free_loopback_port, free_loopback_ports
+
 REPO = Path(__file__).resolve().parent.parent
 STARTUP_TRIALS = 5
 COST_WINDOW_S = 5.0
@@ -110,28 +112,6 @@ def _rss_mb(pid: int) -> float:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) / 1024
     return 0.0
-
-
-def _free_udp_block(count: int) -> int:
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = int(s.getsockname()[1])
-        if base + count > 65000:
-            continue
-        socks: list[socket.socket] = []
-        try:
-            for port in range(base, base + count):
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(sock)
-                sock.bind(("127.0.0.1", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for sock in socks:
-                sock.close()
-    raise RuntimeError(f"no block of {count} free UDP ports")
 
 
 def _nominal_send_rate(speedup: float) -> float:
@@ -280,7 +260,7 @@ async def _startup() -> None:
     base = statistics.median([await asyncio.to_thread(_cli_start_s) for _ in range(3)])
     to_connected, to_health = [], []
     for _ in range(STARTUP_TRIALS):
-        port = _free_udp_block(1)
+        port = free_loopback_port()
         links = Links()
         mavsdk = await links.listen(port, 190)
         t0 = time.perf_counter()
@@ -350,7 +330,7 @@ async def _cost() -> None:
 
 
 async def _measure_stub(count: int, speedup: float) -> tuple[float, float]:
-    base = _free_udp_block(count)
+    base = free_loopback_ports(count)[0]
     links = Links()
     for k in range(count):
         await links.listen(base + k, 190 + k)
@@ -402,7 +382,7 @@ async def _capacity(
 
 
 async def _capacity_step(n: int, per_process: bool, nominal: float, tmp: Path) -> tuple[bool, str]:
-    base = _free_udp_block(n)
+    base = free_loopback_ports(n)[0]
     grounds: list[subprocess.Popen[str]] = []
     stubs: list[StubProcess] = []
     half = (n + 1) // 2

@@ -18,7 +18,6 @@ import contextlib
 import json
 import os
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -30,6 +29,7 @@ from typing import Any
 
 import zenoh
 
+from agent.ports import free_loopback_port as free_port
 from swarmlink import MembershipEvent, Message, SwarmLinkConfig, SwarmLinkNode
 
 SECRET = b"bench-fleet-secret-0123456789"
@@ -69,12 +69,6 @@ class Done(Message, frozen=True):
 
 
 # -- helpers ----------------------------------------------------------------------------------
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def endpoint(port: int) -> str:

@@ -6,7 +6,6 @@ import asyncio
 import contextlib
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -18,7 +17,7 @@ from agent.ports import free_loopback_port, free_loopback_ports
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
+def free_port() -> int:
     """A loopback port free for both TCP and UDP (outside the ephemeral range)."""
     return free_loopback_port()
 

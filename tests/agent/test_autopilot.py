@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import socket
 import sys
 from collections.abc import AsyncIterator
 from pathlib import Path
@@ -18,7 +17,7 @@ from tests.support import ProcessGroup, free_port
 
 @pytest.fixture
 async def vehicle(procs: ProcessGroup, tmp_path: Path) -> AsyncIterator[tuple[Autopilot, Path]]:
-    port = free_port(socket.SOCK_DGRAM)
+    port = free_port()
     control = tmp_path / "stub.sock"
     stub = procs.start([
         sys.executable, "-m", "agent.cli.main", "--log-format", "json", "stub-autopilot",
@@ -68,7 +67,7 @@ async def test_a_crashed_vehicle_is_seen_disconnected(vehicle: tuple[Autopilot, 
 
 
 async def test_no_autopilot_is_a_clear_error() -> None:
-    autopilot = Autopilot(f"udpin://127.0.0.1:{free_port(socket.SOCK_DGRAM)}")
+    autopilot = Autopilot(f"udpin://127.0.0.1:{free_port()}")
     with pytest.raises(AutopilotError, match="no autopilot answered"):
         await autopilot.connect(timeout_s=1)
     await autopilot.close()

@@ -29,16 +29,11 @@ from typing import Any
 
 os.environ["MAVLINK20"] = "1"
 
+from agent.ports import free_loopback_port
 from agent.service.notify import SystemdNotifier
 
 STATE = Path(os.environ.get("STATE_DIRECTORY", "/var/lib/pvswarm"))
 RESULTS = STATE / "probe.json"
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def heartbeats(port: int, stop: threading.Event) -> None:
@@ -61,7 +56,7 @@ def heartbeats(port: int, stop: threading.Event) -> None:
 async def check_mavsdk() -> str:
     from mavsdk.asyncio import Configuration, Mavsdk
 
-    port = free_port()
+    port = free_loopback_port()
     stop = threading.Event()
     sender = threading.Thread(target=heartbeats, args=(port, stop), daemon=True)
     async with Mavsdk(Configuration.create_manual(245, 190, True)) as mavsdk:
@@ -86,7 +81,7 @@ async def check_zenoh() -> str:
     loop = asyncio.get_running_loop()
     got: asyncio.Future[str] = loop.create_future()
     alive: asyncio.Future[str] = loop.create_future()
-    port = free_port()
+    port = free_loopback_port()
 
     def config(**endpoints: list[str]) -> zenoh.Config:
         cfg = zenoh.Config()

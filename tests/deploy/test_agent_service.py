@@ -68,7 +68,7 @@ def test_ready_status_watchdog_and_stopping(
     procs: ProcessGroup, tmp_path: Path, notify_socket: tuple[socket.socket, Path],
 ) -> None:
     sock, path = notify_socket
-    mavlink_port = free_port(socket.SOCK_DGRAM)
+    mavlink_port = free_port()
     config = agent_config(tmp_path, mavlink_port)
     env = {"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "400000"}
     agent = procs.start([sys.executable, "-m", "agent.cli.main", "--log-format", "json",
