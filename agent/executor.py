@@ -109,6 +109,16 @@ class MissionExecutor:
         with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(self._changed.wait(), timeout_s)
 
+    async def _vehicle_or_change(self, condition: Callable[[], bool]) -> None:
+        """Wait (at most 0.5 s) until the vehicle meets `condition` or the knowledge base
+        changes, whichever comes first."""
+        self._changed.clear()
+        vehicle = asyncio.ensure_future(self.autopilot.wait_for(lambda _t: condition(), 0.5))
+        change = asyncio.ensure_future(self._changed.wait())
+        await asyncio.wait({vehicle, change}, return_when=asyncio.FIRST_COMPLETED)
+        for pending in (vehicle, change):
+            pending.cancel()
+
     # -- the loop ---------------------------------------------------------------------------
 
     async def run(self) -> None:
@@ -193,12 +203,7 @@ class MissionExecutor:
         while not arrived():
             if time.monotonic() > deadline:
                 raise AutopilotError(f"did not reach waypoint {target}")
-            self._changed.clear()
-            moved = asyncio.ensure_future(self.autopilot.wait_for(lambda _t: arrived(), 0.5))
-            change = asyncio.ensure_future(self._changed.wait())
-            await asyncio.wait({moved, change}, return_when=asyncio.FIRST_COMPLETED)
-            for pending in (moved, change):
-                pending.cancel()
+            await self._vehicle_or_change(arrived)
             route = self.route()
             if not route or route[0] != target:
                 self._log.info("route_changed_mid_leg", was=target, now=route[:1])
@@ -243,13 +248,15 @@ class MissionExecutor:
         self._commanded_return = True
         await self.autopilot.return_to_launch()
         deadline = time.monotonic() + self._wall(600.0) + 30.0
-        while self.autopilot.telemetry.in_air:
-            if self.route():
-                self._log.info("new_work_on_the_way_home", route=self.route())
+        telemetry = self.autopilot.telemetry
+        while telemetry.in_air:
+            route = self.route()
+            if route:
+                self._log.info("new_work_on_the_way_home", route=route)
                 return
             if time.monotonic() > deadline:
                 raise AutopilotError("return to launch: still in the air")
-            await self._wait_change(0.5)
+            await self._vehicle_or_change(lambda: not telemetry.in_air)
         self._set_state(self._resting_state())
 
     # -- watching the vehicle ---------------------------------------------------------------
