@@ -20,7 +20,13 @@ import structlog
 import quality
 from agent.autopilot import Autopilot, AutopilotError, Telemetry, route_mavsdk_logs
 from agent.capture.pipeline import CapturePipeline
-from agent.capture.sources import Camera, DirectoryCamera, OpenCVCamera, SimCamera
+from agent.capture.sources import (
+    SIM_FAULT_FILE,
+    Camera,
+    DirectoryCamera,
+    OpenCVCamera,
+    SimCamera,
+)
 from agent.capture.store import CaptureStore
 from agent.config import AgentConfig, ConfigError
 from agent.coordinator import Coordinator
@@ -40,7 +46,6 @@ log = structlog.get_logger(__name__)
 
 STATUS_INTERVAL_S = 1.0  # in simulated seconds, but never faster than MIN_STATUS_WALL_S
 MIN_STATUS_WALL_S = 0.2
-SIM_FAULT_FILE = "sim-camera.json"
 
 
 def build_camera(config: AgentConfig, executor: ThreadPoolExecutor) -> Camera:

@@ -51,6 +51,20 @@ class Camera(Protocol):
     async def close(self) -> None: ...
 
 
+SIM_FAULT_FILE = "sim-camera.json"  # in the agent's data dir
+
+
+def schedule_sim_camera_fault(data_dir: Path, kind: str, from_shot: int) -> None:
+    """Make the simulated camera of the agent using `data_dir` degrade its captures with
+    `kind` ("blur" or "glare") from shot `from_shot` on (written atomically)."""
+    path = data_dir / SIM_FAULT_FILE
+    faults = json.loads(path.read_text()) if path.exists() else {}
+    faults[kind] = from_shot
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(faults))
+    tmp.replace(path)
+
+
 class SimCamera:
     """Renders a synthetic PV frame for each shot, drawn from the waypoint, the shot count and
     the camera's `viewpoint` (its drone): two drones over one waypoint see different frames,

@@ -363,12 +363,9 @@ async def _apply(run: SimRun, fault: DroneFault, mission_s: float) -> None:
 
 def _degrade_camera(run: SimRun, fault: DroneFault, from_shot: int, mission_s: float) -> None:
     """Tell the drone's simulated camera to blur or glare its captures from `from_shot` on."""
-    path = run.fleet.drones[fault.drone_id].folder / "sim-camera.json"
-    faults = json.loads(path.read_text()) if path.exists() else {}
-    faults[fault.kind] = from_shot
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(faults))
-    tmp.replace(path)
+    from agent.capture.sources import schedule_sim_camera_fault  # OpenCV only when needed
+
+    schedule_sim_camera_fault(run.fleet.drones[fault.drone_id].folder, fault.kind, from_shot)
     log.warning("fault_scheduled", fault=fault.describe(), from_shot=from_shot)
     run.events.append(FaultEvent(f"{fault.describe()} (from capture {from_shot + 1})",
                                  fault.drone_id, time.time(), mission_s))

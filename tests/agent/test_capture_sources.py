@@ -13,7 +13,15 @@ import numpy as np
 import pytest
 
 import quality
-from agent.capture.sources import CameraError, DirectoryCamera, OpenCVCamera, Shot, SimCamera
+from agent.capture.sources import (
+    SIM_FAULT_FILE,
+    CameraError,
+    DirectoryCamera,
+    OpenCVCamera,
+    Shot,
+    SimCamera,
+    schedule_sim_camera_fault,
+)
 from tests.support import REPO_ROOT
 
 REAL_RGB = REPO_ROOT / "data" / "pv-images" / "rgb" / "quadcropper_rgb_000000.jpg"
@@ -46,9 +54,9 @@ async def test_sim_frames_depend_on_the_drone_as_well_as_the_waypoint_and_shot(
 async def test_a_blur_fault_degrades_the_sim_camera_from_the_given_shot(
     executor: ThreadPoolExecutor, tmp_path: Path
 ) -> None:
-    faults = tmp_path / "sim-camera.json"
-    faults.write_text('{"blur": 1}')
-    camera = SimCamera("rgb", 640, 512, executor, fault_file=faults, viewpoint="3")
+    schedule_sim_camera_fault(tmp_path, "blur", 1)  # as the fleet simulation does
+    camera = SimCamera("rgb", 640, 512, executor, fault_file=tmp_path / SIM_FAULT_FILE,
+                       viewpoint="3")
     clean = await camera.grab(shot("B2-R4"))
     blurred = await camera.grab(shot("B2-R4"))
     assert quality.assess(clean, "rgb").ok
@@ -59,7 +67,7 @@ async def test_a_blur_fault_degrades_the_sim_camera_from_the_given_shot(
 async def test_an_unreadable_fault_file_is_logged_and_the_frames_stay_clean(
     executor: ThreadPoolExecutor, tmp_path: Path
 ) -> None:
-    faults = tmp_path / "sim-camera.json"
+    faults = tmp_path / SIM_FAULT_FILE
     faults.write_text("{not json")
     camera = SimCamera("thermal", 320, 256, executor, fault_file=faults)
     frame = await camera.grab(shot())
