@@ -21,7 +21,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from agent.auction_runner import RunRequest, RunResult, run_auction_offline
+from agent.auction_runner import RunRequest, RunResult, route_lengths, run_auction_offline
 from auction.lockstep import run_lockstep
 from auction.messages import StartAuction
 from auction.model import AuctionId
@@ -34,7 +34,6 @@ from bench.auction_reference import (
     makespan_lower_bound,
     ortools_reference,
     pv_instance,
-    route_lengths,
 )
 
 CASES = ((5, 30, 1), (6, 108, 0), (10, 200, 1), (20, 1000, 1))
@@ -77,11 +76,11 @@ def _central(inst: Instance, plugin: str) -> tuple[dict[str, list[str]], float]:
 def measure(inst: Instance) -> Row:
     ref = ortools_reference(inst, makespan_limit_s(inst.m))
     sga_routes, _ = _central(inst, "sga")
-    sga = route_lengths(inst, sga_routes)
+    sga = route_lengths(sga_routes, inst.waypoints, {d.id: d for d in inst.drones})
     central, took = _central(inst, "minmax")
     mm = asyncio.run(run_auction_offline(RunRequest(inst.waypoints, inst.drones,
                                                     plugin="minmax", timeout_s=300.0), "zenoh"))
-    same = mm.routes == {d: r for d, r in central.items()}
+    same = mm.routes == central
     return Row(inst, makespan_lower_bound(inst), ref, max(sga.values()), sum(sga.values()), mm,
                took, same)
 

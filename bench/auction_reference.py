@@ -9,17 +9,15 @@ OR-Tools version); delete the folder to measure it afresh.
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import time
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from agent.auction_runner import fleet_at
+from agent.auction_runner import fleet_at, fleet_spread, route_lengths
 from agent.pv_layout import pv_plant_layout
 from auction.geo import LocalFrame, south_west_corner
 from auction.model import Participant, Waypoint
@@ -52,8 +50,7 @@ def pv_instance(n: int, m: int, seed: int, launch: str) -> Instance:
     if launch == "common":
         drones = fleet_at(south_west_corner((w.lat, w.lon) for w in wps), n)
     else:
-        drones = tuple(Participant(f"d{i + 1}", wps[i * m // n].lat, wps[i * m // n].lon, 0.0)
-                       for i in range(n))
+        drones = fleet_spread(wps, n)
     return Instance(f"{n}/{m} {launch}", wps, drones)
 
 
@@ -92,17 +89,6 @@ def makespan_lower_bound(inst: Instance) -> float:
     return max(farthest, total / n)
 
 
-def route_lengths(inst: Instance, routes: Mapping[str, Sequence[str]]) -> dict[str, float]:
-    dist = distance_matrix(inst)
-    n = inst.n
-    index = {w.id: n + i for i, w in enumerate(inst.waypoints)}
-    out = {}
-    for k, d in enumerate(inst.drones):
-        nodes = [k] + [index[w] for w in routes.get(d.id, ())]
-        out[d.id] = float(sum(dist[a, b] for a, b in itertools.pairwise(nodes)))
-    return out
-
-
 def _key(inst: Instance, limit_s: float, objective: str) -> str:
     import ortools
 
@@ -138,7 +124,7 @@ def ortools_reference(inst: Instance, limit_s: float, objective: str = "makespan
         path.write_text(json.dumps({"label": inst.label, "limit_s": limit_s,
                                     "objective": objective, "routes": routes,
                                     "took_s": round(time.perf_counter() - began, 1)}))
-    lengths = route_lengths(inst, routes)
+    lengths = route_lengths(routes, inst.waypoints, {d.id: d for d in inst.drones})
     return Reference(routes, max(lengths.values(), default=0.0), sum(lengths.values()), limit_s,
                      cached)
 
