@@ -4,7 +4,6 @@ must match, and what benchmarks time as "the same rule computed centrally"."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -27,16 +26,16 @@ def run_lockstep(
 ) -> LockstepResult:
     """The allocation `factory`'s plugin reaches over `members` (default: every participant)
     of `spec`; `my_states` overrides members' own states (what they would bid from)."""
-    chosen = tuple(spec.participants if members is None else
-                   [p for p in spec.participants if p in set(members)])
+    wanted = None if members is None else set(members)
+    chosen = tuple(p for p in spec.participants if wanted is None or p in wanted)
+    if not chosen:
+        raise ValueError("no members")
     states = {m: spec.states[m] for m in chosen}
     own = {m: (my_states or {}).get(m, states[m]) for m in chosen}
     plugins = {m: factory(AuctionContext(
         auction_id=spec.auction_id, self_id=m, members=chosen, waypoint_ids=spec.waypoint_ids,
         waypoints_enu=spec.enu, states=states, my_state=own[m], cost=spec.cost,
     )) for m in chosen}
-    if not chosen:
-        raise ValueError("no members")
     first = plugins[chosen[0]]
     rounds = 0
     while not first.check_convergence():
@@ -45,9 +44,7 @@ def run_lockstep(
         bids = []
         for m in chosen:
             c = plugins[m].next_bid()
-            ok = (c.waypoint is not None and c.cost is not None
-                  and 0 <= c.waypoint < len(spec.waypoint_ids)
-                  and math.isfinite(c.cost) and c.cost >= 0)
+            ok = c.is_valid(len(spec.waypoint_ids))
             bids.append(ReceivedBid(m, rounds, c.waypoint if ok else None,
                                     c.cost if ok else None, c.extra))
         for plugin in plugins.values():

@@ -16,6 +16,7 @@ min-max or bundle auction, rounds of route exchange; `extra` carries plugin-defi
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -58,6 +59,13 @@ class BidChoice:
     @classmethod
     def decline(cls) -> BidChoice:
         return cls(None, None)
+
+    def is_valid(self, waypoints: int) -> bool:
+        """A real bid: an index among `waypoints` with a finite, non-negative cost (anything
+        else is sent and treated as a decline)."""
+        return (self.waypoint is not None and self.cost is not None
+                and 0 <= self.waypoint < waypoints
+                and math.isfinite(self.cost) and self.cost >= 0)
 
 
 @dataclass(frozen=True)

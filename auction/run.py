@@ -8,7 +8,6 @@ afresh, so the result over a view depends on nothing that happened in a smaller 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -180,11 +179,7 @@ class AuctionRun:
         return out
 
     def _make_bid(self, choice: BidChoice) -> Bid:
-        ok = (
-            choice.waypoint is not None and choice.cost is not None
-            and 0 <= choice.waypoint < len(self.spec.waypoint_ids)
-            and math.isfinite(choice.cost) and choice.cost >= 0
-        )
+        ok = choice.is_valid(len(self.spec.waypoint_ids))
         return Bid(
             auction=self.id, spec=self.spec.hash, excluded=self._excluded_wire,
             round=self._round, bidder=self.self_id,
