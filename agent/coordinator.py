@@ -269,7 +269,8 @@ class Coordinator:
         max_attempts = self.config.mission.max_attempts
         active = self._active()
         scope: Scope = self.config.auction.scope
-        wanted = set(state.remaining(max_attempts))
+        left = state.remaining(max_attempts)
+        wanted = set(left)
         if reassign_only:
             scope = "orphaned"
             wanted &= set(rejected) | set(self._orphans())
@@ -281,7 +282,7 @@ class Coordinator:
         spec_wps = state.waypoints
         remaining = [
             Waypoint(w, spec_wps[w].lat, spec_wps[w].lon, 0.0)
-            for w in state.remaining(max_attempts) if w in wanted and w not in held_wps
+            for w in left if w in wanted and w not in held_wps
         ]
         participants = [p for d in active if (p := self._participant(d)) is not None]
         if not remaining or not participants:
@@ -290,7 +291,7 @@ class Coordinator:
             d: [w for w in state.route_of(d, max_attempts) if w not in rejected] for d in active
         }
         lost = {
-            a.drone_id for w in state.remaining(max_attempts)
+            a.drone_id for w in left
             if (a := state.assignment(w)) is not None and a.drone_id not in active
         }
         plan = plan_reauction(scope, remaining, routes, participants, lost)
