@@ -6,6 +6,7 @@ STAMP  := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 DEMO_OUT ?= demo-out
 PYTEST_ARGS ?= -n 2 --dist loadfile
+PACKAGES := agent swarmlink auction quality mavlink_sim coverage ground fleetsim auctionlab pvswarm deploy
 
 .PHONY: demo test bench lint venv clean
 
@@ -28,7 +29,7 @@ test: $(STAMP) lint
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/mypy swarmlink auction quality
+	$(BIN)/mypy $(PACKAGES)
 
 bench: $(BENCH_STAMP)
 	$(BIN)/python -m bench

@@ -1,1 +1,1 @@
-"""The per-drone companion agent: composition root, CLI and fleet simulation."""
+"""The per-drone companion agent: what runs on the drone (the `pvswarm agent` service)."""

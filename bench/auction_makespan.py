@@ -21,13 +21,13 @@ import sys
 import time
 from dataclasses import dataclass
 
-from agent.auction_runner import RunRequest, RunResult, route_lengths, run_auction_offline
 from auction.lockstep import run_lockstep
 from auction.messages import StartAuction
 from auction.model import AuctionId
 from auction.registry import COSTS, PLUGINS
 from auction.sga import greedy_reference
 from auction.spec import default_origin, prepare
+from auctionlab.runner import RunRequest, RunResult, route_lengths, run_auction_offline
 from bench.auction_reference import (
     Instance,
     Reference,
@@ -126,7 +126,7 @@ def cli_check(rows: list[Row]) -> None:
     print("\n[6] the CLI: pvswarm auction run --random 108 --drones 6 --json (in-process)")
     ref = next(r.ref for r in rows if r.inst.label == "6/108 common")
     out = subprocess.run(
-        [sys.executable, "-m", "agent.cli.main", "auction", "run", "--random", "108",
+        [sys.executable, "-m", "pvswarm", "auction", "run", "--random", "108",
          "--drones", "6", "--json"], capture_output=True, text=True, timeout=300, check=False)
     if out.returncode != 0:
         print(f"    FAILED (exit {out.returncode}): {out.stderr[-500:]}")

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from agent.auction_runner import fleet_at, fleet_spread, route_lengths
-from agent.pv_layout import pv_plant_layout
 from auction.geo import LocalFrame, south_west_corner
 from auction.model import Participant, Waypoint
+from auctionlab.runner import fleet_at, fleet_spread, route_lengths
+from ground.pv_layout import pv_plant_layout
 
 CACHE = Path(__file__).resolve().parent / ".cache"
 

@@ -18,11 +18,11 @@ from pathlib import Path
 from typing import Any
 
 from agent.logs import configure_logging
-from agent.pv_layout import pv_plant_layout
-from agent.sim.faults import DroneFault
-from agent.sim.fleet import AgentSettings, FleetOptions, SimFleet
-from agent.sim.report import summarise
-from agent.sim.runner import SimOptions, SimProgress, launch_point, run_simulation
+from fleetsim.faults import DroneFault
+from fleetsim.fleet import AgentSettings, FleetOptions, SimFleet
+from fleetsim.report import summarise
+from fleetsim.runner import SimOptions, SimProgress, launch_point, run_simulation
+from ground.pv_layout import pv_plant_layout
 
 PLANT = tuple(pv_plant_layout(30, seed=3))
 SPEEDUP = 10.0

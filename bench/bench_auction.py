@@ -32,8 +32,6 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from agent.auction_runner import RunRequest, RunResult, fleet_at, run_auction_offline
-from agent.pv_layout import pv_plant_layout
 from auction.costs import EuclideanCost
 from auction.geo import LocalFrame, south_west_corner
 from auction.messages import StartAuction
@@ -42,7 +40,9 @@ from auction.registry import COSTS, PLUGINS
 from auction.scope import Scope, merge_routes, plan_reauction
 from auction.sga import greedy_reference
 from auction.spec import default_origin, prepare
+from auctionlab.runner import RunRequest, RunResult, fleet_at, run_auction_offline
 from bench import auction_reference as reference
+from ground.pv_layout import pv_plant_layout
 
 CASES = ((5, 30), (10, 200), (20, 1000))
 ORTOOLS_LIMIT_S = {30: 3, 200: 10, 1000: 20}

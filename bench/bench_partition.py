@@ -36,11 +36,11 @@ from typing import Any
 
 from agent.kb.facts import AssignmentFact, AuctionRecord, Facts, InspectionFact, MissionSpec
 from agent.kb.store import KnowledgeBase
-from agent.ports import free_loopback_port
-from agent.pv_layout import pv_plant_layout
-from agent.sim.partition import PartitionSwitch
 from agent.sync import MissionSync
 from auction.registry import DEFAULT_PLUGIN
+from fleetsim.partition import PartitionSwitch
+from fleetsim.ports import free_loopback_port
+from ground.pv_layout import pv_plant_layout
 from swarmlink import SwarmLinkConfig, SwarmLinkNode
 
 DRONES = ("1", "2", "3", "4", "5")
@@ -133,7 +133,7 @@ async def merge_on_reconnect(work: Path) -> dict[str, list[float]]:
 
 def run_sim(out: Path, *args: str) -> dict[str, Any]:
     done = subprocess.run(
-        [sys.executable, "-m", "agent.cli.main", "--log-format", "json", "sim", "--json",
+        [sys.executable, "-m", "pvswarm", "--log-format", "json", "sim", "--json",
          "--out", str(out), *SIM, *args],
         capture_output=True, timeout=600, check=False,
     )

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agent.ports import free_loopback_port, free_loopback_ports
+from fleetsim.ports import free_loopback_port, free_loopback_ports
 
 REPO = Path(__file__).resolve().parent.parent
 STARTUP_TRIALS = 5
@@ -147,7 +147,7 @@ def _start_stub(*args: str, control: str | None = None) -> StubProcess:
     cmd = [
         sys.executable,
         "-m",
-        "agent.cli.main",
+        "pvswarm",
         "--log-level",
         "WARNING",
         "stub-autopilot",
@@ -247,7 +247,7 @@ async def _hover(system: Any) -> None:
 def _cli_start_s() -> float:
     t0 = time.perf_counter()
     subprocess.run(
-        [sys.executable, "-m", "agent.cli.main", "--help"],
+        [sys.executable, "-m", "pvswarm", "--help"],
         cwd=REPO,
         capture_output=True,
         check=True,

@@ -29,7 +29,7 @@ from typing import Any
 
 import zenoh
 
-from agent.ports import free_loopback_port as free_port
+from fleetsim.ports import free_loopback_port as free_port
 from swarmlink import MembershipEvent, Message, SwarmLinkConfig, SwarmLinkNode
 
 SECRET = b"bench-fleet-secret-0123456789"

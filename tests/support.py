@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
-from agent.ports import free_loopback_port, free_loopback_ports
+from fleetsim.ports import free_loopback_port, free_loopback_ports
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -68,7 +68,7 @@ class ProcessGroup:
 
     def pvswarm(self, *args: str, **kwargs: object) -> subprocess.Popen[bytes]:
         """Start the `pvswarm` command of this environment."""
-        return self.python("-m", "agent.cli.main", *args, **kwargs)
+        return self.python("-m", "pvswarm", *args, **kwargs)
 
     @staticmethod
     def kill(proc: subprocess.Popen[bytes], sig: int = signal.SIGKILL) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from agent.cli.main import build_parser, log_level, main
+from pvswarm.main import build_parser, log_level, main
 
 
 def test_pvswarm_without_a_command_prints_help_and_exits_2(

@@ -20,7 +20,7 @@ async def vehicle(procs: ProcessGroup, tmp_path: Path) -> AsyncIterator[tuple[Au
     port = free_port()
     control = tmp_path / "stub.sock"
     stub = procs.start([
-        sys.executable, "-m", "agent.cli.main", "--log-format", "json", "stub-autopilot",
+        sys.executable, "-m", "pvswarm", "--log-format", "json", "stub-autopilot",
         "--mavlink-port", str(port), "--local-port", "0", "--speedup", "10",
         "--control", str(control),
     ])

@@ -14,10 +14,10 @@ from agent.coordinator import Coordinator
 from agent.fleet import FleetView
 from agent.kb.facts import Facts, MissionSpec
 from agent.kb.store import KnowledgeBase
-from agent.pv_layout import pv_plant_layout
 from agent.sync import MissionSync
 from auction.behaviour import AuctionBehaviour
 from auction.model import Participant
+from ground.pv_layout import pv_plant_layout
 from swarmlink import InProcNetwork, InProcNode
 from tests.support import eventually
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from agent.sim.fleet import FleetOptions, SimFleet
+from fleetsim.fleet import FleetOptions, SimFleet
 from tests.support import eventually
 
 pytestmark = pytest.mark.slow
@@ -37,7 +37,7 @@ async def fleet(tmp_path: Path) -> AsyncIterator[tuple[SimFleet, Path]]:
 
 async def pvswarm(*args: str, limit_s: float = 60) -> tuple[int, str, str]:
     proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "agent.cli.main", "--log-format", "json", *args,
+        sys.executable, "-m", "pvswarm", "--log-format", "json", *args,
         stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
     )
     try:

@@ -18,7 +18,7 @@ pytestmark = pytest.mark.slow
 
 def run_sim(procs: ProcessGroup, out: Path, *args: str, timeout: float = 240) -> dict[str, Any]:
     proc = procs.start([
-        sys.executable, "-m", "agent.cli.main", "--log-format", "json", "sim", "--json",
+        sys.executable, "-m", "pvswarm", "--log-format", "json", "sim", "--json",
         "--out", str(out), *args,
     ])
     try:
@@ -60,7 +60,7 @@ def test_three_drones_inspect_twelve_waypoints(procs: ProcessGroup, tmp_path: Pa
 def test_bad_fault_plans_are_refused_before_anything_starts(
     procs: ProcessGroup, tmp_path: Path, args: list[str], message: str
 ) -> None:
-    proc = procs.start([sys.executable, "-m", "agent.cli.main", "sim", "--out",
+    proc = procs.start([sys.executable, "-m", "pvswarm", "sim", "--out",
                         str(tmp_path), *args])
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 2
@@ -74,7 +74,7 @@ def test_a_bad_plan_file_names_the_feature(procs: ProcessGroup, tmp_path: Path) 
         {"type": "Feature", "geometry": {"type": "Point", "coordinates": [-5.98, 37.44]}},
         {"type": "Feature", "geometry": {"type": "Point", "coordinates": [-5.98, 137.44]}},
     ]}))
-    proc = procs.start([sys.executable, "-m", "agent.cli.main", "sim", "--drones", "2",
+    proc = procs.start([sys.executable, "-m", "pvswarm", "sim", "--drones", "2",
                         "--plan", str(plan), "--out", str(tmp_path / "out")])
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 2

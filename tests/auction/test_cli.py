@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from agent.cli.main import main
+from pvswarm.main import main
 
 
 def test_json_has_the_promised_keys_and_every_waypoint_once(

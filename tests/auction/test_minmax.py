@@ -14,7 +14,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from agent.pv_layout import pv_plant_layout
 from auction.geo import LocalFrame
 from auction.lockstep import run_lockstep
 from auction.messages import MAX_WAYPOINTS, StartAuction
@@ -23,6 +22,7 @@ from auction.model import AuctionId, Participant, Waypoint
 from auction.plugin import Allocation, AuctionContext, BidChoice, ReceivedBid
 from auction.registry import COSTS, DEFAULT_PLUGIN, PLUGINS, plugin_for_objective
 from auction.spec import Spec, default_origin, prepare
+from ground.pv_layout import pv_plant_layout
 from swarmlink.messages import MessageRegistry
 from tests.auction.instances import ORIGIN, offset, waypoints
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from agent.plan_file import PlanError, read_plan
-from agent.pv_layout import pv_plant_layout
 from auction.geo import LocalFrame
+from ground.plan_file import PlanError, read_plan
+from ground.pv_layout import pv_plant_layout
 
 
 def _write(tmp_path: Path, name: str, content: object) -> Path:

@@ -8,8 +8,6 @@ import json
 
 import pytest
 
-from agent.auction_runner import RunRequest, RunResult, fleet_at, run_auction_offline
-from agent.pv_layout import pv_plant_layout
 from auction.costs import EuclideanCost
 from auction.lockstep import run_lockstep
 from auction.messages import StartAuction
@@ -17,6 +15,8 @@ from auction.model import AuctionId, Participant, Waypoint
 from auction.registry import COSTS, PLUGINS
 from auction.sga import greedy_reference
 from auction.spec import default_origin, prepare
+from auctionlab.runner import RunRequest, RunResult, fleet_at, run_auction_offline
+from ground.pv_layout import pv_plant_layout
 from tests.support import ProcessGroup
 
 pytestmark = pytest.mark.slow

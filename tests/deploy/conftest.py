@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import sysconfig
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -21,7 +22,11 @@ from tests.support import REPO_ROOT
 
 INSTALL_SH = REPO_ROOT / "deploy" / "install.sh"
 SYSTEM_PYTHON = Path("/usr/bin/python3")
-PACKAGES = ("agent", "swarmlink", "auction", "quality", "mavlink_sim", "deploy")
+PACKAGES = tuple(
+    pattern.removesuffix("*")
+    for pattern in tomllib.loads((REPO_ROOT / "pyproject.toml").read_text())
+    ["tool"]["setuptools"]["packages"]["find"]["include"]
+)
 NOT_DEPENDENCIES = ("pip", "setuptools", "pkg_resources", "_distutils_hack", "wheel", "pvswarm")
 
 InstallRunner = Callable[..., subprocess.CompletedProcess[str]]

@@ -29,8 +29,8 @@ from typing import Any
 
 os.environ["MAVLINK20"] = "1"
 
-from agent.ports import free_loopback_port
 from agent.service.notify import SystemdNotifier
+from fleetsim.ports import free_loopback_port
 
 STATE = Path(os.environ.get("STATE_DIRECTORY", "/var/lib/pvswarm"))
 RESULTS = STATE / "probe.json"

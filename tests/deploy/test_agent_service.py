@@ -71,14 +71,14 @@ def test_ready_status_watchdog_and_stopping(
     mavlink_port = free_port()
     config = agent_config(tmp_path, mavlink_port)
     env = {"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "400000"}
-    agent = procs.start([sys.executable, "-m", "agent.cli.main", "--log-format", "json",
+    agent = procs.start([sys.executable, "-m", "pvswarm", "--log-format", "json",
                          "agent", "--config", str(config)], env=env)
     before_stub = collect(sock, time.monotonic() + 1.5)
     assert "READY=1" not in before_stub, "READY before the autopilot is there"
     assert any(line.startswith("STATUS=connecting to autopilot") for line in before_stub)
     assert "WATCHDOG=1" in before_stub  # the watchdog runs from the very start
 
-    stub = procs.start([sys.executable, "-m", "agent.cli.main", "stub-autopilot",
+    stub = procs.start([sys.executable, "-m", "pvswarm", "stub-autopilot",
                         "--mavlink-port", str(mavlink_port), "--local-port", "0",
                         "--speedup", "10"])
     assert stub.stdout is not None and json.loads(stub.stdout.readline())["event"] == "ready"
@@ -99,7 +99,7 @@ def test_a_bad_config_exits_78_so_systemd_does_not_restart_it(
 ) -> None:
     bad = tmp_path / "agent.toml"
     bad.write_text('drone_id = "1"\n[flight]\naltitude_m = "high"\n')
-    agent = procs.start([sys.executable, "-m", "agent.cli.main", "agent", "--config", str(bad)])
+    agent = procs.start([sys.executable, "-m", "pvswarm", "agent", "--config", str(bad)])
     _, stderr = agent.communicate(timeout=30)
     assert agent.returncode == 78
     assert b"flight.altitude_m" in stderr or b"fleet_id" in stderr

@@ -13,8 +13,8 @@ import sys
 import pytest
 import structlog
 
-from agent.cli.main import main
 from mavlink_sim import control
+from pvswarm.main import main
 from tests.mavlink_sim.support import Recorder, first, healthy, short_tempdir, start_stub_process
 from tests.support import REPO_ROOT, free_port, free_port_block
 
@@ -132,7 +132,7 @@ def test_bad_stub_arguments_exit_2_with_a_clear_message(args, complaint, capsys)
 @pytest.mark.slow
 def test_flight_check_flies_a_self_started_stub_and_reports_every_step():
     result = subprocess.run(
-        [sys.executable, "-m", "agent.cli.main", "flight-check", "--speedup", "20"],
+        [sys.executable, "-m", "pvswarm", "flight-check", "--speedup", "20"],
         capture_output=True,
         text=True,
         timeout=120,

@@ -24,10 +24,10 @@ from agent.fleet import FleetView
 from agent.kb.facts import DroneFact, Facts, InspectionFact, MissionSpec
 from agent.kb.store import KnowledgeBase
 from agent.logs import configure_logging
-from agent.pv_layout import pv_plant_layout
 from agent.sync import MissionSync
 from auction.behaviour import AuctionBehaviour
 from auction.model import Participant
+from ground.pv_layout import pv_plant_layout
 from swarmlink import SwarmLinkConfig, SwarmLinkNode
 from swarmlink.client import Node
 

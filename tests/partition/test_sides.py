@@ -4,8 +4,8 @@ one of their own drones; facts count for the side that made them, whoever relaye
 from __future__ import annotations
 
 from agent.kb.facts import AssignmentFact, AuctionRecord, Facts, InspectionFact, MissionSpec
-from agent.pv_layout import pv_plant_layout
-from agent.sim.sides import PartitionLedger
+from fleetsim.sides import PartitionLedger
+from ground.pv_layout import pv_plant_layout
 
 WAYPOINTS = tuple(pv_plant_layout(6, seed=2))
 SPEC = MissionSpec.create("sim", "t", 1.0, 20.0, WAYPOINTS)

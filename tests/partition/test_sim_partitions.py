@@ -19,7 +19,7 @@ FLEET = ["--drones", "5", "--waypoints", "30", "--speedup", "20"]
 
 
 def run_sim(procs: ProcessGroup, out: Path, *args: str) -> dict[str, Any]:
-    proc = procs.start([sys.executable, "-m", "agent.cli.main", "--log-format", "json", "sim",
+    proc = procs.start([sys.executable, "-m", "pvswarm", "--log-format", "json", "sim",
                         "--json", "--out", str(out), *FLEET, *args])
     try:
         stdout, stderr = proc.communicate(timeout=240)

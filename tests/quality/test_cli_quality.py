@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from agent.cli.main import main
+from pvswarm.main import main
 from quality.synth import Defects, render
 from tests.quality.conftest import REAL_RGB, REAL_THERMAL_RAW
 

@@ -8,18 +8,18 @@ import pkgutil
 import sys
 from collections.abc import Sequence
 
-import agent.cli
+import pvswarm
 from agent.logs import configure_logging
 
 
 def subcommand_modules() -> list[str]:
-    """Modules of `agent.cli` named `cmd_*`: each defines `add_parser(subparsers)`.
+    """Modules of `pvswarm` named `cmd_*`: each defines `add_parser(subparsers)`.
 
     A module sets `handler` on its parser; heavy imports (MAVSDK, Zenoh, OpenCV)
     happen inside the handlers so `pvswarm --help` stays fast.
     """
     return sorted(
-        m.name for m in pkgutil.iter_modules(agent.cli.__path__) if m.name.startswith("cmd_")
+        m.name for m in pkgutil.iter_modules(pvswarm.__path__) if m.name.startswith("cmd_")
     )
 
 
@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in subcommand_modules():
-        importlib.import_module(f"agent.cli.{name}").add_parser(subparsers)
+        importlib.import_module(f"pvswarm.{name}").add_parser(subparsers)
     return parser
 
 

@@ -10,7 +10,7 @@ from rich.live import Live
 from rich.progress_bar import ProgressBar
 from rich.table import Table
 
-from agent.sim.runner import SimProgress
+from fleetsim.runner import SimProgress
 
 
 def drone_table(rows: dict[str, tuple[str, int, int, float]], title: str) -> Table:

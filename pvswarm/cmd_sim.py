@@ -11,7 +11,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from agent.sim.faults import DRONE_FAULTS, FaultSpecError, parse_drone_fault, parse_partition
+from fleetsim.faults import DRONE_FAULTS, FaultSpecError, parse_drone_fault, parse_partition
 
 FAULT_HELP = "ID@F: drone ID, when it has done fraction F (0..1) of its work"
 
@@ -63,10 +63,10 @@ def add_parser(subparsers: Any) -> None:
 
 
 def _options(args: argparse.Namespace) -> Any:
-    from agent.plan_file import PlanError, read_plan
-    from agent.pv_layout import pv_plant_layout
-    from agent.sim.fleet import AgentSettings
-    from agent.sim.runner import SimOptions
+    from fleetsim.fleet import AgentSettings
+    from fleetsim.runner import SimOptions
+    from ground.plan_file import PlanError, read_plan
+    from ground.pv_layout import pv_plant_layout
 
     if args.drones < 1:
         raise ValueError("--drones must be at least 1")
@@ -102,7 +102,7 @@ def _options(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agent.cli.sim_view import SimView
+    from pvswarm.sim_view import SimView
 
     try:
         options = _options(args)
@@ -113,8 +113,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 async def _run(options: Any, as_json: bool, view: Any) -> int:
-    from agent.sim.report import write_report
-    from agent.sim.runner import run_simulation
+    from fleetsim.report import write_report
+    from fleetsim.runner import run_simulation
 
     with view:
         try:

@@ -80,11 +80,11 @@ def _parse_kills(specs: list[str], drones: int) -> list[tuple[str, int | str]]:
 def _run(args: argparse.Namespace) -> int:
     import asyncio
 
-    from agent.auction_runner import RunRequest, fleet_at, fleet_spread, run_auction_offline
-    from agent.plan_file import PlanError, read_plan
-    from agent.pv_layout import pv_plant_layout
     from auction.geo import south_west_corner
     from auction.registry import COSTS, PLUGINS, plugin_for_objective
+    from auctionlab.runner import RunRequest, fleet_at, fleet_spread, run_auction_offline
+    from ground.plan_file import PlanError, read_plan
+    from ground.pv_layout import pv_plant_layout
 
     if not 1 <= args.drones <= 256:
         return _fail("--drones must be in 1..256")
@@ -127,7 +127,7 @@ def _run(args: argparse.Namespace) -> int:
                          scope=args.scope, timeout_s=args.timeout)
     result = asyncio.run(run_auction_offline(request, args.transport))
     if args.plot:
-        from agent.report_map import draw_routes
+        from ground.report_map import draw_routes
 
         draw_routes(
             args.plot, {w.id: (w.lat, w.lon) for w in waypoints}, result.routes,

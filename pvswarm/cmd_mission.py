@@ -71,7 +71,7 @@ def _fail(message: str, code: int = 2) -> NoReturn:
 
 def run_start(args: argparse.Namespace) -> int:
     from agent.kb.facts import MissionSpec
-    from agent.plan_file import PlanError, read_plan
+    from ground.plan_file import PlanError, read_plan
 
     try:
         waypoints = tuple(read_plan(args.plan))
@@ -86,7 +86,7 @@ def run_start(args: argparse.Namespace) -> int:
 
 
 async def _start(link: Any, spec: Any, wait_s: float) -> int:
-    from agent.operator import OperatorLink
+    from ground.operator_link import OperatorLink
 
     async with OperatorLink(link) as op:
         if not await op.wait_until(lambda: bool(op.drones), wait_s):
@@ -118,10 +118,10 @@ async def _status(link: Any, wait_s: float, once: bool, as_json: bool) -> int:
     from rich.console import Console
     from rich.live import Live
 
-    from agent.cli.sim_view import drone_table
     from agent.config import MissionSettings
     from agent.kb.state import WaypointState
-    from agent.operator import OperatorLink
+    from ground.operator_link import OperatorLink
+    from pvswarm.sim_view import drone_table
 
     async with OperatorLink(link, serve=False) as op:
         await op.wait_until(lambda: bool(op.drones) and set(op.drones) <= set(op.statuses),
@@ -174,7 +174,7 @@ def run_abort(args: argparse.Namespace) -> int:
 
 
 async def _abort(link: Any, mission_id: str | None, wait_s: float) -> int:
-    from agent.operator import OperatorLink
+    from ground.operator_link import OperatorLink
 
     async with OperatorLink(link, serve=False) as op:
         await op.wait_until(lambda: bool(op.drones) and set(op.drones) <= set(op.statuses),

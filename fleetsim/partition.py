@@ -16,7 +16,7 @@ from collections.abc import Collection, Mapping
 
 import structlog
 
-from agent.ports import free_loopback_port
+from fleetsim.ports import free_loopback_port
 
 log = structlog.get_logger(__name__)
 CHUNK = 65536

@@ -24,12 +24,12 @@ from agent.config import load_operator_config
 from agent.kb.facts import MissionSpec, Waypoint
 from agent.kb.state import MissionState, WaypointState
 from agent.messages import DroneStatus, FactsReply, FactsUpdate
-from agent.operator import OperatorLink
-from agent.sim.faults import DroneFault, PartitionFault
-from agent.sim.fleet import AgentSettings, FleetOptions, SimFleet
-from agent.sim.partition import PartitionSwitch
-from agent.sim.sides import PartitionLedger
 from auction.geo import LocalFrame, south_west_corner
+from fleetsim.faults import DroneFault, PartitionFault
+from fleetsim.fleet import AgentSettings, FleetOptions, SimFleet
+from fleetsim.partition import PartitionSwitch
+from fleetsim.sides import PartitionLedger
+from ground.operator_link import OperatorLink
 
 log = structlog.get_logger(__name__)
 

@@ -8,11 +8,11 @@ import functools
 import time
 from collections.abc import Sequence
 
-from agent.auction_runner import Event, RunRequest, assignment_event, ended_event
 from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed
 from auction.events import AuctionConverged, AuctionEnded, AuctionStarted
 from auction.messages import AuctionDigest, Bid
 from auction.model import Participant, Waypoint
+from auctionlab.runner import Event, RunRequest, assignment_event, ended_event
 from swarmlink import InProcNetwork, InProcNode, MembershipEvent
 
 

@@ -6,7 +6,7 @@ that no longer includes the dead drone.
 
 Partitions: `waypoints_duplicated` counts waypoints with more than one accepted capture in
 the merged knowledge, whatever caused them; `merge_conflicts` counts waypoints that two
-sides of a partition each held for one of their own drones at once (agent/sim/sides.py
+sides of a partition each held for one of their own drones at once (fleetsim/sides.py
 rebuilds what each side believed), so in a partition duplicates <= conflicts.
 `partition_merges` details each partition, with `merged_after_s`: heal until every
 living drone reported one digest (statuses come once a second, so about ±1 s).
@@ -22,9 +22,9 @@ from pathlib import Path
 from typing import Any
 
 from agent.kb.state import MissionState, WaypointState
-from agent.report_map import draw_routes
-from agent.sim.runner import MAX_ATTEMPTS, SimRun
 from agent.track import read_track
+from fleetsim.runner import MAX_ATTEMPTS, SimRun
+from ground.report_map import draw_routes
 
 
 def _log_events(path: Path) -> Iterator[dict[str, Any]]:

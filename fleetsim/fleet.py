@@ -20,12 +20,12 @@ from pathlib import Path
 
 import structlog
 
-from agent.ports import free_loopback_port
+from fleetsim.ports import free_loopback_port
 
 log = structlog.get_logger(__name__)
 
 PR_SET_PDEATHSIG = 1
-PVSWARM = [sys.executable, "-m", "agent.cli.main", "--log-format", "json"]
+PVSWARM = [sys.executable, "-m", "pvswarm", "--log-format", "json"]
 
 
 @dataclass

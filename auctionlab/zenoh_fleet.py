@@ -6,7 +6,7 @@ Parent and worker speak JSON lines: the parent writes commands on the worker's s
 converged, ended, lost, joined, metrics). A worker told to die at round R SIGKILLs itself on
 receiving a bid of round R, so a kill lands mid-round, with its own traffic half sent (or at
 "start", "digest", "agreed": see RunRequest).
-Run a worker by hand with `python -m agent.auction_zenoh JOB.json`.
+Run a worker by hand with `python -m auctionlab.zenoh_fleet JOB.json`.
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ from typing import IO, Any
 
 import msgspec
 
-from agent.auction_runner import Event, RunRequest, assignment_event, ended_event
-from agent.ports import free_loopback_ports
 from auction.model import Participant, Waypoint
+from auctionlab.runner import Event, RunRequest, assignment_event, ended_event
+from fleetsim.ports import free_loopback_ports
 
 _READY_TIMEOUT_S = 60.0
 _EXIT_TIMEOUT_S = 10.0
@@ -113,7 +113,7 @@ class ZenohFleet:
             log = (self._dir / f"{d}.log").open("wb")
             self._logs.append(log)
             self.procs[d] = await asyncio.create_subprocess_exec(
-                sys.executable, "-m", "agent.auction_zenoh", str(path),
+                sys.executable, "-m", "auctionlab.zenoh_fleet", str(path),
                 stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE, stderr=log,
                 start_new_session=True,
             )

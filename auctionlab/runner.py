@@ -292,11 +292,11 @@ async def run_auction_offline(request: RunRequest, transport: Transport = "inpro
     """Run `request` over `transport` and measure the allocation."""
     fleet: Fleet
     if transport == "inproc":
-        from agent.auction_inproc import InProcFleet
+        from auctionlab.inproc import InProcFleet
 
         fleet = InProcFleet(request)
     else:
-        from agent.auction_zenoh import ZenohFleet
+        from auctionlab.zenoh_fleet import ZenohFleet
 
         fleet = ZenohFleet(request)
     try:

@@ -20,7 +20,7 @@ from typing import Any
 
 import structlog
 
-from agent.ports import free_loopback_port
+from fleetsim.ports import free_loopback_port
 
 log = structlog.get_logger()
 
@@ -91,7 +91,7 @@ def _autopilot(args: argparse.Namespace, report: Report) -> Iterator[str]:
     cmd = [
         sys.executable,
         "-m",
-        "agent.cli.main",
+        "pvswarm",
         "--log-level",
         "WARNING",
         "stub-autopilot",

@@ -1,1 +1,0 @@
-"""Local fleet simulation: stub autopilots and agents as separate processes on loopback."""
