@@ -25,6 +25,7 @@ demo: $(STAMP)
 	$(BIN)/pvswarm sim --drones 5 --waypoints 30 --kill 2@0.4 --out $(DEMO_OUT)
 
 test: $(STAMP) lint
+	@tests/system-deps.sh
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 lint: $(STAMP)
