@@ -19,6 +19,7 @@ at most half a pixel of smear: v = 0.5 * 0.03 / 0.008 = 1.875 m/s.
 from __future__ import annotations
 
 import math
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -109,3 +110,29 @@ def camera_preset(name: str) -> CameraModel:
     except KeyError:
         raise ValueError(f"camera {name!r} is not a preset ({', '.join(PRESETS)}) "
                          "or a TOML file") from None
+
+
+def camera_from_table(table: Mapping[str, Any], name: str = "custom") -> CameraModel:
+    """A camera from a TOML table: `preset = NAME`, or the CAMERA_KEYS; a `[camera]` table
+    inside it (an agent config) is used when present."""
+    inner = table.get("camera")
+    if isinstance(inner, Mapping):
+        table = inner
+    if "preset" in table:
+        extra = sorted(set(table) - {"preset", "name"})
+        if extra:
+            raise ValueError(f"{extra[0]}: a camera given by preset takes no other keys")
+        preset = table["preset"]
+        if not isinstance(preset, str):
+            raise ValueError(f"preset: {preset!r} is not a preset name")
+        return camera_preset(preset)
+    return camera_from_mapping(table, name)
+
+
+def camera_from_toml(text: str, name: str = "custom") -> CameraModel:
+    """A camera from TOML text (see camera_from_table); ValueError says what is wrong."""
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"not valid TOML ({exc})") from None
+    return camera_from_table(table, name)
