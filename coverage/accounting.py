@@ -23,6 +23,10 @@ from numpy.typing import NDArray
 from coverage.passes import Pass, refly_id
 from coverage.plant import Target
 
+GRID_M = 1e-6
+"""Overlay precision: coordinates are snapped to a micrometre grid, which keeps GEOS's
+overlays robust where floating-point edges nearly coincide (abutting cells, footprints
+sharing an edge); without it a union of abutting cells can lose some of them."""
 MIN_GAP_AREA_M2 = 0.01
 """Uncovered ground smaller than this in a capture's cell (a tenth of a module cell's area)
 is floating-point dust, not a gap."""
@@ -97,7 +101,8 @@ def _subtract(shapes: Any, prints: Any, target_index: Any, frame_index: Any) -> 
         active, pick = active[left], pick[left]
         if len(active) == 0:
             break
-        rest[active] = shapely.difference(rest[active], prints[frame_index[pick]])
+        rest[active] = shapely.difference(rest[active], prints[frame_index[pick]],
+                                          grid_size=GRID_M)
         active = active[~shapely.is_empty(rest[active])]
         k += 1
     return rest
@@ -141,15 +146,15 @@ def gaps(passes: Sequence[Pass], coverage: Coverage,
             cells_of.setdefault(t, []).append(cells)
         if not holes:
             continue
-        hole = shapely.union_all(holes)
-        needed = shapely.area(shapely.intersection(cells, hole)) > min_area_m2
+        hole = shapely.union_all(holes, grid_size=GRID_M)
+        needed = shapely.area(shapely.intersection(cells, hole, grid_size=GRID_M)) > min_area_m2
         for first, last in _runs(needed.tolist()):
             refly.append(p.stretch(first, last, refly_id(p.id, first)))
     stray = 0.0
     for target_id, hole in coverage.uncovered.items():
         cells = cells_of.get(target_id)
         rest = hole if not cells else shapely.difference(
-            hole, shapely.union_all(np.concatenate(cells)))
+            hole, shapely.union_all(np.concatenate(cells), grid_size=GRID_M), grid_size=GRID_M)
         if rest.area > min_area_m2:
             stray += float(rest.area)
     return Gaps(tuple(refly), stray)

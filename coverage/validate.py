@@ -104,8 +104,8 @@ def table_geometry(kind: Any, coordinates: Any) -> Any:
             raise GeometryProblem("MultiPolygon has no parts (empty geometry)")
         geometry = shapely.MultiPolygon(
             [_rings(part, f"part {i + 1} ") for i, part in enumerate(coordinates)])
-    if geometry.is_empty or geometry.area == 0.0:
-        raise GeometryProblem("the polygon has no area")
     if not geometry.is_valid:
         raise GeometryProblem(_explain(geometry))
+    if geometry.is_empty or geometry.area == 0.0:
+        raise GeometryProblem("the polygon has no area")
     return geometry

@@ -22,7 +22,8 @@ def add_parser(subparsers: Any) -> None:
                     "sections; large: about 50 ha of fixed-tilt blocks with roads between.")
     example.add_argument("kind", choices=EXAMPLE_PLANTS)
     example.add_argument("--origin", metavar="LAT,LON", default=None,
-                         help="south-west corner of the layout (default near Seville)")
+                         help="south-west corner of the layout (default near Seville; "
+                              "write --origin=-33.9,18.6 for a southern latitude)")
     example.add_argument("--out", required=True, metavar="PLANT.geojson")
     example.set_defaults(handler=_example)
 
