@@ -51,7 +51,7 @@ class Coverage:
         return max(0.0, 1.0 - self.uncovered_m2 / self.target_area_m2)
 
 
-def measure(targets: Sequence[Target], footprints: Sequence[Any],
+def measure(targets: Sequence[Target], footprints: Sequence[Any] | NDArray[Any],
             gsd_m: Sequence[float] | None = None, max_gsd_m: float | None = None) -> Coverage:
     """Coverage of `targets` by ENU `footprints`; `gsd_m[i]` is frame i's ground resolution.
     Frames coarser than `max_gsd_m` do not count (they do not meet the asked resolution)."""
