@@ -80,7 +80,7 @@ def _plan(args: argparse.Namespace) -> int:
         return 0
     print(f"{summary['plan']}: {summary['passes']} passes, {summary['pass_length_m']:.0f} m, "
           f"{summary['captures_planned']} captures over {summary['targets']} tables "
-          f"({summary['target_area_m2'] / 10_000:.2f} ha)")
+          f"({summary['target_area_m2'] / 10_000:.2f} ha of tables)")
     along, across = summary["footprint_m"]
     print(f"  {camera.name} at {summary['altitude_m']:g} m for {summary['gsd_cm']:g} cm/px: "
           f"footprint {along:g} m along x {across:g} m across, lines {summary['line_spacing_m']:g}"
