@@ -222,9 +222,29 @@ def _pass_ends(coordinates: Any, where: str) -> list[tuple[float, float]]:
     return ends
 
 
-def _pass(frame: EnuFrame, feature: dict[str, Any], where: str, header: Header) -> Pass:
+def _check_within_footprint(props: PassProperties, camera: CameraModel, where: str) -> None:
+    """A pass's cells must lie inside its captures' footprints and its speed within the blur
+    limit, or its frames would not image what it answers for."""
+    along, across = camera.footprint_m(props.altitude_m)
+    slack = LENGTH_TOLERANCE_M
+    if max(-props.band_m[0], props.band_m[1]) > across / 2 + slack:
+        _refuse(f"{where}: band_m {list(props.band_m)} reaches beyond the footprint's half "
+                f"width ({across / 2:.3f} m at {props.altitude_m:g} m)")
+    if max(props.reach_m) > along / 2 + slack or props.capture_spacing_m > along + slack:
+        _refuse(f"{where}: reach_m {list(props.reach_m)} or capture_spacing_m "
+                f"{props.capture_spacing_m:g} leaves ground between frames (footprint along "
+                f"{along:.3f} m)")
+    blur = camera.max_speed_m_s(props.altitude_m)
+    if props.speed_m_s > blur * (1 + RESOLUTION_TOLERANCE):
+        _refuse(f"{where}: speed_m_s {props.speed_m_s:g} is above the blur limit "
+                f"({blur:.3f} m/s at {props.altitude_m:g} m)")
+
+
+def _pass(frame: EnuFrame, feature: dict[str, Any], where: str, header: Header,
+          camera: CameraModel) -> Pass:
     props = _convert(feature.get("properties"), PassProperties, where)
     where = f"{where} ({props.id})"
+    _check_within_footprint(props, camera, where)
     geometry = feature.get("geometry")
     if not isinstance(geometry, dict) or geometry.get("type") != "LineString":
         _refuse(f"{where}: a pass needs a LineString geometry")
@@ -287,7 +307,7 @@ def plan_from_document(doc: Any) -> CoveragePlan:
         props = feature.get("properties")
         role = props.get("role") if isinstance(props, dict) else None
         if role == ROLE_PASS:
-            passes.append(_pass(frame, feature, where, header))
+            passes.append(_pass(frame, feature, where, header, camera))
         elif role == ROLE_TARGET:
             targets.append(_target(frame, feature, where))
         else:

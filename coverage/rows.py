@@ -134,10 +134,13 @@ def group_blocks(tables: Sequence[Table], join_m: float) -> list[Block]:
             axis = mean_axis([axes[i][0] for i in with_axis],
                              [polygons[i].area for i in with_axis])
         else:
-            axis = axis_of(shapely.union_all([polygons[i] for i in indices]).convex_hull)[0]
+            axis = axis_of(shapely.convex_hull(shapely.multipolygons(
+                [polygons[i] for i in indices])))[0]
         blocks.append((axis, indices))
-    centres = [shapely.centroid(shapely.union_all([polygons[i] for i in ix])) for _, ix in blocks]
-    order = sorted(range(len(blocks)), key=lambda b: (round(centres[b].y, 3),
-                                                      round(centres[b].x, 3)))
+    centres = []
+    for _, indices in blocks:
+        x0, y0, x1, y1 = shapely.total_bounds([polygons[i] for i in indices])
+        centres.append((round(float(y0 + y1) / 2, 3), round(float(x0 + x1) / 2, 3)))
+    order = sorted(range(len(blocks)), key=lambda b: centres[b])
     return [Block(f"B{k + 1}", blocks[b][0], tuple(tables[i] for i in sorted(blocks[b][1])))
             for k, b in enumerate(order)]

@@ -121,6 +121,13 @@ BROKEN: list[tuple[str, Edit, str]] = [
      "pass id 'B1-L1-P1' appears twice"),
     ("ceiling", lambda d: _first_pass(d)["properties"].update(altitude_m=130.0),
      "altitude_m 130 is above the plan's ceiling"),
+    ("band", lambda d: _first_pass(d)["properties"].update(band_m=[-12.0, 3.84]),
+     "band_m [-12.0, 3.84] reaches beyond the footprint's half width (9.600 m"),
+    ("spacing", lambda d: _first_pass(d)["properties"].update(capture_spacing_m=16.0,
+                                                               captures=5, length_m=64.0),
+     "leaves ground between frames"),
+    ("too fast", lambda d: _first_pass(d)["properties"].update(speed_m_s=4.0),
+     "speed_m_s 4 is above the blur limit (1.875 m/s at 32.5 m)"),
     ("target geometry", lambda d: d["features"][-1]["geometry"]["coordinates"][0].pop(),
      "outer ring is not closed"),
     ("no passes", lambda d: d.update(features=[f for f in d["features"]
