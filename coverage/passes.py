@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from coverage.captures import even_cover
 from coverage.layout import BlockFrame, Line
 from coverage.limits import MAX_ID_CHARS
-from coverage.rows import Block
+from coverage.rows import Block, normalise_axis
 
 REFLY_SEPARATOR = "~"
 REFLY_DIGEST_CHARS = 10
@@ -120,6 +120,11 @@ def compass_heading(axis_deg: float) -> float:
     """Compass heading (clockwise from north, [0, 360)) of the direction `axis_deg`
     (counter-clockwise from east)."""
     return (90.0 - axis_deg) % 360.0
+
+
+def axis_of_heading(heading_deg: float) -> float:
+    """The undirected axis (counter-clockwise from east, (-90, 90]) of a compass heading."""
+    return normalise_axis(90.0 - heading_deg)
 
 
 @dataclass(frozen=True)

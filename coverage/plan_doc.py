@@ -26,6 +26,7 @@ from coverage.planner import (
     EDGE_MARGIN,
     CoveragePlan,
     PlanSettings,
+    gap_flown_over,
 )
 from coverage.plant import Target, ident_of
 from coverage.validate import GeometryProblem, table_geometry
@@ -70,6 +71,7 @@ class Header(msgspec.Struct):
     max_gap_m: Annotated[float, msgspec.Meta(ge=0.0)]
     min_capture_interval_s: Annotated[float, msgspec.Meta(ge=0.0)]
     max_speed_m_s: Positive | None = None
+    line_heading_deg: Annotated[float, msgspec.Meta(ge=-360.0, le=360.0)] | None = None
     alt_ref: Literal["home"] = "home"
     edge_margin: Fraction = EDGE_MARGIN
 
@@ -133,8 +135,10 @@ def _header(plan: CoveragePlan) -> dict[str, Any]:
         "line_spacing_m": _m(plan.line_spacing_m),
         "capture_spacing_m": _m(plan.capture_spacing_m),
         "edge_margin": EDGE_MARGIN, "ceiling_m": s.ceiling_m,
-        "min_altitude_m": s.min_altitude_m, "max_gap_m": s.max_gap_m,
+        "min_altitude_m": s.min_altitude_m,
+        "max_gap_m": gap_flown_over(s, plan.footprint_m[0] * (0.5 - EDGE_MARGIN)),
         "min_capture_interval_s": s.min_capture_interval_s,
+        "line_heading_deg": s.line_heading_deg,
         "origin": list(plan.frame.origin),
     }
 
@@ -204,7 +208,8 @@ def _settings(header: Header) -> tuple[CameraModel, PlanSettings]:
         gsd_m=header.gsd_cm / 100, front_overlap=header.front_overlap,
         side_overlap=header.side_overlap, max_speed_m_s=header.max_speed_m_s,
         ceiling_m=header.ceiling_m, min_altitude_m=header.min_altitude_m,
-        max_gap_m=header.max_gap_m, min_capture_interval_s=header.min_capture_interval_s)
+        max_gap_m=header.max_gap_m, min_capture_interval_s=header.min_capture_interval_s,
+        line_heading_deg=header.line_heading_deg)
     return camera, settings
 
 

@@ -17,7 +17,7 @@ the altitude, speed, flight lines and passes out, or PlanRefused with the reason
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from coverage.camera import CameraModel
 from coverage.defaults import (
@@ -31,7 +31,7 @@ from coverage.defaults import (
 from coverage.geo import EnuFrame
 from coverage.layout import BlockFrame, block_lines
 from coverage.limits import MAX_CAPTURES
-from coverage.passes import Pass, PassGeometry, block_passes
+from coverage.passes import Pass, PassGeometry, axis_of_heading, block_passes
 from coverage.plant import Plant, Target
 from coverage.rows import Table, group_blocks
 
@@ -61,8 +61,15 @@ class PlanSettings:
     max_speed_m_s: float | None = None
     ceiling_m: float = DEFAULT_CEILING_M
     min_altitude_m: float = DEFAULT_MIN_ALTITUDE_M
-    max_gap_m: float = DEFAULT_MAX_GAP_M
+    max_gap_m: float | None = None
+    """Gaps without tables up to this are flown over, longer ones cut the line. None: 5 m
+    along the rows (the gaps within a row are bridged, roads are not); with a
+    `line_heading_deg`, the length one frame spans with its margins (the gaps between rows
+    crossed are bridged, wider ones are not)."""
     min_capture_interval_s: float = DEFAULT_MIN_CAPTURE_INTERVAL_S
+    line_heading_deg: float | None = None
+    """Compass heading of every flight line, instead of along each block's rows (to fly
+    fixed-tilt rows across, or to follow an imported survey's angle)."""
 
 
 @dataclass(frozen=True)
@@ -105,8 +112,11 @@ def check_settings(settings: PlanSettings) -> None:
         _finite(settings.max_speed_m_s, "max speed (m/s)", MIN_SPEED_M_S, MAX_SPEED_M_S)
     _finite(settings.ceiling_m, "ceiling (m)", 1.0, 10_000.0)
     _finite(settings.min_altitude_m, "minimum altitude (m)", 0.5, settings.ceiling_m)
-    _finite(settings.max_gap_m, "largest gap flown over (m)", 0.0, 1_000.0)
+    if settings.max_gap_m is not None:
+        _finite(settings.max_gap_m, "largest gap flown over (m)", 0.0, 1_000.0)
     _finite(settings.min_capture_interval_s, "capture interval (s)", 0.0, 60.0)
+    if settings.line_heading_deg is not None:
+        _finite(settings.line_heading_deg, "line heading (deg)", -360.0, 360.0)
 
 
 def altitude_for(camera: CameraModel, settings: PlanSettings) -> float:
@@ -144,6 +154,13 @@ def speed_for(camera: CameraModel, settings: PlanSettings, altitude_m: float,
     return speed, reason
 
 
+def gap_flown_over(settings: PlanSettings, along_reach_m: float) -> float:
+    """The longest gap without tables a line flies over (see PlanSettings.max_gap_m)."""
+    if settings.max_gap_m is not None:
+        return settings.max_gap_m
+    return DEFAULT_MAX_GAP_M if settings.line_heading_deg is None else 2 * along_reach_m
+
+
 def tables_of(targets: tuple[Target, ...]) -> list[Table]:
     """One table per polygon (each part of a multi-part target is a table of its own)."""
     tables: list[Table] = []
@@ -161,12 +178,14 @@ def plan_coverage(plant: Plant, camera: CameraModel, settings: PlanSettings) -> 
     capture_spacing = along * (1.0 - settings.front_overlap)
     line_spacing = across * (1.0 - settings.side_overlap)
     speed, limited_by = speed_for(camera, settings, altitude, capture_spacing)
-    geometry = PassGeometry(altitude, speed, capture_spacing,
-                            along_reach_m=along * (0.5 - EDGE_MARGIN),
-                            max_gap_m=settings.max_gap_m)
+    reach = along * (0.5 - EDGE_MARGIN)
+    geometry = PassGeometry(altitude, speed, capture_spacing, along_reach_m=reach,
+                            max_gap_m=gap_flown_over(settings, reach))
     passes: list[Pass] = []
     captures = 0
-    for block in group_blocks(tables_of(plant.targets), join_m=line_spacing):
+    for grouped in group_blocks(tables_of(plant.targets), join_m=line_spacing):
+        block = grouped if settings.line_heading_deg is None else replace(
+            grouped, axis_deg=axis_of_heading(settings.line_heading_deg))
         frame = BlockFrame(block.axis_deg)
         lines, local = block_lines(block, frame, line_spacing, across * (0.5 - EDGE_MARGIN))
         block_work = block_passes(block, frame, lines, local, geometry)

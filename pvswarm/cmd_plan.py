@@ -41,9 +41,13 @@ def add_parser(subparsers: Any) -> None:
     parser.add_argument("--ceiling", type=float, default=DEFAULT_CEILING_M, metavar="M",
                         help=f"highest altitude allowed above home, m (default "
                              f"{DEFAULT_CEILING_M:g})")
-    parser.add_argument("--max-gap", type=float, default=DEFAULT_MAX_GAP_M, metavar="M",
+    parser.add_argument("--max-gap", type=float, default=None, metavar="M",
                         help="gaps without tables up to this are flown over; longer ones cut "
-                             f"the line into passes (default {DEFAULT_MAX_GAP_M:g} m)")
+                             f"the line into passes (default {DEFAULT_MAX_GAP_M:g} m along the "
+                             "rows; with --heading, what one frame spans)")
+    parser.add_argument("--heading", type=float, default=None, metavar="DEG",
+                        help="compass heading of every flight line (default: along each "
+                             "block's rows)")
     parser.add_argument("--out", required=True, metavar="PLAN.geojson")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.set_defaults(handler=_plan)
@@ -66,7 +70,7 @@ def _plan(args: argparse.Namespace) -> int:
     settings = PlanSettings(
         gsd_m=args.gsd_cm / 100.0, front_overlap=args.front_overlap,
         side_overlap=args.side_overlap, max_speed_m_s=args.max_speed,
-        ceiling_m=args.ceiling, max_gap_m=args.max_gap)
+        ceiling_m=args.ceiling, max_gap_m=args.max_gap, line_heading_deg=args.heading)
     try:
         camera = read_camera(args.camera)
         plant = read_plant(args.plant)

@@ -67,6 +67,9 @@ def test_max_speed_and_overlaps_reach_the_plan(capsys: pytest.CaptureFixture[str
     assert summary["capture_spacing_m"] == pytest.approx(15.36 * 0.3, abs=1e-3)
     assert summary["line_spacing_m"] == pytest.approx(19.2 * 0.5, abs=1e-3)
     assert summary["planned_coverage"] == 1.0
+    across = _plan_json(capsys, plant, out, "--heading", "353")
+    assert across["planned_coverage"] == 1.0
+    assert {round(p.heading_deg) for p in read_plan(out).passes} == {173}
 
 
 def test_a_broken_polygon_is_refused_by_its_id_and_nothing_is_written(

@@ -157,6 +157,16 @@ def test_blocks_of_different_orientation_get_lines_along_their_own_rows() -> Non
         pytest.approx(1.0, abs=1e-9)
 
 
+def test_an_asked_heading_lays_every_line_across_the_rows_and_still_covers() -> None:
+    plant = plant_from_geojson(fixed_tilt_plant())
+    plan = plan_of(plant, line_heading_deg=353.0)
+    assert {round(p.heading_deg, 1) for p in plan.passes} == {173.0}
+    assert measure(plant.targets, plan_footprints(THERMAL, plan.passes)).fraction == \
+        pytest.approx(1.0, abs=1e-9)
+    along = plan_of(plant)
+    assert sum(p.length_m for p in plan.passes) > sum(p.length_m for p in along.passes)
+
+
 def test_arrays_drawn_as_one_polygon_each_are_covered() -> None:
     layout = BlockLayout(rows=2, tables=2, length_m=40.0, depth_m=38.0, pitch_m=45.0,
                          gap_m=6.0)
