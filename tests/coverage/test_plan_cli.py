@@ -12,9 +12,9 @@ from typing import Any
 
 import pytest
 
-from agent.cli.main import main
 from coverage.camera import camera_preset
 from coverage.files import read_plan
+from pvswarm.main import main
 from tests.coverage.helpers import collection, feature, square
 
 THERMAL = camera_preset("thermal-640")
