@@ -28,16 +28,16 @@ from typing import Any, TypeVar
 import numpy as np
 import shapely
 
-from coverage.accounting import gaps, measure
-from coverage.camera import camera_preset
-from coverage.files import read_plant, write_json
-from coverage.footprints import plan_footprints, pose_footprint
-from coverage.passes import Pass
-from coverage.planner import CoveragePlan, PlanSettings, plan_coverage
-from coverage.plant import Plant
-from coverage.projection import Pose
-from coverage.summary import plan_summary
-from coverage.synth import fixed_tilt_plant, large_plant, tracker_plant
+from survey.accounting import gaps, measure
+from survey.camera import camera_preset
+from survey.files import read_plant, write_json
+from survey.footprints import plan_footprints, pose_footprint
+from survey.passes import Pass
+from survey.planner import CoveragePlan, PlanSettings, plan_coverage
+from survey.plant import Plant
+from survey.projection import Pose
+from survey.summary import plan_summary
+from survey.synth import fixed_tilt_plant, large_plant, tracker_plant
 
 QUICK = bool(os.environ.get("PVSWARM_BENCH_QUICK"))
 REPEATS = 1 if QUICK else 3

@@ -1,5 +1,5 @@
 """`pvswarm plan`: from a plant's tables and a camera to a coverage plan file (passes at the
-altitude and speed the ground resolution needs). The planning lives in `coverage`."""
+altitude and speed the ground resolution needs). The planning lives in `survey`."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ MAX_MESSAGE_CHARS = 400
 
 
 def add_parser(subparsers: Any) -> None:
-    from coverage.defaults import (
+    from survey.defaults import (
         DEFAULT_CEILING_M,
         DEFAULT_FRONT_OVERLAP,
         DEFAULT_MAX_GAP_M,
@@ -62,9 +62,9 @@ def _fail(message: str) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from coverage.files import FileProblem, read_camera, read_plant, write_plan
-    from coverage.planner import PlanRefused, PlanSettings, plan_coverage
-    from coverage.summary import plan_summary
+    from survey.files import FileProblem, read_camera, read_plant, write_plan
+    from survey.planner import PlanRefused, PlanSettings, plan_coverage
+    from survey.summary import plan_summary
 
     logging.getLogger("fastkml").setLevel(logging.CRITICAL)
     settings = PlanSettings(

@@ -1,5 +1,5 @@
 """`pvswarm plant example`: write a synthetic plant (tables as GeoJSON polygons) to try
-`pvswarm plan` and the simulation on. The layouts live in `coverage.synth`."""
+`pvswarm plan` and the simulation on. The layouts live in `survey.synth`."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any
 
 
 def add_parser(subparsers: Any) -> None:
-    from coverage.defaults import EXAMPLE_PLANTS
+    from survey.defaults import EXAMPLE_PLANTS
 
     parser = subparsers.add_parser("plant", help="plant layouts: write an example plant",
                                    description="Plant layout tools.")
@@ -42,8 +42,8 @@ def _origin(text: str | None) -> tuple[float, float] | None:
 
 
 def _example(args: argparse.Namespace) -> int:
-    from coverage.files import FileProblem, write_json
-    from coverage.synth import EXAMPLES
+    from survey.files import FileProblem, write_json
+    from survey.synth import EXAMPLES
 
     try:
         origin = _origin(args.origin)

@@ -6,7 +6,7 @@ end. A line is cut into separate passes wherever no table lies in its band for m
 Each capture is responsible for a cell of ground: its stretch along the pass (half-way to
 its neighbours, `reach_m` beyond the pass's ends) times the line's band across. The cells
 of a plan cover every table and each lies inside its capture's footprint with a margin,
-which is what lets `coverage.accounting` turn uncovered ground into re-fly stretches.
+which is what lets `survey.accounting` turn uncovered ground into re-fly stretches.
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from coverage.captures import even_cover
-from coverage.layout import BlockFrame, Line
-from coverage.limits import MAX_ID_CHARS
-from coverage.rows import Block, normalise_axis
+from survey.captures import even_cover
+from survey.layout import BlockFrame, Line
+from survey.limits import MAX_ID_CHARS
+from survey.rows import Block, normalise_axis
 
 REFLY_SEPARATOR = "~"
 REFLY_DIGEST_CHARS = 10

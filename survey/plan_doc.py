@@ -17,19 +17,19 @@ from typing import Annotated, Any, Literal, NoReturn, TypeVar
 import msgspec
 import numpy as np
 
-from coverage.camera import CAMERA_KEYS, CameraModel, camera_from_mapping
-from coverage.footprints import LONLAT_DECIMALS
-from coverage.geo import EnuFrame
-from coverage.limits import MAX_FEATURES, MAX_ID_CHARS
-from coverage.passes import Pass
-from coverage.planner import (
+from survey.camera import CAMERA_KEYS, CameraModel, camera_from_mapping
+from survey.footprints import LONLAT_DECIMALS
+from survey.geo import EnuFrame
+from survey.limits import MAX_FEATURES, MAX_ID_CHARS
+from survey.passes import Pass
+from survey.planner import (
     EDGE_MARGIN,
     CoveragePlan,
     PlanSettings,
     gap_flown_over,
 )
-from coverage.plant import Target, ident_of
-from coverage.validate import GeometryProblem, table_geometry
+from survey.plant import Target, ident_of
+from survey.validate import GeometryProblem, table_geometry
 
 PLAN_MEMBER = "pvswarm_plan"
 PLAN_VERSION = 1

@@ -12,15 +12,15 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from coverage.accounting import GRID_M, measure
-from coverage.camera import CameraModel, camera_preset
-from coverage.footprints import pass_footprints, plan_footprints
-from coverage.passes import compass_heading
-from coverage.plan_doc import plan_to_document
-from coverage.planner import EDGE_MARGIN, PlanRefused, PlanSettings, plan_coverage
-from coverage.plant import plant_from_geojson
-from coverage.synth import BlockLayout, fixed_tilt_plant, plant_document, tracker_plant
-from tests.coverage.helpers import OVERLAY_NOISE_M2, THERMAL, plan_of, small_plant
+from survey.accounting import GRID_M, measure
+from survey.camera import CameraModel, camera_preset
+from survey.footprints import pass_footprints, plan_footprints
+from survey.passes import compass_heading
+from survey.plan_doc import plan_to_document
+from survey.planner import EDGE_MARGIN, PlanRefused, PlanSettings, plan_coverage
+from survey.plant import plant_from_geojson
+from survey.synth import BlockLayout, fixed_tilt_plant, plant_document, tracker_plant
+from tests.survey.helpers import OVERLAY_NOISE_M2, THERMAL, plan_of, small_plant
 
 RGB = camera_preset("rgb-20mp")
 

@@ -1,6 +1,6 @@
 """A plant: its PV tables (or arrays) as target polygons, read from a decoded GeoJSON
-FeatureCollection or from KML placemarks (`coverage.kml`), each checked by
-`coverage.validate`. One bad feature refuses the whole plant (PlantError names it and says
+FeatureCollection or from KML placemarks (`survey.kml`), each checked by
+`survey.validate`. One bad feature refuses the whole plant (PlantError names it and says
 why): nothing is planned partially."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import shapely
 
-from coverage.geo import EnuFrame, frame_for
-from coverage.limits import (
+from survey.geo import EnuFrame, frame_for
+from survey.limits import (
     MAX_FEATURES,
     MAX_ID_CHARS,
     MAX_PLANT_EXTENT_M,
@@ -21,7 +21,7 @@ from coverage.limits import (
     MAX_VERTICES_TOTAL,
     MIN_TABLE_AREA_M2,
 )
-from coverage.validate import GeometryProblem, count_positions, table_geometry
+from survey.validate import GeometryProblem, count_positions, table_geometry
 
 MAX_PROBLEMS_LISTED = 20
 WGS84_CRS_NAMES = frozenset({

@@ -14,19 +14,19 @@ from typing import Any
 import pytest
 import shapely
 
-from coverage.accounting import gaps, measure
-from coverage.files import FileProblem, read_plan, write_plan
-from coverage.footprints import plan_footprints
-from coverage.plan_doc import (
+from survey.accounting import gaps, measure
+from survey.files import FileProblem, read_plan, write_plan
+from survey.footprints import plan_footprints
+from survey.plan_doc import (
     PLAN_MEMBER,
     PlanDocumentError,
     pass_feature,
     plan_from_document,
     plan_to_document,
 )
-from coverage.plant import plant_from_geojson
-from coverage.synth import fixed_tilt_plant
-from tests.coverage.helpers import OVERLAY_NOISE_M2, plan_of
+from survey.plant import plant_from_geojson
+from survey.synth import fixed_tilt_plant
+from tests.survey.helpers import OVERLAY_NOISE_M2, plan_of
 
 PLAN = plan_of(plant_from_geojson(fixed_tilt_plant()))
 DOC = json.loads(json.dumps(plan_to_document(PLAN)))

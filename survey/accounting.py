@@ -3,7 +3,7 @@ ground resolution over them, and what is left as re-fly work.
 
 Coverage is the part of the targets' area inside at least one footprint. The uncovered
 ground becomes **gaps**: for each pass, the runs of its captures whose cells (see
-`coverage.passes`) still hold uncovered area of the pass's tables. Each run is a new pass
+`survey.passes`) still hold uncovered area of the pass's tables. Each run is a new pass
 (`<pass>~<k>`, k its first capture) flying only that stretch, with the same captures at the
 same places. Because the cells of a plan cover every table and lie inside their capture's
 footprint, re-flying the gaps closes them; because each bit of ground lies in one cell of
@@ -20,8 +20,8 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from coverage.passes import Pass, refly_id
-from coverage.plant import Target
+from survey.passes import Pass, refly_id
+from survey.plant import Target
 
 GRID_M = 1e-6
 """Overlay precision: coordinates are snapped to a micrometre grid, which keeps GEOS's

@@ -16,4 +16,4 @@ DEFAULT_MIN_CAPTURE_INTERVAL_S = 1.0
 """Fastest capture rhythm planned: a frame per second is what MAVLink-triggered cameras and
 onboard scoring keep up with."""
 EXAMPLE_PLANTS = ("fixed-tilt", "tracker", "large")
-"""The synthetic plants of `coverage.synth`."""
+"""The synthetic plants of `survey.synth`."""

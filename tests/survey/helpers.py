@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from coverage.camera import camera_preset
-from coverage.planner import CoveragePlan, PlanSettings, plan_coverage
-from coverage.plant import Plant, plant_from_geojson
-from coverage.synth import DEFAULT_ORIGIN, BlockLayout, plant_document
+from survey.camera import camera_preset
+from survey.planner import CoveragePlan, PlanSettings, plan_coverage
+from survey.plant import Plant, plant_from_geojson
+from survey.synth import DEFAULT_ORIGIN, BlockLayout, plant_document
 
 THERMAL = camera_preset("thermal-640")
 METRE_IN_DEG = 1 / 111_320

@@ -1,4 +1,4 @@
-"""Coverage of a plant: camera models, flight planning over panel tables, frame footprints and
+"""The survey of a plant: camera models, flight planning over panel tables, frame footprints and
 what the accepted frames cover. Pure geometry: no clock, and no I/O outside `files`.
 
 plant input:   limits (bounds), bounded (JSON/XML decoding), validate (one table's

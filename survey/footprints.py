@@ -1,5 +1,5 @@
 """Ground footprints of frames as shapely polygons: of a pass's planned captures, of any
-camera pose (through `coverage.projection.footprint`), and as the closed [lon, lat] rings a
+camera pose (through `survey.projection.footprint`), and as the closed [lon, lat] rings a
 capture's sidecar and the report carry."""
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 import shapely
 
-from coverage.camera import CameraModel
-from coverage.geo import EnuFrame
-from coverage.passes import Pass
-from coverage.projection import Pose, footprint
+from survey.camera import CameraModel
+from survey.geo import EnuFrame
+from survey.passes import Pass
+from survey.projection import Pose, footprint
 
 LONLAT_DECIMALS = 8
 """Decimals written for footprint and plan coordinates: about a millimetre."""

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from coverage.camera import PRESETS, CameraModel
-from coverage.files import FileProblem, read_camera
+from survey.camera import PRESETS, CameraModel
+from survey.files import FileProblem, read_camera
 
 THERMAL_TOML = """
 kind = "thermal"

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from coverage.camera import CameraModel
+from survey.camera import CameraModel
 
 NADIR_DEG = -90.0
 Matrix = NDArray[np.float64]

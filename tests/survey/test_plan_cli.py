@@ -12,10 +12,10 @@ from typing import Any
 
 import pytest
 
-from coverage.camera import camera_preset
-from coverage.files import read_plan
 from pvswarm.main import main
-from tests.coverage.helpers import collection, feature, square
+from survey.camera import camera_preset
+from survey.files import read_plan
+from tests.survey.helpers import collection, feature, square
 
 THERMAL = camera_preset("thermal-640")
 PINHOLE_ALTITUDE_M = 0.03 * 13.0e-3 / 12.0e-6

@@ -1,6 +1,6 @@
 """The planner's local ground frame: east/north metres on the plane tangent to the WGS84
 ellipsoid at an origin (pymap3d), the ground at height 0. Coordinates are (lon, lat) in the
-GeoJSON order everywhere in `coverage`."""
+GeoJSON order everywhere in `survey`."""
 
 from __future__ import annotations
 

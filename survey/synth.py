@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from coverage.defaults import EXAMPLE_PLANTS
-from coverage.footprints import LONLAT_DECIMALS
-from coverage.geo import EnuFrame
+from survey.defaults import EXAMPLE_PLANTS
+from survey.footprints import LONLAT_DECIMALS
+from survey.geo import EnuFrame
 
 DEFAULT_ORIGIN = (-5.9876, 37.4419)
 """(lon, lat) of the demo plant: near Seville, a region of large PV plants."""

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from coverage.accounting import measure
-from coverage.footprints import plan_footprints
-from coverage.planner import CoveragePlan
+from survey.accounting import measure
+from survey.footprints import plan_footprints
+from survey.planner import CoveragePlan
 
 FRACTION_DECIMALS = 6
 METRE_DECIMALS = 3

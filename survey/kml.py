@@ -1,5 +1,5 @@
 """KML plant layouts (the format layouts are usually exchanged in), read with fastkml: every
-Placemark in the document's folders becomes a RawFeature for `coverage.plant`. A Polygon is a
+Placemark in the document's folders becomes a RawFeature for `survey.plant`. A Polygon is a
 table; a MultiGeometry of Polygons is one table of several parts; any other geometry is
 refused by the plant's checks. Overlays (pictures of the layout) carry no tables and are
 skipped; a NetworkLink (content fetched from elsewhere) is refused."""
@@ -10,8 +10,8 @@ from typing import Any
 
 from fastkml import config, containers, data, features, geometry, kml
 
-from coverage.limits import MAX_FEATURES
-from coverage.plant import PlantError, RawFeature, ident_of
+from survey.limits import MAX_FEATURES
+from survey.plant import PlantError, RawFeature, ident_of
 
 ID_FIELDS = ("id", "ID", "Id")
 

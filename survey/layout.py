@@ -14,8 +14,8 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from coverage.captures import even_cover
-from coverage.rows import Block
+from survey.captures import even_cover
+from survey.rows import Block
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from typing import Any
 
 import shapely
 
-from coverage.limits import MAX_VERTICES_PER_FEATURE
+from survey.limits import MAX_VERTICES_PER_FEATURE
 
 MIN_RING_POSITIONS = 4
 _REASON_AT = re.compile(r"^(.*?)\[(-?[\d.eE+-]+) (-?[\d.eE+-]+)\]$")

@@ -1,13 +1,13 @@
 """The coverage planner: a plant, a camera and the asked ground resolution and overlaps in;
 the altitude, speed, flight lines and passes out, or PlanRefused with the reason.
 
-* altitude from the GSD (pinhole, `coverage.camera`), refused above the ceiling or below
+* altitude from the GSD (pinhole, `survey.camera`), refused above the ceiling or below
   the lowest safe altitude;
-* tables grouped into blocks by orientation and adjacency (`coverage.rows`);
+* tables grouped into blocks by orientation and adjacency (`survey.rows`);
 * per block, lines parallel to the rows, `footprint across x (1 - side overlap)` apart
-  (`coverage.layout`), cut into passes where the line's band holds no table for more than
-  `max_gap_m` (`coverage.passes`);
-* captures `footprint along x (1 - front overlap)` apart (`coverage.captures`);
+  (`survey.layout`), cut into passes where the line's band holds no table for more than
+  `max_gap_m` (`survey.passes`);
+* captures `footprint along x (1 - front overlap)` apart (`survey.captures`);
 * every table point lies inside some capture's footprint at least `EDGE_MARGIN` of the
   footprint's size away from its edges (room for position and heading error);
 * the speed is the least of the blur limit (`camera.max_speed_m_s`), `max_speed_m_s` and
@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from coverage.camera import CameraModel
-from coverage.defaults import (
+from survey.camera import CameraModel
+from survey.defaults import (
     DEFAULT_CEILING_M,
     DEFAULT_FRONT_OVERLAP,
     DEFAULT_MAX_GAP_M,
@@ -28,12 +28,12 @@ from coverage.defaults import (
     DEFAULT_MIN_CAPTURE_INTERVAL_S,
     DEFAULT_SIDE_OVERLAP,
 )
-from coverage.geo import EnuFrame
-from coverage.layout import BlockFrame, block_lines
-from coverage.limits import MAX_CAPTURES
-from coverage.passes import Pass, PassGeometry, axis_of_heading, block_passes
-from coverage.plant import Plant, Target
-from coverage.rows import Table, group_blocks
+from survey.geo import EnuFrame
+from survey.layout import BlockFrame, block_lines
+from survey.limits import MAX_CAPTURES
+from survey.passes import Pass, PassGeometry, axis_of_heading, block_passes
+from survey.plant import Plant, Target
+from survey.rows import Table, group_blocks
 
 EDGE_MARGIN = 0.1
 """Fraction of the footprint's length and width kept as margin between any table point and

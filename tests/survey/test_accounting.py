@@ -12,22 +12,22 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from coverage.accounting import MIN_GAP_AREA_M2, gaps, measure
-from coverage.camera import CameraModel
-from coverage.footprints import (
+from survey.accounting import MIN_GAP_AREA_M2, gaps, measure
+from survey.camera import CameraModel
+from survey.footprints import (
     pass_footprints,
     plan_footprints,
     polygon_from_ring,
     pose_footprint,
     ring_lonlat,
 )
-from coverage.limits import MAX_ID_CHARS
-from coverage.passes import refly_id
-from coverage.planner import CoveragePlan
-from coverage.plant import plant_from_geojson
-from coverage.projection import Pose
-from coverage.synth import BlockLayout, plant_document
-from tests.coverage.helpers import OVERLAY_NOISE_M2, THERMAL, plan_of, small_plant
+from survey.limits import MAX_ID_CHARS
+from survey.passes import refly_id
+from survey.planner import CoveragePlan
+from survey.plant import plant_from_geojson
+from survey.projection import Pose
+from survey.synth import BlockLayout, plant_document
+from tests.survey.helpers import OVERLAY_NOISE_M2, THERMAL, plan_of, small_plant
 
 PROPERTY = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from coverage import limits
-from coverage.bounded import MalformedInput, load_json, load_xml
-from coverage.files import FileProblem, read_bytes, read_plant
-from coverage.kml import kml_features
-from coverage.plant import PlantError, plant_from_features, plant_from_geojson
-from tests.coverage.helpers import METRE_IN_DEG, collection, feature, square
+from survey import limits
+from survey.bounded import MalformedInput, load_json, load_xml
+from survey.files import FileProblem, read_bytes, read_plant
+from survey.kml import kml_features
+from survey.plant import PlantError, plant_from_features, plant_from_geojson
+from tests.survey.helpers import METRE_IN_DEG, collection, feature, square
 
 LON, LAT = -5.9876, 37.4419
 

@@ -1,4 +1,4 @@
-"""Decoding JSON and XML text within the bounds of `coverage.limits`: size, nesting depth,
+"""Decoding JSON and XML text within the bounds of `survey.limits`: size, nesting depth,
 number length, no NaN/Infinity, no XML entities or external references. Pure: text in, a
 decoded tree out, or MalformedInput with the reason."""
 
@@ -10,7 +10,7 @@ from typing import Any
 
 from lxml import etree
 
-from coverage.limits import MAX_FILE_BYTES, MAX_NESTING_DEPTH, MAX_NUMBER_CHARS
+from survey.limits import MAX_FILE_BYTES, MAX_NESTING_DEPTH, MAX_NUMBER_CHARS
 
 _DECLARATION = re.compile(rb"<!(doctype|entity)", re.IGNORECASE)
 

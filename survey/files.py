@@ -1,5 +1,5 @@
-"""The file edge of `coverage`, its only I/O: reading plants (GeoJSON, KML, KMZ), cameras
-(a preset name or a TOML file) and plan files within the bounds of `coverage.limits`, and
+"""The file edge of `survey`, its only I/O: reading plants (GeoJSON, KML, KMZ), cameras
+(a preset name or a TOML file) and plan files within the bounds of `survey.limits`, and
 writing plans and other GeoJSON atomically. Every failure is a FileProblem whose message
 starts with the path and says why."""
 
@@ -13,13 +13,13 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from coverage.bounded import MalformedInput, check_size, load_json, load_xml
-from coverage.camera import PRESETS, CameraModel, camera_from_toml, camera_preset
-from coverage.kml import kml_features
-from coverage.limits import MAX_FILE_BYTES
-from coverage.plan_doc import PlanDocumentError, plan_from_document, plan_to_document
-from coverage.planner import CoveragePlan
-from coverage.plant import Plant, PlantError, plant_from_features, plant_from_geojson
+from survey.bounded import MalformedInput, check_size, load_json, load_xml
+from survey.camera import PRESETS, CameraModel, camera_from_toml, camera_preset
+from survey.kml import kml_features
+from survey.limits import MAX_FILE_BYTES
+from survey.plan_doc import PlanDocumentError, plan_from_document, plan_to_document
+from survey.planner import CoveragePlan
+from survey.plant import Plant, PlantError, plant_from_features, plant_from_geojson
 
 KML_SUFFIXES = (".kml",)
 KMZ_SUFFIXES = (".kmz",)
@@ -93,7 +93,7 @@ def read_plant(path: str | Path) -> Plant:
 
 
 def read_camera(spec: str) -> CameraModel:
-    """A camera preset by name, or a camera TOML file (see coverage.camera)."""
+    """A camera preset by name, or a camera TOML file (see survey.camera)."""
     if spec in PRESETS:
         return camera_preset(spec)
     p = Path(spec)
