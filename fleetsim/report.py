@@ -24,7 +24,10 @@ from typing import Any
 from agent.kb.state import MissionState, WaypointState
 from agent.track import read_track
 from fleetsim.runner import MAX_ATTEMPTS, SimRun
-from ground.report_map import draw_routes
+from ground.report import Conditions
+from ground.report import write_report as write_mission_report
+from ground.report_map import CoverageLayer, draw_routes
+from survey.planner import CoveragePlan
 
 
 def _log_events(path: Path) -> Iterator[dict[str, Any]]:
@@ -120,8 +123,12 @@ def summarise(run: SimRun) -> dict[str, Any]:
     }
 
 
-def write_report(run: SimRun) -> dict[str, Any]:
-    """Write summary.json, map.png and captures/ under the run's output folder."""
+def write_report(run: SimRun, plan: CoveragePlan | None = None,
+                 conditions: Conditions | None = None) -> dict[str, Any]:
+    """Write summary.json, map.png, captures/ and the mission report built from the
+    captures' sidecars (`ground.report`: footprints, routes, geo.txt, PV-Hawk layout) under
+    the run's output folder. With the coverage `plan` flown, the summary's coverage keys are
+    the report's, recomputed from the sidecars' footprints."""
     out = run.options.out
     out.mkdir(parents=True, exist_ok=True)
     summary = summarise(run)
@@ -132,14 +139,21 @@ def write_report(run: SimRun) -> dict[str, Any]:
         source = drone.folder / "captures" / state.mission_id
         if source.is_dir():
             shutil.copytree(source, captures / drone_id, dirs_exist_ok=True)
-    summary["map"] = str(draw_map(run, state, out / "map.png"))
+    report = write_mission_report(captures, out, plan=plan, conditions=conditions,
+                                  draw_map=False)
+    if report.coverage is not None:
+        summary.update(report.coverage.summary())
+    summary["warnings"] = report.summary["warnings"]
+    summary["report"] = str(out / "report.json")
+    summary["map"] = str(draw_map(run, state, out / "map.png", report.coverage_layer()))
     summary["captures"] = str(captures)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
     summary["summary"] = str(out / "summary.json")
     return summary
 
 
-def draw_map(run: SimRun, state: MissionState, path: Path) -> Path:
+def draw_map(run: SimRun, state: MissionState, path: Path,
+             coverage: CoverageLayer | None = None) -> Path:
     waypoints = {w.id: (w.lat, w.lon) for w in run.spec.waypoints}
     flown = {d: read_track(drone.folder / "track.csv") for d, drone in run.fleet.drones.items()}
     failed = {d: track[-1] for d, track in flown.items()
@@ -149,7 +163,7 @@ def draw_map(run: SimRun, state: MissionState, path: Path) -> Path:
                   if s.state is WaypointState.FAILED]
     return draw_routes(
         path, waypoints, run.planned_routes or {}, starts=starts, flown=flown, failed=failed,
-        unassigned=unassigned,
+        unassigned=unassigned, coverage=coverage,
         title=f"{len(run.fleet.drones)} drones, {len(waypoints)} waypoints"
               + (f" — {', '.join(e.description for e in run.events)}" if run.events else ""),
     )

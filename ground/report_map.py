@@ -139,7 +139,7 @@ def _draw_coverage(ax: Any, layer: CoverageLayer, xy: Callable[[Sequence[LatLon]
     fill(layer.tables, f"tables ({len(layer.tables)})", facecolor=TABLE_COLOUR,
          edgecolor="0.45", lw=0.4, zorder=0)
     fill(layer.gaps, f"not covered ({len(layer.gaps)})", facecolor=GAP_COLOUR, edgecolor="none",
-         alpha=0.85, zorder=0.5)
+         zorder=0.5)
     for k, ring in enumerate(layer.rejected):
         pts = xy(list(ring))
         ax.plot(pts[:, 0], pts[:, 1], "--", color=REJECTED_COLOUR, lw=0.8, zorder=0.6,

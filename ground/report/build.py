@@ -116,14 +116,14 @@ def _text(summary: dict[str, Any], conditions: Conditions | None) -> str:
 def write_report(captures_dir: Path, out: Path, *, plan: CoveragePlan | None = None,
                  conditions: Conditions | None = None, draw_map: bool = True) -> MissionReport:
     """Read every sidecar under `captures_dir` and write the report folder `out` (see the
-    module's table). A bad sidecar, a missing frame, a frame without footprint is a problem
-    listed with its file and reason; the report goes on. `draw_map=False` leaves map.png to
+    module's table). A bad sidecar, a missing frame, a frame without footprint (when coverage
+    is asked for) is a problem listed with its file and reason; the report goes on. `draw_map=False` leaves map.png to
     the caller (the simulation draws its planned routes over `coverage_layer()`)."""
     out.mkdir(parents=True, exist_ok=True)
     captures = load_captures(captures_dir, skip=out)
     problems = list(captures.problems)
     usable = captures.usable
-    for capture in usable:
+    for capture in usable if plan is not None else ():
         if capture.sidecar.footprint is None:
             problems.append(Problem(capture.sidecar_path.name,
                                     "no footprint: the frame counts for no coverage"))

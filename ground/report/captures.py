@@ -74,13 +74,16 @@ def _sidecar_files(root: Path, skip: Path | None) -> list[Path]:
 
 
 def load_captures(root: Path, *, skip: Path | None = None) -> CaptureSet:
-    """Every sidecar under `root` (not under `skip`, the report's own folder)."""
+    """Every sidecar under `root`, not under `skip` (the report's own folder, when it lies
+    inside `root`)."""
     result = CaptureSet()
     if not root.is_dir():
         result.problems.append(Problem(str(root), "not a folder of captures"))
         return result
     seen: dict[str, Path] = {}
-    for path in _sidecar_files(root, skip.resolve() if skip is not None else None):
+    inside = skip is not None and skip.resolve() != root.resolve() \
+        and skip.resolve().is_relative_to(root.resolve())
+    for path in _sidecar_files(root, skip.resolve() if skip is not None and inside else None):
         name = str(path.relative_to(root))
         try:
             sidecar = read_sidecar(path)

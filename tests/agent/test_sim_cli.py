@@ -11,6 +11,7 @@ from typing import Any
 import pymap3d
 import pytest
 
+from tests.exiftool import read_tags
 from tests.support import ProcessGroup
 
 pytestmark = pytest.mark.slow
@@ -45,6 +46,16 @@ def test_three_drones_inspect_twelve_waypoints(procs: ProcessGroup, tmp_path: Pa
     assert len(captures) >= 12
     meta = json.loads(captures[0].read_text())
     assert {"waypoint_id", "lat", "lon", "ok", "scores"} <= set(meta)
+    report = json.loads(Path(summary["report"]).read_text())
+    assert report["captures"] == len(captures) and report["problems"] == []
+    frames = [c.with_name(json.loads(c.read_text())["file"]) for c in captures]
+    tags = read_tags(frames)
+    for sidecar, frame in zip(captures, frames, strict=True):
+        position = json.loads(sidecar.read_text())
+        t = tags[frame.name]
+        e, n, _ = pymap3d.geodetic2enu(t["Composite:GPSLatitude"], t["Composite:GPSLongitude"],
+                                       0.0, position["lat"], position["lon"], 0.0)
+        assert (e * e + n * n) ** 0.5 < 1.0, frame.name  # within a metre of the sidecar
 
 
 @pytest.mark.parametrize(
