@@ -6,10 +6,9 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import sys
 from typing import Any
 
-MAX_MESSAGE_CHARS = 400
+from pvswarm.errors import fail
 
 
 def add_parser(subparsers: Any) -> None:
@@ -54,11 +53,7 @@ def add_parser(subparsers: Any) -> None:
 
 
 def _fail(message: str) -> int:
-    line = " ".join(message.split())
-    if len(line) > MAX_MESSAGE_CHARS:
-        line = line[:MAX_MESSAGE_CHARS - 3] + "..."
-    sys.stderr.write(f"pvswarm plan: error: {line}\n")
-    return 2
+    return fail("plan", message)
 
 
 def _plan(args: argparse.Namespace) -> int:

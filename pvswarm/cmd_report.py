@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-MAX_MESSAGE_CHARS = 400
+from pvswarm.errors import fail
 
 
 def add_parser(subparsers: Any) -> None:
@@ -38,11 +38,7 @@ def add_parser(subparsers: Any) -> None:
 
 
 def _fail(message: str) -> int:
-    line = " ".join(message.split())
-    if len(line) > MAX_MESSAGE_CHARS:
-        line = line[:MAX_MESSAGE_CHARS - 3] + "..."
-    sys.stderr.write(f"pvswarm report: error: {line}\n")
-    return 2
+    return fail("report", message)
 
 
 def _report(args: argparse.Namespace) -> int:

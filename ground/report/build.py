@@ -116,9 +116,10 @@ def _text(summary: dict[str, Any], conditions: Conditions | None) -> str:
 def write_report(captures_dir: Path, out: Path, *, plan: CoveragePlan | None = None,
                  conditions: Conditions | None = None, draw_map: bool = True) -> MissionReport:
     """Read every sidecar under `captures_dir` and write the report folder `out` (see the
-    module's table). A bad sidecar, a missing frame, a frame without footprint (when coverage
-    is asked for) is a problem listed with its file and reason; the report goes on. `draw_map=False` leaves map.png to
-    the caller (the simulation draws its planned routes over `coverage_layer()`)."""
+    module's list). A bad sidecar, a missing frame, a frame without footprint (when coverage
+    is asked for) is a problem listed with its file and reason; the report goes on.
+    `draw_map=False` leaves map.png to the caller (the simulation draws its planned routes
+    over `coverage_layer()`)."""
     out.mkdir(parents=True, exist_ok=True)
     captures = load_captures(captures_dir, skip=out)
     problems = list(captures.problems)

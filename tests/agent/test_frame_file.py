@@ -8,6 +8,7 @@ import io
 import json
 import math
 import xml.etree.ElementTree as ET
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from agent.capture.store import CaptureStore
 from tests.exiftool import read_tags
 from tests.report.helpers import sidecar_doc
 
+Case = tuple[dict[str, Any], dict[str, Any]]
 DJI_TAGS = {
     "AbsoluteAltitude": "abs_alt_m", "RelativeAltitude": "rel_alt_m",
     "GimbalPitchDegree": "gimbal_pitch_deg", "GimbalRollDegree": "gimbal_roll_deg",
@@ -69,6 +71,14 @@ def tags(written: dict[str, tuple[Path, dict[str, Any]]]) -> dict[str, dict[str,
     return read_tags([path for path, _ in written.values()])
 
 
+@pytest.fixture(params=list(CASES))
+def case(request: pytest.FixtureRequest, written: dict[str, tuple[Path, dict[str, Any]]],
+         tags: dict[str, dict[str, Any]]) -> Case:
+    """(the sidecar meta, the tags exiftool read) of one written frame."""
+    path, meta = written[request.param]
+    return meta, tags[path.name]
+
+
 def test_rgb_is_jpeg_and_thermal_is_a_16_bit_single_channel_tiff(
         written: dict[str, tuple[Path, dict[str, Any]]], tags: dict[str, dict[str, Any]]) -> None:
     assert tags["rgb-ne.jpg"]["File:FileType"] == "JPEG"
@@ -80,12 +90,8 @@ def test_rgb_is_jpeg_and_thermal_is_a_16_bit_single_channel_tiff(
     assert thermal["IFD0:PhotometricInterpretation"] == 1  # grey, min-is-black
 
 
-@pytest.mark.parametrize("name", list(CASES))
-def test_gps_lies_within_a_metre_of_the_sidecar(
-        name: str, written: dict[str, tuple[Path, dict[str, Any]]],
-        tags: dict[str, dict[str, Any]]) -> None:
-    path, meta = written[name]
-    t = tags[path.name]
+def test_gps_lies_within_a_metre_of_the_sidecar(case: Case) -> None:
+    meta, t = case
     e, n, _ = pymap3d.geodetic2enu(t["Composite:GPSLatitude"], t["Composite:GPSLongitude"], 0.0,
                                    meta["lat"], meta["lon"], 0.0)
     assert math.hypot(e, n) < 0.01  # well within the 1 m asked
@@ -96,14 +102,9 @@ def test_gps_lies_within_a_metre_of_the_sidecar(
     assert t["GPS:GPSAltitudeRef"] == (0 if expected_alt >= 0 else 1)
 
 
-@pytest.mark.parametrize("name", list(CASES))
-def test_capture_time_and_camera_are_tagged(
-        name: str, written: dict[str, tuple[Path, dict[str, Any]]],
-        tags: dict[str, dict[str, Any]]) -> None:
-    path, meta = written[name]
-    t = tags[path.name]
+def test_capture_time_and_camera_are_tagged(case: Case) -> None:
+    meta, t = case
     millis = round(meta["at"] * 1000)
-    from datetime import UTC, datetime
     when = datetime.fromtimestamp(millis // 1000, UTC)
     assert t["ExifIFD:DateTimeOriginal"] == when.strftime("%Y:%m:%d %H:%M:%S")
     assert t["Composite:SubSecDateTimeOriginal"] == (
@@ -120,12 +121,8 @@ def test_capture_time_and_camera_are_tagged(
         10_000 / camera["pixel_pitch_um"], rel=1e-5)
 
 
-@pytest.mark.parametrize("name", list(CASES))
-def test_dji_xmp_holds_the_pose_as_dji_writes_it(
-        name: str, written: dict[str, tuple[Path, dict[str, Any]]],
-        tags: dict[str, dict[str, Any]]) -> None:
-    path, meta = written[name]
-    t = tags[path.name]
+def test_dji_xmp_holds_the_pose_as_dji_writes_it(case: Case) -> None:
+    meta, t = case
     for tag, key in DJI_TAGS.items():
         read = t.get(f"XMP-drone-dji:{tag}")
         if meta[key] is None:
