@@ -121,6 +121,14 @@ class Sidecar(msgspec.Struct, frozen=True, kw_only=True):
         return doc
 
 
+def nulls_for_non_finite(meta: Mapping[str, Any]) -> dict[str, Any]:
+    """`meta` with NaN and infinite top-level numbers as null: what an autopilot reports for
+    a value it does not know (MAVSDK's NaN altitude) becomes JSON's "unknown", not invalid
+    JSON."""
+    return {key: None if isinstance(value, float) and not math.isfinite(value) else value
+            for key, value in meta.items()}
+
+
 def _check_footprint(ring: tuple[tuple[float, float], ...]) -> None:
     if not MIN_RING_POSITIONS <= len(ring) <= MAX_FOOTPRINT_POSITIONS:
         raise SidecarError(f"footprint: a closed ring of {MIN_RING_POSITIONS} to "

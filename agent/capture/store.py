@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from agent.capture.frame_file import write_frame
+from agent.capture.sidecar import nulls_for_non_finite
 from agent.capture.sources import Frame
 
 
@@ -21,6 +22,7 @@ class CaptureStore:
     def save(self, mission_id: str, capture_id: str, frame: Frame, meta: dict[str, Any]) -> Path:
         folder = self.root / mission_id
         folder.mkdir(parents=True, exist_ok=True)
+        meta = nulls_for_non_finite(meta)
         path = write_frame(folder, capture_id, frame, {"mission_id": mission_id, **meta})
         tmp = folder / f".{capture_id}.json.tmp"
         tmp.write_text(json.dumps({"mission_id": mission_id, **meta, "file": path.name},

@@ -199,3 +199,12 @@ def test_the_store_writes_a_sidecar_the_reader_takes(tmp_path: Path) -> None:
     assert sidecar.file == path.name and sidecar.mission_id == "m1"
     assert json.loads(path.with_suffix(".json").read_text())["camera"]["kind"] == "thermal"
     assert not list(tmp_path.rglob(".*"))  # no temporary file left behind
+
+
+def test_an_unknown_altitude_reported_as_nan_is_stored_as_null(tmp_path: Path) -> None:
+    meta = sidecar_doc(abs_alt_m=float("nan"))
+    del meta["file"]
+    path = CaptureStore(tmp_path).save("m1", meta["capture_id"], _frame("thermal"), meta)
+    sidecar = read_sidecar(path.with_suffix(".json"))
+    assert sidecar.abs_alt_m is None and sidecar.gps_altitude_m == sidecar.rel_alt_m
+    assert Image.open(path).getexif().get_ifd(0x8825) != {}  # still geotagged
