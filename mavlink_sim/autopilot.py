@@ -1,6 +1,9 @@
 """One stub vehicle as a sans-IO connection: decoded MAVLink and clock readings in, MAVLink
 messages (with the sending component) out. Like h11's Connection it owns no socket and no
 timer; the endpoint feeds it and sends what it returns.
+
+Components of one vehicle (system id instance+1): the autopilot (1) with its camera trigger
+and gimbal manager, the camera (100) and the gimbal device (154, unless built without one).
 """
 
 from __future__ import annotations
@@ -10,12 +13,15 @@ from typing import Any
 
 import structlog
 
-from mavlink_sim.camera import Camera
+from coverage.camera import CameraModel
+from mavlink_sim.bounds import Command
+from mavlink_sim.camera import Camera, Pose
 from mavlink_sim.commander import Commander
-from mavlink_sim.commands import HOUSEKEEPING, Command, CommandHandler, Outgoing, Output
+from mavlink_sim.commands import HOUSEKEEPING, CommandHandler, Outgoing, Output
 from mavlink_sim.dialect import AUTOPILOT_COMPID, CAMERA_COMPID, MAVLinkMessage, mavlink
 from mavlink_sim.events import (
     CaptureRequested,
+    MissionCommand,
     MissionCurrentChanged,
     MissionCurrentRequested,
     MissionItemReached,
@@ -23,21 +29,29 @@ from mavlink_sim.events import (
     StatusText,
 )
 from mavlink_sim.faults import FaultSchedule, FaultSpec
+from mavlink_sim.geofence import Geofence, areas_from_items
+from mavlink_sim.gimbal import GIMBAL_COMPID, Gimbal
 from mavlink_sim.mission_protocol import MissionProtocol
 from mavlink_sim.navigator import Navigator
 from mavlink_sim.params import ParamProtocol, ParamStore
-from mavlink_sim.streams import PROFILES, StreamSchedule, wall_rate
+from mavlink_sim.payload import PayloadCommands
+from mavlink_sim.rotation import from_euler, multiply
+from mavlink_sim.streams import PROFILES, StreamSchedule, Ticker
 from mavlink_sim.telemetry import Now, Telemetry
+from mavlink_sim.trigger import CameraTrigger
 from mavlink_sim.vehicle import Home, Vehicle, VehicleConfig
 
 M = mavlink
 CONTROL_STEP_S = 0.1
 REACHED_REPEATS = 10
 PARAM_MESSAGES = {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
+HEARTBEAT_HZ = 1.0
+GIMBAL_ATTITUDE_HZ = 10.0
+GIMBAL_STATUS_HZ = 1.0
 
 
 class Autopilot:
-    """A PX4-like autopilot (compid 1) with its camera (compid 100) for instance `instance`."""
+    """A PX4-like autopilot (compid 1) with its camera and gimbal for instance `instance`."""
 
     def __init__(
         self,
@@ -49,20 +63,29 @@ class Autopilot:
         params: dict[str, float] | None = None,
         config: VehicleConfig | None = None,
         faults: list[FaultSpec] | None = None,
+        camera: CameraModel | None = None,
+        gimbal: bool = True,
     ) -> None:
         self.instance = instance
         self.sysid = instance + 1
         self.speedup = speedup
         self.log = structlog.get_logger().bind(drone_id=f"stub-{instance}", sysid=self.sysid)
-        self.params = ParamStore(params)
-        self.params.set("MAV_SYS_ID", self.sysid)
         self.vehicle = Vehicle(home, config)
+        self.params = ParamStore(
+            {"BAT1_CAPACITY": self.vehicle.battery.config.capacity_mah, **(params or {})}
+        )
+        self.params.set("MAV_SYS_ID", self.sysid)
         self.navigator = Navigator(self.vehicle, self.params)
         self.runner = self.navigator.runner
         self.commander = Commander(self.vehicle, self.navigator, self.params)
         self.missions = MissionProtocol(self.sysid)
         self.param_protocol = ParamProtocol(self.params, self.sysid)
-        self.camera = Camera()
+        self.camera = Camera(camera)
+        self.trigger = CameraTrigger(self.params)
+        self.gimbal = Gimbal(self.sysid) if gimbal else None
+        self.payload = PayloadCommands(
+            camera=self.camera, trigger=self.trigger, gimbal=self.gimbal, vehicle=self.vehicle
+        )
         self.telemetry = Telemetry(
             sysid=self.sysid,
             vehicle=self.vehicle,
@@ -72,13 +95,18 @@ class Autopilot:
             runner=self.runner,
         )
         self.streams = StreamSchedule(PROFILES[profile], speedup)
+        self._tickers: list[tuple[Ticker, int, Any]] = [
+            (Ticker(HEARTBEAT_HZ, speedup), CAMERA_COMPID, lambda now: self.camera.heartbeat())
+        ]
+        if self.gimbal is not None:
+            self._add_gimbal(self.gimbal)
         self.commands = CommandHandler(
             sysid=self.sysid,
             vehicle=self.vehicle,
             navigator=self.navigator,
             commander=self.commander,
             runner=self.runner,
-            camera=self.camera,
+            payload=self.payload,
             streams=self.streams,
             telemetry=self.telemetry,
         )
@@ -89,11 +117,31 @@ class Autopilot:
         self.gps_restore_at: float | None = None
         self.airborne_since: float | None = None
         self.bad_frames = 0
-        self._own_components = {(self.sysid, AUTOPILOT_COMPID), (self.sysid, CAMERA_COMPID)}
+        self.swaps = 0
+        self._own_components = {
+            (self.sysid, c) for c in (AUTOPILOT_COMPID, CAMERA_COMPID, GIMBAL_COMPID)
+        }
         self._last_sim: float | None = None
         self._reached = -1
         self._reached_repeats = REACHED_REPEATS
-        self._camera_hb_next = 0.0
+
+    def _add_gimbal(self, gimbal: Gimbal) -> None:
+        v = self.vehicle
+        self.telemetry.builders[M.MAVLINK_MSG_ID_GIMBAL_MANAGER_INFORMATION] = (
+            lambda now: gimbal.manager_information(now.boot_ms)
+        )
+        self.telemetry.builders[M.MAVLINK_MSG_ID_GIMBAL_MANAGER_STATUS] = (
+            lambda now: gimbal.manager_status(now.boot_ms)
+        )
+        self.streams.add(M.MAVLINK_MSG_ID_GIMBAL_MANAGER_STATUS, GIMBAL_STATUS_HZ)
+        self._tickers += [
+            (Ticker(HEARTBEAT_HZ, self.speedup), GIMBAL_COMPID, lambda now: gimbal.heartbeat()),
+            (
+                Ticker(GIMBAL_ATTITUDE_HZ, self.speedup),
+                GIMBAL_COMPID,
+                lambda now: gimbal.attitude_status(now.boot_ms, v.heading, v.yaw_rate),
+            ),
+        ]
 
     # --- inputs -------------------------------------------------------------------------
 
@@ -107,13 +155,15 @@ class Autopilot:
         kind = msg.get_type()
         out: list[Output] = []
         if kind == "HEARTBEAT":
-            out.extend(self.commander.heard_gcs(now.link))
+            out.extend(self.commander.heard_heartbeat(msg.type, now.link))
         elif self.missions.handles(kind):
             out.extend(self._from_autopilot(self.missions.handle(msg, sender, now.link)))
         elif kind in PARAM_MESSAGES:
             out.extend((AUTOPILOT_COMPID, m) for m in self.param_protocol.handle(msg))
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             out.extend(self._command(Command.from_message(msg, sender), now))
+        elif kind == "GIMBAL_MANAGER_SET_ATTITUDE" and msg.target_system in (self.sysid, 0):
+            self.payload.set_attitude(msg, sender)
         elif kind == "TIMESYNC" and msg.tc1 == 0:
             out.append((AUTOPILOT_COMPID, M.MAVLink_timesync_message(int(now.sim * 1e9), msg.ts1)))
         elif kind == "PING" and msg.target_system == 0:
@@ -162,19 +212,67 @@ class Autopilot:
         self._last_sim = now.sim
         remaining = max(0.0, now.sim - last)
         out: list[Output] = []
+        t = last
         while remaining > 1e-9:
             dt = min(CONTROL_STEP_S, remaining)
             remaining -= dt
             setpoint, events = self.navigator.update(dt)
             out.extend(events)
+            start = (self.vehicle.body.north, self.vehicle.body.east, self.vehicle.body.alt)
             happened = self.vehicle.step(dt, setpoint)
+            if self.gimbal is not None:
+                self.gimbal.step(dt, self.vehicle.heading)
             if "takeoff" in happened and self.airborne_since is None:
-                self.airborne_since = now.sim - remaining
+                self.airborne_since = t + dt
+            out.extend(self._triggered(start, t, t + dt, now))
             out.extend(self.commander.on_vehicle_events(happened))
             out.extend(self.commander.update(dt, now.link))
+            t += dt
         for _ in range(self.camera.due(now.sim)):
             out.append(CaptureRequested("interval"))
         return out
+
+    def _triggered(
+        self, start: tuple[float, float, float], t0: float, t1: float, now: Now
+    ) -> list[Output]:
+        """CAMERA_TRIGGER and the capture of each trigger shot in this control step."""
+        b = self.vehicle.body
+        out: list[Output] = []
+        for s in self.trigger.update((start[0], start[1]), (b.north, b.east), t0, t1):
+            north, east = start[0] + s * (b.north - start[0]), start[1] + s * (b.east - start[1])
+            alt = start[2] + s * (b.alt - start[2])
+            t = t0 + s * (t1 - t0)
+            pose = self.pose(now, north=north, east=east, alt=alt, sim_time=t)
+            seq = self.trigger.next_seq()
+            out.append((AUTOPILOT_COMPID, M.MAVLink_camera_trigger_message(int(t * 1e6), seq)))
+            out.append(CaptureRequested("trigger", pose))
+        return out
+
+    def pose(
+        self,
+        now: Now,
+        *,
+        north: float | None = None,
+        east: float | None = None,
+        alt: float | None = None,
+        sim_time: float | None = None,
+    ) -> Pose:
+        """The camera's pose: where the vehicle is (or was earlier in this step), and the
+        vehicle's attitude, or with a gimbal its heading and the gimbal's attitude."""
+        v = self.vehicle
+        b = v.body
+        lat, lon = v.position_at(
+            b.north if north is None else north, b.east if east is None else east
+        )
+        alt_amsl = b.alt if alt is None else alt
+        if self.gimbal is not None:
+            q = multiply(from_euler(0.0, 0.0, v.heading), self.gimbal.quaternion())
+        else:
+            q = self.telemetry.current_quaternion()
+        t = now.sim if sim_time is None else sim_time
+        boot_ms = int(t * 1000) & 0xFFFFFFFF
+        unix = now.unix - (now.sim - t) / max(self.speedup, 1e-9)
+        return Pose(lat, lon, alt_amsl, alt_amsl - v.home.alt, q, boot_ms, unix)
 
     def _streams(self, now: Now) -> list[Output]:
         out: list[Output] = []
@@ -192,9 +290,9 @@ class Autopilot:
                 out.append(
                     (AUTOPILOT_COMPID, M.MAVLink_mission_item_reached_message(self._reached))
                 )
-        if now.link >= self._camera_hb_next:
-            self._camera_hb_next = now.link + 1.0 / wall_rate(1.0, self.speedup)
-            out.append((CAMERA_COMPID, self.camera.heartbeat()))
+        for ticker, compid, build in self._tickers:
+            if ticker.due(now.link):
+                out.append((compid, build(now)))
         return out
 
     # --- events to messages -------------------------------------------------------------
@@ -214,10 +312,7 @@ class Autopilot:
                 sent.append((AUTOPILOT_COMPID, M.MAVLink_statustext_message(item.severity, text)))
                 self.log.info("statustext", text=item.text, severity=item.severity)
             elif isinstance(item, MissionReplaced):
-                if item.mission_type == M.MAV_MISSION_TYPE_MISSION:
-                    self.navigator.load_mission(self.missions.mission)
-                    self._reached, self._reached_repeats = -1, REACHED_REPEATS
-                    sent.append((AUTOPILOT_COMPID, self.telemetry.mission_current(now)))
+                self._mission_replaced(item, now, sent)
             elif isinstance(item, MissionCurrentRequested):
                 queue[:0] = self.runner.set_current(item.seq)
             elif isinstance(item, MissionCurrentChanged):
@@ -227,9 +322,43 @@ class Autopilot:
                 self._reached, self._reached_repeats = item.seq, 0
                 sent.append((AUTOPILOT_COMPID, M.MAVLink_mission_item_reached_message(item.seq)))
             elif isinstance(item, CaptureRequested):
-                q = self.telemetry.current_quaternion()
-                sent.append((CAMERA_COMPID, self.camera.captured(self.vehicle, now.boot_ms, q)))
+                pose = item.pose or self.pose(now)
+                sent.append((CAMERA_COMPID, self.camera.capture(pose, now.sim)))
+            elif isinstance(item, MissionCommand):
+                own = (self.sysid, AUTOPILOT_COMPID)
+                cmd = Command(item.command, item.params, None, self.sysid, AUTOPILOT_COMPID, own)
+                answer = self.commands.handle(cmd, now)
+                queue[:0] = [o for o in answer if not _is_ack(o)]
         return sent if self.link_up(now) else []
+
+    def _mission_replaced(self, item: MissionReplaced, now: Now, sent: list[Outgoing]) -> None:
+        plan = self.missions.plans[item.mission_type]
+        if item.mission_type == M.MAV_MISSION_TYPE_MISSION:
+            self.navigator.load_mission(plan)
+            self._reached, self._reached_repeats = -1, REACHED_REPEATS
+            sent.append((AUTOPILOT_COMPID, self.telemetry.mission_current(now)))
+        elif item.mission_type == M.MAV_MISSION_TYPE_FENCE:
+            self.commander.geofence = Geofence(areas_from_items(plan.items))
+        elif item.mission_type == M.MAV_MISSION_TYPE_RALLY:
+            self.navigator.rally_points = tuple((it.x, it.y) for it in plan.items)
+
+    # --- the ground crew ----------------------------------------------------------------
+
+    def swap_battery(self, now: Now) -> str | None:
+        """Put in a full battery; the reason when it cannot be done (only landed, disarmed)."""
+        v = self.vehicle
+        if self.crashed:
+            return "the vehicle has crashed"
+        if not v.on_ground:
+            return "the vehicle is in the air"
+        if v.armed:
+            return "the vehicle is armed"
+        v.battery.replace()
+        v.motors_ok = True
+        self.commander.battery_swapped()
+        self.swaps += 1
+        self.log.info("battery_swapped", swaps=self.swaps, sim_time=round(now.sim, 2))
+        return None
 
     # --- faults -------------------------------------------------------------------------
 
@@ -302,6 +431,7 @@ class Autopilot:
             "home": {"lat": v.home.lat, "lon": v.home.lon, "alt_amsl_m": v.home.alt},
             "battery_pct": round(v.battery.remaining * 100, 2),
             "battery_v": round(v.battery.voltage, 3),
+            "battery_swaps": self.swaps,
             "gps_fix": v.gps_ok,
             "mission": {
                 "count": plan.count,
@@ -309,7 +439,14 @@ class Autopilot:
                 "finished": self.runner.finished,
                 "last_reached": self._reached,
             },
+            "fence_items": self.missions.plans[M.MAV_MISSION_TYPE_FENCE].count,
+            "rally_points": len(self.navigator.rally_points),
+            "fence_breach": self.commander.fence_breach,
             "images_captured": self.camera.image_count,
+            "camera": self.camera.model.name,
+            "camera_triggers": self.trigger.seq,
+            "gimbal": None if self.gimbal is None else self._gimbal_snapshot(self.gimbal),
+            "datalink_lost": self.commander.datalink_lost,
             "faults": {
                 "crashed": self.crashed,
                 "link_down": now.link < self.link_down_until,
@@ -320,3 +457,16 @@ class Autopilot:
             },
             "bad_frames": self.bad_frames,
         }
+
+    @staticmethod
+    def _gimbal_snapshot(gimbal: Gimbal) -> dict[str, Any]:
+        return {
+            "pitch_deg": round(math.degrees(gimbal.pitch.angle), 2),
+            "yaw_deg": round(math.degrees(gimbal.yaw.angle), 2),
+            "roll_deg": round(math.degrees(gimbal.roll.angle), 2),
+            "primary_control": list(gimbal.primary),
+        }
+
+
+def _is_ack(output: Output) -> bool:
+    return isinstance(output, tuple) and output[1].get_type() == "COMMAND_ACK"

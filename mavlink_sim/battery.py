@@ -100,6 +100,12 @@ class Battery:
         self.consumed_mah += used_mah
         self.remaining = max(0.0, self.remaining - used_mah / self.config.capacity_mah)
 
+    def replace(self) -> None:
+        """A fresh, full pack of the same kind (a battery swap on the ground)."""
+        self.remaining = 1.0
+        self.current_a = 0.0
+        self.consumed_mah = 0.0
+
     def set_remaining(self, fraction: float) -> None:
         """Jump to a charge level (fault injection: a sudden drop)."""
         fraction = min(1.0, max(0.0, fraction))

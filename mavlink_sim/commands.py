@@ -1,10 +1,16 @@
 """COMMAND_LONG / COMMAND_INT handling with the answers PX4 gives (sans-IO).
 
-Every command addressed to the autopilot (or broadcast) gets a COMMAND_ACK; camera commands
-are answered by the camera component. Results follow PX4's commander: a refused mode or
-arming is MAV_RESULT_TEMPORARILY_REJECTED, a malformed request DENIED, an unknown command
-UNSUPPORTED. A few choices PX4 leaves to its navigator are made explicit here: a reposition
-outside [-90, 90] / [-180, 180] is DENIED, as is a negative or NaN speed.
+Each command is routed to the component it addresses: the autopilot (compid 1; broadcast
+commands too), the camera (100; camera commands sent to all go there) or the gimbal
+device (154); anything else is not ours. Every command gets a COMMAND_ACK from its
+component, except those PX4 itself leaves unanswered (a camera-trigger command with the
+trigger off). Order: a command no component handles is UNSUPPORTED; then the parameter
+bounds of `bounds` are checked (DENIED, nothing changes); then the handler decides.
+Results follow PX4's commander: a refused mode or arming is TEMPORARILY_REJECTED, a
+malformed request DENIED, an unknown command UNSUPPORTED. A few choices PX4 leaves to its
+navigator are made explicit here: a reposition off the globe is DENIED, as is a negative
+speed; a reposition outside the geofence is accepted but not flown ("Reposition is outside
+geofence"), as PX4's navigator does.
 """
 
 from __future__ import annotations
@@ -15,15 +21,19 @@ from dataclasses import dataclass
 
 import structlog
 
-from mavlink_sim.camera import CAMERA_REQUESTS, LEGACY_CAMERA_REQUESTS, Camera
+from mavlink_sim import bounds
+from mavlink_sim.bounds import Command, int_or_none
+from mavlink_sim.camera import CAMERA_REQUESTS, LEGACY_CAMERA_REQUESTS
 from mavlink_sim.commander import FORCE_MAGIC, Commander
 from mavlink_sim.dialect import AUTOPILOT_COMPID, CAMERA_COMPID, MAVLinkMessage, mavlink
-from mavlink_sim.events import CRITICAL, INFO, CaptureRequested, Event, StatusText
+from mavlink_sim.events import CRITICAL, INFO, Event, StatusText
 from mavlink_sim.geo import valid_lat_lon
-from mavlink_sim.mission import GLOBAL_FRAMES, RELATIVE_FRAMES
+from mavlink_sim.gimbal import GIMBAL_COMPID
+from mavlink_sim.mission import RELATIVE_FRAMES
 from mavlink_sim.mission_runner import MissionRunner
 from mavlink_sim.modes import FlightMode, ModeRequest, decode_set_mode, pilot_mode_name
 from mavlink_sim.navigator import Navigator
+from mavlink_sim.payload import PayloadCommands
 from mavlink_sim.streams import StreamSchedule
 from mavlink_sim.telemetry import Now, Telemetry
 from mavlink_sim.vehicle import Home, Vehicle
@@ -49,49 +59,19 @@ CAMERA_COMMANDS = {
     M.MAV_CMD_SET_CAMERA_MODE,
     *LEGACY_CAMERA_REQUESTS,
 }
+# Commands whose acceptance is an operator choosing the flight mode (ends a failsafe delay).
+MODE_COMMANDS = {
+    M.MAV_CMD_DO_SET_MODE,
+    M.MAV_CMD_DO_REPOSITION,
+    M.MAV_CMD_NAV_TAKEOFF,
+    M.MAV_CMD_NAV_LAND,
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    M.MAV_CMD_MISSION_START,
+}
 
 
-@dataclass(frozen=True)
-class Command:
-    """A decoded COMMAND_LONG or COMMAND_INT (positions in degrees, frame None for LONG)."""
-
-    command: int
-    params: tuple[float, float, float, float, float, float, float]
-    frame: int | None
-    target_system: int
-    target_component: int
-    sender: tuple[int, int]
-
-    @classmethod
-    def from_message(cls, msg: MAVLinkMessage, sender: tuple[int, int]) -> Command:
-        if msg.get_type() == "COMMAND_INT":
-            x, y = float(msg.x), float(msg.y)
-            if msg.frame in GLOBAL_FRAMES:
-                x, y = (
-                    (math.nan if msg.x == 0x7FFFFFFF else x * 1e-7),
-                    (math.nan if msg.y == 0x7FFFFFFF else y * 1e-7),
-                )
-            params = (msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z)
-            return cls(
-                msg.command, params, msg.frame, msg.target_system, msg.target_component, sender
-            )
-        params = (
-            msg.param1,
-            msg.param2,
-            msg.param3,
-            msg.param4,
-            msg.param5,
-            msg.param6,
-            msg.param7,
-        )
-        return cls(msg.command, params, None, msg.target_system, msg.target_component, sender)
-
-    def p(self, index: int) -> float:
-        """Parameter `index` (1-based, like the MAVLink spec)."""
-        return float(self.params[index - 1])
-
-
-Result = tuple[int, Sequence["Output | _After"]]
+Result = tuple[int | None, Sequence["Output | _After"]]
+Handler = Callable[[Command, Now], Result]
 
 
 class CommandHandler:
@@ -105,7 +85,7 @@ class CommandHandler:
         navigator: Navigator,
         commander: Commander,
         runner: MissionRunner,
-        camera: Camera,
+        payload: PayloadCommands,
         streams: StreamSchedule,
         telemetry: Telemetry,
     ) -> None:
@@ -114,10 +94,9 @@ class CommandHandler:
         self.navigator = navigator
         self.commander = commander
         self.runner = runner
-        self.camera = camera
         self.streams = streams
         self.telemetry = telemetry
-        self._handlers: dict[int, Callable[[Command, Now], Result]] = {
+        flight: dict[int, Handler] = {
             M.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
             M.MAV_CMD_NAV_TAKEOFF: self._takeoff,
             M.MAV_CMD_NAV_LAND: self._land,
@@ -134,19 +113,22 @@ class CommandHandler:
             M.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_message_interval,
             M.MAV_CMD_GET_MESSAGE_INTERVAL: self._get_message_interval,
             M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._capabilities,
-            M.MAV_CMD_IMAGE_START_CAPTURE: self._image_start,
-            M.MAV_CMD_IMAGE_STOP_CAPTURE: self._image_stop,
-            M.MAV_CMD_DO_DIGICAM_CONTROL: self._digicam,
-            M.MAV_CMD_SET_CAMERA_MODE: self._camera_mode,
-            **{cmd: self._legacy_camera_request for cmd in LEGACY_CAMERA_REQUESTS},
         }
+        autopilot: dict[int, Handler] = {**payload.autopilot_handlers()}
+        autopilot.update(flight)
+        camera: dict[int, Handler] = {**payload.camera_handlers()}
+        self._components: dict[int, dict[int, Handler]] = {
+            AUTOPILOT_COMPID: autopilot,
+            CAMERA_COMPID: camera,
+        }
+        gimbal: dict[int, Handler] = {**payload.gimbal_device_handlers()}
+        if gimbal:
+            self._components[GIMBAL_COMPID] = gimbal
 
     def addressed_component(self, cmd: Command) -> int | None:
-        """The component that answers: autopilot, camera, or None (not for us)."""
+        """The component that answers: autopilot, camera, gimbal, or None (not for us)."""
         if cmd.target_system not in (self.sysid, 0):
             return None
-        if cmd.target_component == CAMERA_COMPID:
-            return CAMERA_COMPID
         if cmd.target_component == 0:
             if cmd.command in CAMERA_COMMANDS or (
                 cmd.command == M.MAV_CMD_REQUEST_MESSAGE
@@ -154,9 +136,7 @@ class CommandHandler:
             ):
                 return CAMERA_COMPID
             return AUTOPILOT_COMPID
-        if cmd.target_component == AUTOPILOT_COMPID:
-            return AUTOPILOT_COMPID
-        return None
+        return cmd.target_component if cmd.target_component in self._components else None
 
     def handle(self, cmd: Command, now: Now, *, reject: bool = False) -> list[Output]:
         """Answer one command; `reject` (fault injection) denies it without acting."""
@@ -166,23 +146,23 @@ class CommandHandler:
         if reject:
             log.info("command_rejected_by_fault", command=cmd.command)
             return [self._ack(compid, cmd, M.MAV_RESULT_DENIED)]
-        if compid == CAMERA_COMPID and cmd.command not in CAMERA_COMMANDS | {
-            M.MAV_CMD_REQUEST_MESSAGE
-        }:
-            return [self._ack(compid, cmd, M.MAV_RESULT_UNSUPPORTED)]
-        if compid == AUTOPILOT_COMPID and cmd.command in LEGACY_CAMERA_REQUESTS:
-            # PX4's autopilot component is no camera; MAVSDK probes it and expects a no.
-            return [self._ack(compid, cmd, M.MAV_RESULT_UNSUPPORTED)]
-        handler = self._handlers.get(cmd.command)
+        handler = self._components[compid].get(cmd.command)
         if handler is None:
-            log.warning("command_unsupported", command=cmd.command, sender=cmd.sender)
+            # PX4's autopilot is no camera; MAVSDK probes every component and expects a no.
+            if compid == AUTOPILOT_COMPID and cmd.command not in LEGACY_CAMERA_REQUESTS:
+                log.warning("command_unsupported", command=cmd.command, sender=cmd.sender)
             return [self._ack(compid, cmd, M.MAV_RESULT_UNSUPPORTED)]
-        if compid == CAMERA_COMPID and cmd.command == M.MAV_CMD_REQUEST_MESSAGE:
-            result, extra = self._camera_request_message(cmd, now)
-        else:
-            result, extra = handler(cmd, now)
+        refusal = bounds.refusal(cmd.command, cmd.params)
+        if refusal is not None:
+            log.warning("command_refused", command=cmd.command, reason=refusal, sender=cmd.sender)
+            return [self._ack(compid, cmd, M.MAV_RESULT_DENIED)]
+        result, extra = handler(cmd, now)
+        if result is None:
+            return []
         if result != M.MAV_RESULT_ACCEPTED:
             log.info("command_refused", command=cmd.command, result=result, params=cmd.params)
+        elif cmd.command in MODE_COMMANDS:
+            self.commander.operator_mode_change()
         ack = self._ack(compid, cmd, result)
         # Messages a request asked for go out before its ACK, as PX4 orders them.
         before: list[Output] = [o for o in extra if isinstance(o, tuple)]
@@ -264,19 +244,27 @@ class CommandHandler:
             return M.MAV_RESULT_UNSUPPORTED, []
         v = self.vehicle
         lat, lon = cmd.p(5), cmd.p(6)
+        target = self.navigator.target()
+        keep_alt = target[2] if target else v.alt_amsl
         if math.isnan(lat) and math.isnan(lon):
-            lat, lon = v.lat_lon
+            lat, lon = v.position_at(*target[:2]) if target else v.lat_lon
         if not valid_lat_lon(lat, lon):
             return M.MAV_RESULT_DENIED, []
         alt = cmd.p(7)
         if not math.isfinite(alt):
-            alt = v.alt_amsl
+            alt = keep_alt
         elif cmd.frame in RELATIVE_FRAMES:
             alt += v.home.alt
         requested = cmd.p(1)
         if requested < 0 and requested != -1:
             return M.MAV_RESULT_DENIED, []
-        # NaN or -1: the default speed.
+        if not self.commander.fence_allows(lat, lon, alt - v.home.alt):
+            # PX4's commander takes the command (and the mode); its navigator flies nothing.
+            events: list[Output | _After] = [StatusText(CRITICAL, "Reposition is outside geofence")]
+            if self.navigator.mode is not FlightMode.HOLD:
+                events.extend(self.navigator.set_mode(FlightMode.HOLD)[1])
+            return M.MAV_RESULT_ACCEPTED, events
+        # NaN or -1: the cruise speed of HOLD (see Navigator.reposition).
         speed = requested if math.isfinite(requested) and requested > 0 else None
         # PX4 (and MAVSDK, which sends it) take this yaw in radians, unlike the MAVLink text.
         yaw = cmd.p(4) if math.isfinite(cmd.p(4)) else None
@@ -356,16 +344,6 @@ class CommandHandler:
             return M.MAV_RESULT_UNSUPPORTED, []
         return M.MAV_RESULT_ACCEPTED, [(AUTOPILOT_COMPID, msg)]
 
-    def _camera_request_message(self, cmd: Command, now: Now) -> Result:
-        name = CAMERA_REQUESTS.get(int_or_none(cmd.p(1)) or -1)
-        if name is None:
-            return M.MAV_RESULT_UNSUPPORTED, []
-        return M.MAV_RESULT_ACCEPTED, [(CAMERA_COMPID, getattr(self.camera, name)(now.boot_ms))]
-
-    def _legacy_camera_request(self, cmd: Command, now: Now) -> Result:
-        name = LEGACY_CAMERA_REQUESTS[cmd.command]
-        return M.MAV_RESULT_ACCEPTED, [(CAMERA_COMPID, getattr(self.camera, name)(now.boot_ms))]
-
     def _set_message_interval(self, cmd: Command, now: Now) -> Result:
         msg_id = int_or_none(cmd.p(1))
         if msg_id is None:
@@ -385,30 +363,6 @@ class CommandHandler:
     def _capabilities(self, cmd: Command, now: Now) -> Result:
         return M.MAV_RESULT_ACCEPTED, [(AUTOPILOT_COMPID, self.telemetry.autopilot_version(now))]
 
-    # --- camera -------------------------------------------------------------------------
-
-    def _image_start(self, cmd: Command, now: Now) -> Result:
-        count = cmd.p(3)
-        if not math.isfinite(count) or count < 0 or count != int(count):
-            return M.MAV_RESULT_DENIED, []
-        if not self.camera.start(cmd.p(2) if math.isfinite(cmd.p(2)) else 0.0, int(count), now.sim):
-            return M.MAV_RESULT_DENIED, []
-        return M.MAV_RESULT_ACCEPTED, [CaptureRequested("command")] if int(count) == 1 else []
-
-    def _image_stop(self, cmd: Command, now: Now) -> Result:
-        self.camera.stop()
-        return M.MAV_RESULT_ACCEPTED, []
-
-    def _digicam(self, cmd: Command, now: Now) -> Result:
-        if cmd.p(5) == 1:
-            return M.MAV_RESULT_ACCEPTED, [CaptureRequested("digicam")]
-        return M.MAV_RESULT_ACCEPTED, []
-
-    def _camera_mode(self, cmd: Command, now: Now) -> Result:
-        return (
-            M.MAV_RESULT_ACCEPTED if cmd.p(2) == M.CAMERA_MODE_IMAGE else M.MAV_RESULT_DENIED
-        ), []
-
 
 @dataclass(frozen=True)
 class _After:
@@ -421,9 +375,3 @@ def _accepted(ok: bool, events: list[Event]) -> Result:
     outputs: list[Output | _After] = list(events)
     return (M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_TEMPORARILY_REJECTED), outputs
 
-
-def int_or_none(value: float) -> int | None:
-    """A command parameter that encodes an integer, or None when it cannot be one."""
-    if not math.isfinite(value) or abs(value) > 2**31:
-        return None
-    return round(value)

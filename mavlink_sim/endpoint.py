@@ -13,9 +13,10 @@ from typing import cast
 
 import structlog
 
+from mavlink_sim import wire
 from mavlink_sim.autopilot import Autopilot
 from mavlink_sim.commands import Outgoing
-from mavlink_sim.dialect import AUTOPILOT_COMPID, CAMERA_COMPID, mavlink
+from mavlink_sim.dialect import mavlink
 from mavlink_sim.telemetry import Now
 
 LOOPBACK = "127.0.0.1"
@@ -30,10 +31,8 @@ class VehicleEndpoint(asyncio.DatagramProtocol):
         self.remote = (LOOPBACK, remote_port)
         self._now = now
         self._rx = _parser()
-        self._tx = {
-            compid: mavlink.MAVLink(None, srcSystem=autopilot.sysid, srcComponent=compid)
-            for compid in (AUTOPILOT_COMPID, CAMERA_COMPID)
-        }
+        self._tx: dict[int, mavlink.MAVLink] = {}  # one sender (sequence numbers) per component
+        self.pack_stats = wire.PackStats()
         self.transport: asyncio.DatagramTransport | None = None
         self.sent = 0
         self.received = 0
@@ -80,11 +79,15 @@ class VehicleEndpoint(asyncio.DatagramProtocol):
         if transport is None or transport.is_closing():
             return
         for compid, msg in outgoing:
-            try:
-                transport.sendto(msg.pack(self._tx[compid]), self.remote)
-            except Exception:
-                log.exception("send_failed", msg_type=msg.get_type())
+            mav = self._tx.get(compid)
+            if mav is None:
+                mav = mavlink.MAVLink(None, srcSystem=self.autopilot.sysid, srcComponent=compid)
+                self._tx[compid] = mav
+            frame = wire.pack(msg, mav, self.pack_stats)
+            if frame is None:
+                log.error("send_failed", msg_type=msg.get_type(), reason="cannot be packed")
                 continue
+            transport.sendto(frame, self.remote)
             self.sent += 1
 
     def error_received(self, exc: Exception) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from mavlink_sim.camera import Pose
 from mavlink_sim.dialect import mavlink
 
 INFO = mavlink.MAV_SEVERITY_INFO
@@ -47,9 +48,19 @@ class MissionItemReached:
 
 @dataclass(frozen=True)
 class CaptureRequested:
-    """Take one picture now (from a command or a mission item)."""
+    """Take one picture (from a command, a mission item or the trigger), at `pose` when the
+    exposure was earlier in the step than now."""
 
     reason: str
+    pose: Pose | None = None
+
+
+@dataclass(frozen=True)
+class MissionCommand:
+    """A payload command of a mission item (camera trigger, image capture), run as if sent."""
+
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
 
 
 Event = (
@@ -59,4 +70,5 @@ Event = (
     | MissionCurrentChanged
     | MissionItemReached
     | CaptureRequested
+    | MissionCommand
 )

@@ -276,7 +276,24 @@ def check_item(item: MissionItem, mission_type: int, count: int) -> int:
     return _check_params(item, count)
 
 
+FENCE_POLYGONS = {
+    M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+}
+FENCE_CIRCLES = {M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION}
+MIN_POLYGON_VERTICES = 3
+MAX_FENCE_RADIUS_M = 100_000.0
+
+
 def _check_position(item: MissionItem) -> int:
+    if item.command in FENCE_POLYGONS and not (
+        math.isfinite(item.param1) and round(item.param1) >= MIN_POLYGON_VERTICES
+    ):
+        return ERROR  # PX4: "Fence: too few vertices"
+    if item.command in FENCE_CIRCLES and not (
+        math.isfinite(item.param1) and 0.0 < item.param1 <= MAX_FENCE_RADIUS_M
+    ):
+        return INVALID_PARAM1
     optional = item.command in POSITION_OPTIONAL
     missing = not (math.isfinite(item.x) and math.isfinite(item.y))
     if not (optional and (missing or (item.x == 0.0 and item.y == 0.0))):

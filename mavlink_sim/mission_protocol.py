@@ -23,6 +23,7 @@ from mavlink_sim.events import (
     MissionReplaced,
     StatusText,
 )
+from mavlink_sim.geofence import areas_from_items
 from mavlink_sim.mission import MAX_ITEMS, Mission, MissionItem, check_item, mission_crc
 
 M = mavlink
@@ -200,6 +201,16 @@ class MissionProtocol:
         if self.transfer_seq < self.transfer_count:
             return [self._request(now)]
         items = tuple(self._received)
+        if self.transfer_type == M.MAV_MISSION_TYPE_FENCE:
+            try:
+                areas_from_items(items)
+            except ValueError as exc:
+                log.warning("fence_upload_rejected", reason=str(exc))
+                self._go_idle()
+                return [
+                    StatusText(CRITICAL, "Geofence: invalid polygon"),
+                    self._ack(sender, M.MAV_MISSION_ERROR, M.MAV_MISSION_TYPE_FENCE),
+                ]
         start = max(self._current_flag, 0)
         self.plans[self.transfer_type] = Mission(items, start, mission_crc(items))
         mission_type = self.transfer_type

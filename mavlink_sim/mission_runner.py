@@ -13,8 +13,8 @@ import math
 from mavlink_sim.dialect import mavlink
 from mavlink_sim.events import (
     INFO,
-    CaptureRequested,
     Event,
+    MissionCommand,
     MissionCurrentChanged,
     MissionItemReached,
     StatusText,
@@ -32,6 +32,15 @@ FLY_TO_COMMANDS = HOLDING_COMMANDS | {
     M.MAV_CMD_NAV_VTOL_LAND,
 }
 MAX_ITEMS_PER_UPDATE = 64
+# DO items the payload acts on (PX4's navigator publishes them as vehicle commands).
+PAYLOAD_COMMANDS = {
+    M.MAV_CMD_IMAGE_START_CAPTURE,
+    M.MAV_CMD_IMAGE_STOP_CAPTURE,
+    M.MAV_CMD_DO_DIGICAM_CONTROL,
+    M.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+    M.MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL,
+    M.MAV_CMD_DO_TRIGGER_CONTROL,
+}
 
 
 class MissionRunner:
@@ -203,10 +212,9 @@ class MissionRunner:
             self.speed = item.param2
         elif cmd == M.MAV_CMD_DO_CHANGE_SPEED and item.param2 == -2.0:
             self.speed = None
-        elif (cmd == M.MAV_CMD_IMAGE_START_CAPTURE and item.param3 == 1.0) or (
-            cmd == M.MAV_CMD_DO_DIGICAM_CONTROL and item.x == 1.0
-        ):
-            events.append(CaptureRequested("mission item"))
+        elif cmd in PAYLOAD_COMMANDS:
+            params = (item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z)
+            events.append(MissionCommand(cmd, params))
 
     def _advance(self, item: MissionItem, events: list[Event]) -> None:
         events.append(MissionItemReached(item.seq))

@@ -2,6 +2,13 @@
 
 Like PX4's navigator it turns the active mode into a setpoint every control step; the
 commander decides which mode is active. Mode requests return whether PX4 would accept them.
+
+Reposition (MAVSDK's goto) follows PX4: the yaw it gives (radians) is turned to and held
+while flying and after; NaN lets the vehicle face its direction of travel. A reposition
+without a speed flies at the cruise speed of HOLD: MPC_XY_CRUISE when HOLD was just entered,
+else the last DO_CHANGE_SPEED (which also changes the leg being flown). Without a position
+it keeps the target being flown to. RTL goes to the nearest of home and the rally points
+(PX4's default RTL_TYPE 0).
 """
 
 from __future__ import annotations
@@ -28,6 +35,8 @@ class Navigator:
         self.mode = FlightMode.HOLD
         self.runner = MissionRunner()
         self.locked_reason: str | None = None
+        self.rally_points: tuple[tuple[float, float], ...] = ()  # (lat, lon)
+        self.hold_speed: float | None = None  # DO_CHANGE_SPEED's, for repositions in HOLD
         self._task: Task | None = None
         self._then_goto: GoTo | None = None
 
@@ -80,8 +89,10 @@ class Navigator:
         """MAVSDK's goto: fly to a point in HOLD (taking off first when on the ground)."""
         if self.locked_reason is not None or not self.vehicle.gps_ok:
             return False
+        if self.mode is not FlightMode.HOLD:
+            self.hold_speed = None
         self.mode = FlightMode.HOLD
-        goto = GoTo(north, east, alt, speed, yaw)
+        goto = GoTo(north, east, alt, speed if speed is not None else self.hold_speed, yaw)
         v = self.vehicle
         if v.on_ground:
             climb_alt = max(alt, v.home.alt + self.params["MIS_TAKEOFF_ALT"])
@@ -94,8 +105,18 @@ class Navigator:
 
     def set_speed(self, speed: float) -> None:
         self.runner.speed = speed
+        self.hold_speed = speed
         if isinstance(self._task, GoTo):
             self._task.speed_h = speed
+        elif isinstance(self._then_goto, GoTo):
+            self._then_goto.speed_h = speed
+
+    def target(self) -> tuple[float, float, float] | None:
+        """Where the vehicle is being flown to in HOLD (north, east, alt), if anywhere."""
+        goto = self._then_goto or self._task
+        if self.mode is FlightMode.HOLD and isinstance(goto, GoTo):
+            return goto.north, goto.east, goto.alt
+        return None
 
     def load_mission(self, plan: Mission) -> None:
         self.runner.load(plan)
@@ -143,6 +164,7 @@ class Navigator:
         self._then_goto = None
         events: list[Event] = []
         if mode is FlightMode.HOLD:
+            self.hold_speed = None
             self._task = None if v.on_ground else self._braking_point()
         elif mode is FlightMode.TAKEOFF:
             alt = max(v.home.alt + p["MIS_TAKEOFF_ALT"], v.alt_amsl)
@@ -150,7 +172,7 @@ class Navigator:
         elif mode is FlightMode.LAND:
             self._task = Land(v.body.north, v.body.east)
         elif mode is FlightMode.RTL:
-            rtl = ReturnToLaunch(v, p)
+            rtl = ReturnToLaunch(v, p, self._return_destination())
             self._task = rtl
             if not v.on_ground:
                 events.append(StatusText(INFO, rtl.describe(v)))
@@ -158,6 +180,13 @@ class Navigator:
             self._task = None
             events.extend(self.runner.activate())
         return events
+
+    def _return_destination(self) -> tuple[float, float]:
+        """North/east of the nearest of home and the rally points."""
+        v = self.vehicle
+        here = (v.body.north, v.body.east)
+        places = [v.home_local(), *(v.local(lat, lon) for lat, lon in self.rally_points)]
+        return min(places, key=lambda p: math.hypot(p[0] - here[0], p[1] - here[1]))
 
     def _braking_point(self) -> GoTo:
         b = self.vehicle.body

@@ -23,13 +23,15 @@ INT32 = mavlink.MAV_PARAM_TYPE_INT32
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter: PX4 name, MAVLink type, default and accepted range."""
+    """One parameter: PX4 name, MAVLink type, default, accepted range and, for PX4's enums,
+    the values it names (a value outside them is refused like one out of range)."""
 
     name: str
     type: int
     default: float
     minimum: float
     maximum: float
+    values: frozenset[int] | None = None
 
 
 def _f(name: str, default: float, lo: float, hi: float) -> ParamSpec:
@@ -38,6 +40,10 @@ def _f(name: str, default: float, lo: float, hi: float) -> ParamSpec:
 
 def _i(name: str, default: int, lo: int, hi: int) -> ParamSpec:
     return ParamSpec(name, INT32, default, lo, hi)
+
+
+def _enum(name: str, default: int, *values: int) -> ParamSpec:
+    return ParamSpec(name, INT32, default, min(values), max(values), frozenset(values))
 
 
 PARAM_SPECS: tuple[ParamSpec, ...] = (
@@ -51,8 +57,18 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _f("COM_DISARM_LAND", 2.0, -1.0, 20.0),
     _f("COM_DISARM_PRFLT", 10.0, -1.0, 20.0),
     _i("COM_DL_LOSS_T", 10, 5, 300),
-    _i("COM_LOW_BAT_ACT", 0, 0, 3),
+    _f("COM_FAIL_ACT_T", 5.0, 0.0, 25.0),
+    _enum("COM_LOW_BAT_ACT", 0, 0, 2, 3),
+    _enum("COM_OBL_RC_ACT", 0, 0, 1, 2, 3, 4, 5, 6, 7),
+    _f("COM_OF_LOSS_T", 1.0, 0.0, 60.0),
+    _i("COM_RCL_EXCEPT", 0, 0, 15),
+    _enum("GF_ACTION", 2, 0, 1, 2, 3, 4, 5),
+    _f("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0),
+    _f("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0),
+    _enum("GF_PREDICT", 1, 0, 1),
     _f("MIS_TAKEOFF_ALT", 2.5, 0.0, 500.0),
+    _enum("MNT_MODE_IN", 4, -1, 0, 1, 2, 3, 4, 5),  # PX4: -1 (off); the stub has a gimbal
+    _enum("MNT_MODE_OUT", 2, 0, 1, 2, 3),  # PX4: 0 (AUX); the stub's gimbal is a MAVLink device
     _f("MPC_LAND_ALT1", 10.0, 0.0, 122.0),
     _f("MPC_LAND_ALT2", 5.0, 0.0, 122.0),
     _f("MPC_LAND_SPEED", 0.7, 0.6, 5.0),
@@ -64,12 +80,17 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _i("MAV_SYS_ID", 1, 1, 250),
     _i("MAV_TYPE", 2, 0, 22),
     _f("NAV_ACC_RAD", 2.0, 0.05, 200.0),  # PX4 default is 10 m; MC flight hits points closer
-    _i("NAV_DLL_ACT", 0, 0, 6),
+    _enum("NAV_DLL_ACT", 0, 0, 1, 2, 3, 5, 6),
     _f("NAV_MC_ALT_RAD", 0.8, 0.05, 200.0),
+    _enum("NAV_RCL_ACT", 2, 0, 1, 2, 3, 5, 6),
     _f("RTL_DESCEND_ALT", 30.0, 2.0, 100.0),
     _f("RTL_LAND_DELAY", 0.0, -1.0, 300.0),
     _f("RTL_RETURN_ALT", 60.0, 0.0, 150.0),
     _i("SYS_AUTOSTART", 10040, 0, 9999999),
+    _f("TRIG_DISTANCE", 25.0, 0.0, 10000.0),
+    _enum("TRIG_INTERFACE", 3, 1, 2, 3, 4),  # 3 (MAVLink) as in PX4 SITL
+    _f("TRIG_INTERVAL", 40.0, 4.0, 10000.0),
+    _enum("TRIG_MODE", 4, 0, 1, 2, 3, 4),  # PX4: 0 (off); the stub flies a survey camera
 )
 
 _SPECS = {spec.name: spec for spec in PARAM_SPECS}
@@ -116,6 +137,8 @@ class ParamStore:
         if not spec.minimum <= value <= spec.maximum:
             return False
         if spec.type == INT32 and value != int(value):
+            return False
+        if spec.values is not None and int(value) not in spec.values:
             return False
         self._values[name] = float(int(value)) if spec.type == INT32 else float(value)
         return True

@@ -72,6 +72,11 @@ class StreamSchedule:
                 self._next[msg_id] = max(next_at + period, now)
         return out
 
+    def add(self, msg_id: int, base_hz: float, now: float = 0.0) -> None:
+        """A stream this vehicle has besides its profile's (its gimbal manager's status)."""
+        self.defaults[msg_id] = self.base[msg_id] = base_hz
+        self._next[msg_id] = now
+
     def knows(self, msg_id: int) -> bool:
         return msg_id in self.defaults
 
@@ -95,3 +100,17 @@ class StreamSchedule:
             return 0
         rate = self.base[msg_id]
         return -1 if rate <= 0 else round(1e6 / rate)
+
+
+class Ticker:
+    """One periodic message of a payload component (its heartbeat, a gimbal's attitude)."""
+
+    def __init__(self, base_hz: float, speedup: float) -> None:
+        self.period = 1.0 / wall_rate(base_hz, speedup)
+        self._next = 0.0
+
+    def due(self, now: float) -> bool:
+        if now < self._next:
+            return False
+        self._next = max(self._next + self.period, now)
+        return True

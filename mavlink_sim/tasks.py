@@ -97,10 +97,13 @@ class Land:
 
 
 class ReturnToLaunch:
-    """PX4's RTL: climb to RTL_RETURN_ALT, fly home, descend to RTL_DESCEND_ALT, land."""
+    """PX4's RTL: climb to RTL_RETURN_ALT, fly to the destination (home, or the nearest rally
+    point), descend to RTL_DESCEND_ALT, land."""
 
-    def __init__(self, vehicle: Vehicle, params: ParamStore) -> None:
-        home_n, home_e = vehicle.home_local()
+    def __init__(
+        self, vehicle: Vehicle, params: ParamStore, destination: tuple[float, float] | None = None
+    ) -> None:
+        home_n, home_e = destination if destination is not None else vehicle.home_local()
         far = (
             math.hypot(home_n - vehicle.body.north, home_e - vehicle.body.east)
             > 2 * params["NAV_ACC_RAD"]

@@ -8,7 +8,10 @@ flight-mode and battery values it derives from a real PX4.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+
+import structlog
 
 from mavlink_sim.battery import ChargeState
 from mavlink_sim.commander import Commander
@@ -17,9 +20,11 @@ from mavlink_sim.mission_protocol import MissionProtocol
 from mavlink_sim.mission_runner import MissionRunner
 from mavlink_sim.modes import BASE_MODE_AUTO
 from mavlink_sim.navigator import Navigator
+from mavlink_sim.rotation import Quaternion, from_euler, wrap_pi
 from mavlink_sim.vehicle import Vehicle
 
 M = mavlink
+log = structlog.get_logger()
 
 # SYS_STATUS bits of PX4 SITL (sih quadrotor), from the recorded session.
 SENSORS_PRESENT = 50348079
@@ -48,22 +53,6 @@ class Now:
         return int(self.sim * 1e6)
 
 
-def quaternion(roll: float, pitch: float, yaw: float) -> list[float]:
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return [
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ]
-
-
-def _wrap_pi(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
-
-
 class Telemetry:
     """One vehicle's message builders, keyed by MAVLink message id."""
 
@@ -83,7 +72,8 @@ class Telemetry:
         self.commander = commander
         self.missions = missions
         self.runner = runner
-        self.builders = {
+        self.build_failures = 0
+        self.builders: dict[int, Callable[[Now], MAVLinkMessage]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
@@ -102,8 +92,18 @@ class Telemetry:
         }
 
     def build(self, msg_id: int, now: Now) -> MAVLinkMessage | None:
+        """The message `msg_id` now; None if there is no such message (or it cannot be built:
+        counted and logged, so one bad value never stops the other streams)."""
         builder = self.builders.get(msg_id)
-        return builder(now) if builder else None
+        if builder is None:
+            return None
+        try:
+            return builder(now)
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:
+            self.build_failures += 1
+            if self.build_failures <= 5 or self.build_failures % 1000 == 0:
+                log.warning("telemetry_build_failed", msg_id=msg_id, error=str(exc))
+            return None
 
     # --- status -------------------------------------------------------------------------
 
@@ -293,20 +293,20 @@ class Telemetry:
         v = self.vehicle
         roll, pitch = v.attitude()
         return M.MAVLink_attitude_message(
-            now.boot_ms, roll, pitch, _wrap_pi(v.heading), 0.0, 0.0, v.yaw_rate
+            now.boot_ms, roll, pitch, wrap_pi(v.heading), 0.0, 0.0, v.yaw_rate
         )
 
     def attitude_quaternion(self, now: Now) -> MAVLinkMessage:
         v = self.vehicle
         roll, pitch = v.attitude()
-        q = quaternion(roll, pitch, v.heading)
+        q = from_euler(roll, pitch, v.heading)
         return M.MAVLink_attitude_quaternion_message(
             now.boot_ms, *q, 0.0, 0.0, v.yaw_rate, [0.0] * 4
         )
 
-    def current_quaternion(self) -> list[float]:
+    def current_quaternion(self) -> Quaternion:
         roll, pitch = self.vehicle.attitude()
-        return quaternion(roll, pitch, self.vehicle.heading)
+        return from_euler(roll, pitch, self.vehicle.heading)
 
     def vfr_hud(self, now: Now) -> MAVLinkMessage:
         v = self.vehicle

@@ -71,7 +71,11 @@ class Vehicle:
 
     @property
     def lat_lon(self) -> tuple[float, float]:
-        return geo.offset(self.origin.lat, self.origin.lon, self.body.north, self.body.east)
+        return self.position_at(self.body.north, self.body.east)
+
+    def position_at(self, north: float, east: float) -> tuple[float, float]:
+        """Latitude and longitude of a point of this vehicle's local frame."""
+        return geo.offset(self.origin.lat, self.origin.lon, north, east)
 
     @property
     def alt_amsl(self) -> float:

@@ -147,14 +147,17 @@ def test_landing_auto_disarms_after_com_disarm_land_simulated_seconds():
     assert sim.ap.navigator.mode is FlightMode.HOLD  # PX4 falls back to HOLD once disarmed
 
 
-def test_datalink_loss_triggers_the_configured_failsafe_after_com_dl_loss_t():
+def test_datalink_loss_holds_com_fail_act_t_then_takes_nav_dll_act_after_com_dl_loss_t():
     sim = Sim(speedup=10.0, params={"NAV_DLL_ACT": 2, "COM_DL_LOSS_T": 5})
-    sim.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    sim.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3))
     sim.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     sim.command(M.MAV_CMD_NAV_TAKEOFF)
     sim.run(4.5)
     assert sim.ap.navigator.mode is FlightMode.TAKEOFF
-    sim.run(1.0)
+    sim.run(0.6)  # link time: the loss is judged on the wall clock
+    assert sim.ap.navigator.mode is FlightMode.HOLD
+    assert "Failsafe activated: entering Hold for 5 seconds" in sim.texts()
+    sim.run(0.5)  # COM_FAIL_ACT_T is 5 simulated seconds, 0.5 s at speedup 10
     assert sim.ap.navigator.mode is FlightMode.RTL
     assert "Connection to ground station lost" in sim.texts()
 
