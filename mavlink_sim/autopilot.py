@@ -344,8 +344,8 @@ class Autopilot:
 
     # --- the ground crew ----------------------------------------------------------------
 
-    def swap_battery(self, now: Now) -> str | None:
-        """Put in a full battery; the reason when it cannot be done (only landed, disarmed)."""
+    def swap_refusal(self) -> str | None:
+        """Why the battery cannot be swapped now (only landed and disarmed), or None."""
         v = self.vehicle
         if self.crashed:
             return "the vehicle has crashed"
@@ -353,6 +353,15 @@ class Autopilot:
             return "the vehicle is in the air"
         if v.armed:
             return "the vehicle is armed"
+        return None
+
+    def swap_battery(self, now: Now) -> str | None:
+        """Put in a full battery (a hot swap: the autopilot keeps running, its link too);
+        the reason when it cannot be done."""
+        refusal = self.swap_refusal()
+        if refusal is not None:
+            return refusal
+        v = self.vehicle
         v.battery.replace()
         v.motors_ok = True
         self.commander.battery_swapped()

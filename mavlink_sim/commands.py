@@ -53,6 +53,12 @@ HOUSEKEEPING = {
     M.MAV_CMD_REQUEST_PROTOCOL_VERSION,
     *LEGACY_CAMERA_REQUESTS,
 }
+# Requests MAVSDK's camera plugin sends every component; the autopilot's no is routine.
+CAMERA_PROBES = {
+    *LEGACY_CAMERA_REQUESTS,
+    M.MAV_CMD_REQUEST_VIDEO_STREAM_INFORMATION,
+    M.MAV_CMD_REQUEST_VIDEO_STREAM_STATUS,
+}
 CAMERA_COMMANDS = {
     M.MAV_CMD_IMAGE_START_CAPTURE,
     M.MAV_CMD_IMAGE_STOP_CAPTURE,
@@ -149,7 +155,7 @@ class CommandHandler:
         handler = self._components[compid].get(cmd.command)
         if handler is None:
             # PX4's autopilot is no camera; MAVSDK probes every component and expects a no.
-            if compid == AUTOPILOT_COMPID and cmd.command not in LEGACY_CAMERA_REQUESTS:
+            if compid == AUTOPILOT_COMPID and cmd.command not in CAMERA_PROBES:
                 log.warning("command_unsupported", command=cmd.command, sender=cmd.sender)
             return [self._ack(compid, cmd, M.MAV_RESULT_UNSUPPORTED)]
         refusal = bounds.refusal(cmd.command, cmd.params)
@@ -160,7 +166,11 @@ class CommandHandler:
         if result is None:
             return []
         if result != M.MAV_RESULT_ACCEPTED:
-            log.info("command_refused", command=cmd.command, result=result, params=cmd.params)
+            # MAVSDK asks every component for what it may have; those noes are routine.
+            routine = cmd.command in HOUSEKEEPING and result == M.MAV_RESULT_UNSUPPORTED
+            (log.debug if routine else log.info)(
+                "command_refused", command=cmd.command, result=result, params=cmd.params
+            )
         elif cmd.command in MODE_COMMANDS:
             self.commander.operator_mode_change()
         ack = self._ack(compid, cmd, result)

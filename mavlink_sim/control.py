@@ -9,6 +9,8 @@ One request per line, one reply per line, any number per connection. Requests:
     {"cmd": "clear", "fault": "link-loss", "instance": 0}   (link-loss | gps-loss | reject | all)
     {"cmd": "param", "name": "COM_LOW_BAT_ACT", "value": 2, "instance": 0}
                                                       -> {"ok": true, "values": {"0": 2.0}}
+    {"cmd": "swap-battery", "instance": 0}                 -> {"ok": true, "swapped": [0]}
+        a full battery, only while landed and disarmed (else ok false and the reason)
 
 `instance` is optional everywhere (default: every vehicle of the process); `spec` uses the
 `--fault` syntax (see mavlink_sim.faults). A bad request gets {"ok": false, "error": "..."}.
@@ -183,6 +185,12 @@ def set_param(
     return _checked(
         send(path, _with_instance({"cmd": "param", "name": name, "value": value}, instance))
     )
+
+
+def swap_battery(path: str | os.PathLike[str], instance: int | None = None) -> dict[str, Any]:
+    """Swap in a full battery; ControlError with the reason when a vehicle is not landed
+    and disarmed."""
+    return _checked(send(path, _with_instance({"cmd": "swap-battery"}, instance)))
 
 
 def _with_instance(command: dict[str, Any], instance: int | None) -> dict[str, Any]:

@@ -216,3 +216,42 @@ class ParamProtocol:
 def names() -> Iterable[str]:
     """Every parameter name, in PX4's (alphabetical) index order."""
     return tuple(_NAMES)
+
+
+MAX_PARAM_FILE_BYTES = 1 << 20
+
+
+def read_param_file(text: str, source: str = "parameter file") -> dict[str, float]:
+    """Parameters from a QGroundControl .params file (`sysid compid NAME VALUE TYPE` per line,
+    tab- or space-separated) or `NAME=VALUE` lines; `#` starts a comment. ValueError names the
+    line of the first problem; names the stub does not know are refused, not skipped."""
+    if len(text) > MAX_PARAM_FILE_BYTES:
+        raise ValueError(f"{source}: more than {MAX_PARAM_FILE_BYTES} bytes")
+    values: dict[str, float] = {}
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        if "=" in line:
+            name, _, value_text = line.partition("=")
+        else:
+            fields = line.split()
+            if len(fields) != 5:
+                raise ValueError(f"{source}:{number}: expected NAME=VALUE or 5 fields")
+            name, value_text = fields[2], fields[3]
+        name = name.strip()
+        try:
+            value = float(value_text)
+        except ValueError:
+            raise ValueError(f"{source}:{number}: {name}: not a number") from None
+        spec = _SPECS.get(name)
+        if spec is None:
+            raise ValueError(f"{source}:{number}: unknown parameter {name[:40]!r}")
+        if not ParamStore().set(name, value):
+            raise ValueError(
+                f"{source}:{number}: {name}={value:g} outside {spec.minimum:g}..{spec.maximum:g}"
+                + (f" or not one of {sorted(spec.values)}" if spec.values else "")
+            )
+        values[name] = value
+    return values
+

@@ -14,13 +14,16 @@ import contextlib
 import errno
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import structlog
 
+from coverage.camera import CameraModel, camera_preset
 from mavlink_sim import geo
 from mavlink_sim.autopilot import Autopilot
+from mavlink_sim.battery import BatteryConfig
+from mavlink_sim.camera import DEFAULT_CAMERA
 from mavlink_sim.clock import SimClock
 from mavlink_sim.control import ControlServer
 from mavlink_sim.endpoint import LOOPBACK, VehicleEndpoint
@@ -38,6 +41,9 @@ PX4_LOCAL_PORT_BASE = 14580
 DEFAULT_HOME = Home(35.3833, -120.0667, 600.0)
 MIN_TICK_HZ = 20.0
 MAX_TICK_HZ = 100.0
+SECONDS_PER_MAH_A = 3.6  # 1 mAh is 3.6 ampere-seconds
+MIN_ENDURANCE_S = 60.0
+MAX_ENDURANCE_S = 4 * 3600.0
 
 
 @dataclass
@@ -56,6 +62,25 @@ class StubConfig:
     profile: str = "px4"
     params: dict[str, float] = field(default_factory=dict)
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    camera: CameraModel = field(default_factory=lambda: camera_preset(DEFAULT_CAMERA))
+    gimbal: bool = True
+    endurance_s: float | None = None  # flight time at cruise on a full battery (sets capacity)
+    homes: list[Home] = field(default_factory=list)  # one per vehicle; overrides home/spacing
+
+    def battery(self) -> BatteryConfig:
+        """The pack: `vehicle`'s, sized for `endurance_s` of cruise when that is given."""
+        pack = self.vehicle.battery
+        if self.endurance_s is None:
+            return pack
+        return replace(pack, capacity_mah=self.endurance_s * pack.cruise_a / SECONDS_PER_MAH_A)
+
+    def home_of(self, k: int) -> Home:
+        """Home of the k-th vehicle of this process."""
+        if self.homes:
+            return self.homes[k]
+        instance = self.instance + k
+        lat, lon = geo.offset(self.home.lat, self.home.lon, 0.0, instance * self.spacing_m)
+        return Home(lat, lon, self.home.alt)
 
     def check(self) -> None:
         """Raise ValueError naming the first bad setting."""
@@ -80,6 +105,17 @@ class StubConfig:
             )
         if self.profile not in PROFILES:
             raise ValueError(f"telemetry profile must be one of {sorted(PROFILES)}")
+        if self.endurance_s is not None and not (
+            MIN_ENDURANCE_S <= self.endurance_s <= MAX_ENDURANCE_S
+        ):
+            raise ValueError(
+                f"endurance must be {MIN_ENDURANCE_S:g}-{MAX_ENDURANCE_S:g} s of flight"
+            )
+        if self.homes and len(self.homes) != self.count:
+            raise ValueError(f"give one home per vehicle ({self.count}), or one for all")
+        for home in self.homes:
+            if not geo.valid_lat_lon(home.lat, home.lon) or not -500 <= home.alt <= 9000:
+                raise ValueError(f"home {home} out of range")
         ParamStore(self.params)  # raises for unknown names or out-of-range values
         wrong = [
             f.describe()
@@ -116,17 +152,20 @@ class StubFleet:
     async def _start(self) -> None:
         c = self.config
         loop = asyncio.get_running_loop()
+        vehicle = replace(c.vehicle, battery=c.battery())
         for k in range(c.count):
             instance = c.instance + k
-            lat, lon = geo.offset(c.home.lat, c.home.lon, 0.0, instance * c.spacing_m)
+            home = c.home_of(k)
             autopilot = Autopilot(
                 instance,
-                Home(lat, lon, c.home.alt),
+                home,
                 speedup=c.speedup,
                 profile=c.profile,
                 params=c.params,
-                config=c.vehicle,
+                config=vehicle,
                 faults=c.faults,
+                camera=c.camera,
+                gimbal=c.gimbal,
             )
             local = c.local_port + instance if c.local_port else 0
             endpoint = VehicleEndpoint(autopilot, c.mavlink_port + instance, self.clock.now)
@@ -150,8 +189,10 @@ class StubFleet:
                 sysid=autopilot.sysid,
                 local_port=protocol.local_port,
                 remote=f"{LOOPBACK}:{c.mavlink_port + instance}",
-                home=[round(lat, 7), round(lon, 7), c.home.alt],
+                home=[round(home.lat, 7), round(home.lon, 7), home.alt],
                 speedup=c.speedup,
+                camera=c.camera.name,
+                battery_mah=round(vehicle.battery.capacity_mah),
             )
         if c.control_path:
             self._control = ControlServer(c.control_path, self)
@@ -248,7 +289,20 @@ class StubFleet:
                 except KeyError:
                     raise ValueError(f"unknown parameter {name!r}") from None
             return {"ok": True, "name": name, "values": values}
-        raise ValueError(f"unknown cmd {cmd!r} (ping, state, fault, clear, param)")
+        if cmd == "swap-battery":
+            refused = [
+                f"instance {a.instance}: {why}"
+                for a in targets
+                if (why := a.swap_refusal()) is not None
+            ]
+            if refused:  # all or none: a crew swaps the batteries it was told to
+                raise ValueError("battery swap refused: " + "; ".join(refused))
+            for autopilot in targets:
+                autopilot.swap_battery(now)
+            return {"ok": True, "swapped": [a.instance for a in targets]}
+        raise ValueError(
+            f"unknown cmd {cmd!r} (ping, state, fault, clear, param, swap-battery)"
+        )
 
     def _targets(self, instance: object) -> list[Autopilot]:
         if instance is None:

@@ -50,8 +50,9 @@ def fit_int(value: Any, ctype: str) -> int:
 def fit(msg: MAVLinkMessage) -> MAVLinkMessage:
     """A copy of `msg` whose integer fields all fit their wire types."""
     values: list[Any] = []
-    for name, ctype, length in zip(msg.fieldnames, msg.fieldtypes, msg.array_lengths, strict=True):
-        value = getattr(msg, name)
+    lengths = dict(zip(msg.ordered_fieldnames, msg.array_lengths, strict=True))  # wire order
+    for name, ctype in zip(msg.fieldnames, msg.fieldtypes, strict=True):  # declared order
+        value, length = getattr(msg, name), lengths[name]
         if ctype in INT_RANGES:
             if length:
                 items = list(value)[:length]

@@ -1,15 +1,18 @@
 """Run simulated PX4 quadrotors (mavlink_sim) that MAVSDK flies, on loopback UDP only.
 
-    pvswarm stub-autopilot --instance I [--count N] [--speedup X] [--home LAT,LON,ALT]
+    pvswarm stub-autopilot --instance I [--count N] [--speedup X] [--home LAT,LON,ALT ...]
                            [--fault SPEC ...] [--mavlink-port BASE] [--local-port BASE]
                            [--control PATH] [--telemetry px4|light] [--param NAME=VALUE ...]
+                           [--params FILE] [--camera NAME|FILE] [--no-gimbal] [--endurance S]
 
 Vehicle i (I <= i < I+N) has system id i+1 and sends from 127.0.0.1:<local base>+i to
 127.0.0.1:<mavlink base>+i, as PX4 SITL does (bases 14580 and 14540); MAVSDK connects with
 udpin://127.0.0.1:<mavlink base>+i. Once every vehicle is up, one JSON line is printed on
 stdout ({"event": "ready", "vehicles": [...], "control": PATH}); logs go to stderr.
 SIGTERM or SIGINT stops it cleanly. Faults (--fault) use the syntax of mavlink_sim.faults;
-the control socket (--control) speaks the JSON lines of mavlink_sim.control.
+the control socket (--control) speaks the JSON lines of mavlink_sim.control (faults, state,
+parameters, battery swaps). --params loads a QGroundControl .params file or NAME=VALUE lines
+(a vehicle with a given failsafe set); --param values given after it win.
 """
 
 from __future__ import annotations
@@ -51,8 +54,10 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--home",
         type=_home,
-        default=None,
-        help="home LAT,LON,ALT (deg, deg, m AMSL); default: Topaz Solar Farm, California",
+        action="append",
+        default=[],
+        help="home LAT,LON,ALT (deg, deg, m AMSL); once for all (vehicle i then starts i*spacing "
+        "east of it) or once per vehicle; default: Topaz Solar Farm, California",
     )
     p.add_argument(
         "--spacing",
@@ -98,6 +103,33 @@ def add_parser(subparsers: Any) -> None:
         metavar="NAME=VALUE",
         help="set a PX4 parameter at boot, e.g. COM_LOW_BAT_ACT=2 (repeatable)",
     )
+    p.add_argument(
+        "--params",
+        type=_param_file,
+        default={},
+        metavar="FILE",
+        help="PX4 parameters at boot from a QGroundControl .params file or NAME=VALUE lines",
+    )
+    p.add_argument(
+        "--camera",
+        type=_camera,
+        default=None,
+        metavar="NAME|FILE",
+        help="the camera's model: thermal-640, rgb-20mp (default) or a camera TOML file",
+    )
+    p.add_argument(
+        "--no-gimbal",
+        dest="gimbal",
+        action="store_false",
+        help="no gimbal: the camera is fixed to the airframe",
+    )
+    p.add_argument(
+        "--endurance",
+        type=float,
+        default=None,
+        metavar="S",
+        help="seconds of cruise flight on a full battery (sets the battery capacity)",
+    )
     p.set_defaults(handler=run, stub_parser=p)
 
 
@@ -107,19 +139,25 @@ def run(args: argparse.Namespace) -> int:
 
     from mavlink_sim.runner import DEFAULT_HOME, StubConfig, StubFleet
 
+    homes = list(args.home)
     config = StubConfig(
         instance=args.instance,
         count=args.count,
         speedup=args.speedup,
-        home=args.home or DEFAULT_HOME,
+        home=homes[0] if homes else DEFAULT_HOME,
+        homes=homes if len(homes) > 1 else [],
         spacing_m=args.spacing,
         mavlink_port=args.mavlink_port,
         local_port=args.local_port,
         control_path=args.control,
         faults=list(args.fault),
         profile=args.telemetry,
-        params=dict(args.param),
+        params={**args.params, **dict(args.param)},
+        gimbal=args.gimbal,
+        endurance_s=args.endurance,
     )
+    if args.camera is not None:
+        config.camera = args.camera
     try:
         config.check()
     except ValueError as exc:
@@ -206,3 +244,42 @@ def _param(text: str) -> tuple[str, float]:
     if not sep or not ParamStore().set(name.strip(), value):
         raise argparse.ArgumentTypeError(f"unknown parameter or value out of range: {text!r}")
     return name.strip(), value
+
+
+def _param_file(text: str) -> dict[str, float]:
+    from pathlib import Path
+
+    from mavlink_sim.params import MAX_PARAM_FILE_BYTES, read_param_file
+
+    path = Path(text)
+    try:
+        if path.stat().st_size > MAX_PARAM_FILE_BYTES:
+            raise argparse.ArgumentTypeError(f"{text}: larger than {MAX_PARAM_FILE_BYTES} bytes")
+        content = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise argparse.ArgumentTypeError(f"cannot read {text}: {exc}") from None
+    try:
+        return read_param_file(content, text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _camera(text: str) -> Any:
+    import tomllib
+    from pathlib import Path
+
+    from coverage.camera import PRESETS, camera_from_mapping
+
+    if text in PRESETS:
+        return PRESETS[text]
+    path = Path(text)
+    try:
+        table = tomllib.loads(path.read_text(encoding="utf-8"))
+        return camera_from_mapping(table, name=path.stem)
+    except FileNotFoundError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a camera preset ({', '.join(PRESETS)}) or a camera TOML file"
+        ) from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(f"camera file {text}: {exc}") from None
+
