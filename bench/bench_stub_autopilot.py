@@ -115,10 +115,10 @@ def _rss_mb(pid: int) -> float:
 
 
 def _nominal_send_rate(speedup: float) -> float:
-    """Datagrams per second one vehicle sends with PX4's rates (autopilot and camera)."""
-    from mavlink_sim.streams import PX4_RATES_HZ, wall_rate
+    """Datagrams per second one vehicle sends with PX4's rates (autopilot, camera, gimbal)."""
+    from mavlink_sim.autopilot import send_rate_hz
 
-    return sum(wall_rate(hz, speedup) for hz in PX4_RATES_HZ.values()) + wall_rate(1.0, speedup)
+    return send_rate_hz("px4", speedup)
 
 
 @dataclass

@@ -78,20 +78,23 @@ class Gimbal:
     # --- control ------------------------------------------------------------------------
 
     def configure(self, p1: float, p2: float, sender: tuple[int, int]) -> None:
-        """DO_GIMBAL_MANAGER_CONFIGURE's primary-control part (PX4 keeps no secondary)."""
-        sysid = self._control_id(p1, self.primary[0], self.sysid, sender[0])
-        compid = self._control_id(p2, self.primary[1], M.MAV_COMP_ID_AUTOPILOT1, sender[1])
+        """DO_GIMBAL_MANAGER_CONFIGURE's primary-control part (PX4 keeps no secondary).
+        PX4 releases each id that matches the sender's; here the pair must match, so an
+        agent on another system with the same component id cannot half-release it."""
+        held_by_sender = self.primary == sender
+        sysid = self._control_id(p1, self.primary[0], self.sysid, held_by_sender)
+        compid = self._control_id(p2, self.primary[1], M.MAV_COMP_ID_AUTOPILOT1, held_by_sender)
         self.primary = (sysid, compid)
 
     @staticmethod
-    def _control_id(param: float, current: int, own: int, sender: int) -> int:
+    def _control_id(param: float, current: int, own: int, held_by_sender: bool) -> int:
         value = round(param) if math.isfinite(param) else LEAVE
         if 0 <= value <= 255:
             return value
         if value == SELF:
             return own
         if value == RELEASE:
-            return 0 if current == sender else current
+            return 0 if held_by_sender else current
         return current
 
     def in_control(self, sender: tuple[int, int]) -> bool:

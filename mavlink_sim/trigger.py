@@ -30,6 +30,7 @@ DISTANCE_MODES = (MODE_DISTANCE_ALWAYS, MODE_DISTANCE_ON_COMMAND)
 TIME_MODES = (MODE_TIME_ON_COMMAND, MODE_TIME_ALWAYS)
 MAX_TRIGGERS_PER_STEP = 64
 MIN_DISTANCE_M = 0.1
+ROUNDING = 1e-9  # a shot due exactly at the end of a step is taken in it
 COMMANDS = (
     M.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
     M.MAV_CMD_DO_TRIGGER_CONTROL,
@@ -147,9 +148,9 @@ class CameraTrigger:
             if disc < 0.0:
                 break
             root = s + (-half_b + math.sqrt(disc)) / step_sq
-            if root > 1.0:
+            if root > 1.0 + ROUNDING:
                 break
-            s = max(root, s)
+            s = min(max(root, s), 1.0)
             self._last = (start[0] + s * bn, start[1] + s * be)
             shots.append(s)
         return shots

@@ -227,3 +227,13 @@ def test_link_loss_drops_traffic_both_ways_for_wall_seconds_only():
     assert sim.send(M.MAVLink_command_long_message(1, 1, 400, 0, 1, *[NAN] * 6)) == []
     assert not sim.ap.vehicle.armed
     assert sim.run(0.2)  # back after two link seconds (40 simulated ones)
+
+
+def test_the_nominal_send_rate_is_what_a_hovering_vehicle_sends():
+    from mavlink_sim.autopilot import send_rate_hz
+
+    for speedup in (1.0, 20.0):
+        sim = Sim(speedup=speedup)
+        sim.run(1.0, step=0.01)  # ticks at 100 Hz, as the runner does for PX4's rates
+        sent = len(sim.run(2.0, step=0.01)) / 2.0
+        assert sent == pytest.approx(send_rate_hz("px4", speedup), rel=0.03)

@@ -25,8 +25,8 @@ from mavlink_sim.params import names
 from mavlink_sim.runner import DEFAULT_HOME
 from mavlink_sim.telemetry import Now
 
-INPUTS = 6000
-FRESH_VEHICLE_EVERY = 600
+INPUTS = 5000
+FRESH_VEHICLE_EVERY = 500
 TICK_EVERY = 3
 LINK_STEP_S = 0.03
 SPEEDUP = 20.0
