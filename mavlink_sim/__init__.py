@@ -3,8 +3,11 @@
 Layers, inside out:
 - sans-IO core (no sockets, no clock of its own): `vehicle` (airframe, `kinematics`,
   `battery`), `tasks` / `navigator` / `mission_runner` (flight modes), `commander`
-  (arming, failsafes), `mission_protocol`, `params`, `commands`, `camera`, `telemetry`,
-  `streams`, `faults`; `autopilot.Autopilot` ties them into one connection object.
+  (arming, failsafes: `failsafe`, `geofence`), `mission_protocol` (missions, fences, rally
+  points), `params`, `bounds` (decoded commands and their parameter bounds), `commands`
+  (routing and flight commands), `payload` (camera, `trigger`, `gimbal` commands),
+  `camera`, `telemetry`, `streams`, `faults`; `autopilot.Autopilot` ties them into one
+  connection object. `wire` packs whatever comes out.
 - asyncio edge: `endpoint` (UDP, loopback only), `runner.StubFleet` (N vehicles, one tick
   loop), `control` (JSON-lines control channel on a Unix socket, and its client).
 

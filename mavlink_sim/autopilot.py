@@ -4,11 +4,12 @@ timer; the endpoint feeds it and sends what it returns.
 
 Components of one vehicle (system id instance+1): the autopilot (1) with its camera trigger
 and gimbal manager, the camera (100) and the gimbal device (154, unless built without one).
+A mission's payload items (image capture, camera trigger, gimbal pitch/yaw) run as commands
+the autopilot sends itself; for a mission, the autopilot holds gimbal control, as PX4 does.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import structlog
@@ -28,14 +29,16 @@ from mavlink_sim.events import (
     MissionReplaced,
     StatusText,
 )
-from mavlink_sim.faults import FaultSchedule, FaultSpec
+from mavlink_sim.faults import ActiveFaults, FaultSchedule, FaultSpec
 from mavlink_sim.geofence import Geofence, areas_from_items
 from mavlink_sim.gimbal import GIMBAL_COMPID, Gimbal
 from mavlink_sim.mission_protocol import MissionProtocol
+from mavlink_sim.modes import FlightMode
 from mavlink_sim.navigator import Navigator
 from mavlink_sim.params import ParamProtocol, ParamStore
 from mavlink_sim.payload import PayloadCommands
 from mavlink_sim.rotation import from_euler, multiply
+from mavlink_sim.snapshot import vehicle_state
 from mavlink_sim.streams import PROFILES, StreamSchedule, Ticker, wall_rate
 from mavlink_sim.telemetry import Now, Telemetry
 from mavlink_sim.trigger import CameraTrigger
@@ -87,6 +90,7 @@ class Autopilot:
         self.navigator = Navigator(self.vehicle, self.params)
         self.runner = self.navigator.runner
         self.commander = Commander(self.vehicle, self.navigator, self.params)
+        self.navigator.feasibility = self.commander.mission_outside_fence
         self.missions = MissionProtocol(self.sysid)
         self.param_protocol = ParamProtocol(self.params, self.sysid)
         self.camera = Camera(camera)
@@ -120,10 +124,7 @@ class Autopilot:
             telemetry=self.telemetry,
         )
         self.faults = FaultSchedule([f for f in faults or [] if f.instance in (None, instance)])
-        self.crashed = False
-        self.link_down_until = -math.inf
-        self.reject_remaining = 0
-        self.gps_restore_at: float | None = None
+        self.active = ActiveFaults()
         self.airborne_since: float | None = None
         self.bad_frames = 0
         self.swaps = 0
@@ -131,6 +132,7 @@ class Autopilot:
             (self.sysid, c) for c in (AUTOPILOT_COMPID, CAMERA_COMPID, GIMBAL_COMPID)
         }
         self._last_sim: float | None = None
+        self._last_mode = self.navigator.mode
         self._reached = -1
         self._reached_repeats = REACHED_REPEATS
 
@@ -155,7 +157,7 @@ class Autopilot:
     # --- inputs -------------------------------------------------------------------------
 
     def link_up(self, now: Now) -> bool:
-        return not self.crashed and now.link >= self.link_down_until
+        return self.active.link_up(now.link)
 
     def receive(self, msg: MAVLinkMessage, sender: tuple[int, int], now: Now) -> list[Outgoing]:
         """Handle one decoded message from `sender` (sysid, compid)."""
@@ -190,10 +192,10 @@ class Autopilot:
         reject = False
         if (
             cmd.command not in HOUSEKEEPING
-            and self.reject_remaining > 0
+            and self.active.reject_remaining > 0
             and (self.commands.addressed_component(cmd) is not None)
         ):
-            self.reject_remaining -= 1
+            self.active.reject_remaining -= 1
             reject = True
         return self.commands.handle(cmd, now, reject=reject)
 
@@ -202,13 +204,13 @@ class Autopilot:
     def tick(self, now: Now) -> list[Outgoing]:
         """Advance to `now`: fly, run timers and faults, and send the streams that are due."""
         out: list[Output] = []
-        if not self.crashed:
+        if not self.active.crashed:
             for spec in self.faults.due(now.sim, self.airborne_since):
                 out.extend(self._apply(spec, now))
-        if self.crashed:
+        if self.active.crashed:
             return []
-        if self.gps_restore_at is not None and now.sim >= self.gps_restore_at:
-            self.gps_restore_at = None
+        if self.active.gps_restore_at is not None and now.sim >= self.active.gps_restore_at:
+            self.active.gps_restore_at = None
             out.extend(self.commander.gps_restored())
         out.extend(self._fly(now))
         out.extend(self._from_autopilot(self.missions.tick(now.link)))
@@ -338,7 +340,25 @@ class Autopilot:
                 cmd = Command(item.command, item.params, None, self.sysid, AUTOPILOT_COMPID, own)
                 answer = self.commands.handle(cmd, now)
                 queue[:0] = [o for o in answer if not _is_ack(o)]
+        sent.extend(self._gimbal_for_missions(now))
         return sent if self.link_up(now) else []
+
+    def _gimbal_for_missions(self, now: Now) -> list[Outgoing]:
+        """PX4's navigator takes gimbal control when a mission starts (its gimbal items are
+        then obeyed) and gives it back when the mission mode is left."""
+        mode, before = self.navigator.mode, self._last_mode
+        self._last_mode = mode
+        gimbal = self.gimbal
+        if gimbal is None or mode is before:
+            return []
+        own = (self.sysid, AUTOPILOT_COMPID)
+        if mode is FlightMode.MISSION:
+            gimbal.primary = own
+        elif before is FlightMode.MISSION and gimbal.primary == own:
+            gimbal.primary = (0, 0)
+        else:
+            return []
+        return [(AUTOPILOT_COMPID, gimbal.manager_status(now.boot_ms))]
 
     def _mission_replaced(self, item: MissionReplaced, now: Now, sent: list[Outgoing]) -> None:
         plan = self.missions.plans[item.mission_type]
@@ -356,7 +376,7 @@ class Autopilot:
     def swap_refusal(self) -> str | None:
         """Why the battery cannot be swapped now (only landed and disarmed), or None."""
         v = self.vehicle
-        if self.crashed:
+        if self.active.crashed:
             return "the vehicle has crashed"
         if not v.on_ground:
             return "the vehicle is in the air"
@@ -390,100 +410,22 @@ class Autopilot:
 
     def _apply(self, spec: FaultSpec, now: Now) -> list[Output]:
         self.log.warning("fault_injected", fault=spec.describe(), sim_time=round(now.sim, 2))
-        kind, arg = spec.kind, spec.arg
-        if kind == "crash":
-            self.crashed = True
-            return []
-        if kind == "link-loss":
-            self.link_down_until = now.link + float(arg or 0.0)
-            return []
-        if kind == "battery":
-            self.vehicle.battery.set_remaining(float(arg or 0.0) / 100.0)
-            return []
-        if kind == "gps-loss":
-            self.gps_restore_at = None if arg is None else now.sim + arg
-            return list(self.commander.gps_lost())
-        if kind == "reject":
-            self.reject_remaining += int(arg or 0)
-            return []
-        if kind == "motor-failure":
-            return list(self.commander.motor_failure())
-        raise ValueError(f"unknown fault kind {kind!r}")
+        return list(self.active.apply(spec, now.sim, now.link, self.vehicle, self.commander))
 
     def clear(self, kind: str, now: Now) -> list[Outgoing]:
         """End a lasting fault early: link-loss, gps-loss, reject, or all of them."""
-        out: list[Output] = []
-        if kind in ("link-loss", "all"):
-            self.link_down_until = -math.inf
-        if kind in ("gps-loss", "all"):
-            self.gps_restore_at = None
-            out.extend(self.commander.gps_restored())
-        if kind in ("reject", "all"):
-            self.reject_remaining = 0
-        if kind not in ("link-loss", "gps-loss", "reject", "all"):
-            raise ValueError(f"{kind!r} cannot be cleared (only link-loss, gps-loss, reject, all)")
-        return self._emit(out, now)
+        return self._emit(list(self.active.clear(kind, self.commander)), now)
 
     # --- inspection ---------------------------------------------------------------------
 
+    @property
+    def last_reached(self) -> int:
+        """The last mission item reached (-1: none since the plan was loaded)."""
+        return self._reached
+
     def snapshot(self, now: Now) -> dict[str, Any]:
         """The vehicle's state as plain data (the control channel's `state` answer)."""
-        v = self.vehicle
-        lat, lon = v.lat_lon
-        plan = self.missions.mission
-        return {
-            "instance": self.instance,
-            "sysid": self.sysid,
-            "sim_time_s": round(now.sim, 3),
-            "armed": v.armed,
-            "in_air": not v.on_ground,
-            "landed_state": self.telemetry.landed_state(),
-            "mode": self.navigator.mode.name,
-            "lat": lat,
-            "lon": lon,
-            "alt_amsl_m": round(v.alt_amsl, 3),
-            "alt_rel_m": round(v.alt_rel, 3),
-            "heading_deg": round(math.degrees(v.heading), 1),
-            "ground_speed_m_s": round(v.body.h_speed, 3),
-            "climb_rate_m_s": round(v.body.vu, 3),
-            "home": {"lat": v.home.lat, "lon": v.home.lon, "alt_amsl_m": v.home.alt},
-            "battery_pct": round(v.battery.remaining * 100, 2),
-            "battery_v": round(v.battery.voltage, 3),
-            "battery_swaps": self.swaps,
-            "gps_fix": v.gps_ok,
-            "mission": {
-                "count": plan.count,
-                "current": self.runner.current,
-                "finished": self.runner.finished,
-                "last_reached": self._reached,
-            },
-            "fence_items": self.missions.plans[M.MAV_MISSION_TYPE_FENCE].count,
-            "rally_points": len(self.navigator.rally_points),
-            "fence_breach": self.commander.fence_breach,
-            "images_captured": self.camera.image_count,
-            "camera": self.camera.model.name,
-            "camera_triggers": self.trigger.seq,
-            "gimbal": None if self.gimbal is None else self._gimbal_snapshot(self.gimbal),
-            "datalink_lost": self.commander.datalink_lost,
-            "faults": {
-                "crashed": self.crashed,
-                "link_down": now.link < self.link_down_until,
-                "reject_remaining": self.reject_remaining,
-                "gps_lost": not v.gps_ok,
-                "motor_failed": v.motor_failed,
-                "pending": [f.describe() for f in self.faults.pending],
-            },
-            "bad_frames": self.bad_frames,
-        }
-
-    @staticmethod
-    def _gimbal_snapshot(gimbal: Gimbal) -> dict[str, Any]:
-        return {
-            "pitch_deg": round(math.degrees(gimbal.pitch.angle), 2),
-            "yaw_deg": round(math.degrees(gimbal.yaw.angle), 2),
-            "roll_deg": round(math.degrees(gimbal.roll.angle), 2),
-            "primary_control": list(gimbal.primary),
-        }
+        return vehicle_state(self, now)
 
 
 def _is_ack(output: Output) -> bool:

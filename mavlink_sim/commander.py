@@ -26,6 +26,7 @@ from mavlink_sim.dialect import mavlink
 from mavlink_sim.events import CRITICAL, EMERGENCY, INFO, WARNING, Event, StatusText
 from mavlink_sim.failsafe import DATALINK_ACTIONS, GEOFENCE_ACTIONS, Action, Failsafe
 from mavlink_sim.geofence import Geofence
+from mavlink_sim.mission import Mission
 from mavlink_sim.modes import FlightMode
 from mavlink_sim.navigator import Navigator
 from mavlink_sim.params import ParamStore
@@ -119,6 +120,17 @@ class Commander:
     def operator_mode_change(self) -> None:
         """A mode the ground asked for was taken: a delayed failsafe action is dropped."""
         self.failsafe.cancel()
+
+    def mission_outside_fence(self, plan: Mission) -> str | None:
+        """PX4's feasibility check: the first waypoint beyond the fence, as its message."""
+        v = self.vehicle
+        for item in plan.items:
+            if not item.has_position:
+                continue
+            alt_rel = item.z if item.relative_alt else item.z - v.home.alt
+            if not self.fence_allows(item.x, item.y, alt_rel if math.isfinite(alt_rel) else 0.0):
+                return f"Geofence violation for waypoint {item.seq + 1}"
+        return None
 
     def fence_allows(self, lat: float, lon: float, alt_rel: float) -> bool:
         """False when GF_ACTION is set and (lat, lon, alt_rel) is outside the fence."""

@@ -28,7 +28,14 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from mavlink_sim.commander import Commander
+    from mavlink_sim.events import Event
+    from mavlink_sim.vehicle import Vehicle
 
 KINDS = ("crash", "link-loss", "battery", "gps-loss", "reject", "motor-failure")
 USAGE = "crash | link-loss:T | battery:P | gps-loss[:T] | reject:N | motor-failure"
@@ -132,3 +139,53 @@ class FaultSchedule:
                 waiting.append(spec)
         self.pending = waiting
         return fired
+
+
+class ActiveFaults:
+    """The lasting effects of injected faults on one vehicle, and how they are applied."""
+
+    def __init__(self) -> None:
+        self.crashed = False
+        self.link_down_until = -math.inf  # link time
+        self.reject_remaining = 0
+        self.gps_restore_at: float | None = None  # simulated time
+
+    def link_up(self, link_now: float) -> bool:
+        return not self.crashed and link_now >= self.link_down_until
+
+    def apply(
+        self, spec: FaultSpec, sim_now: float, link_now: float, vehicle: Vehicle,
+        commander: Commander,
+    ) -> Iterable[Event]:
+        kind, arg = spec.kind, spec.arg
+        if kind == "crash":
+            self.crashed = True
+        elif kind == "link-loss":
+            self.link_down_until = link_now + float(arg or 0.0)
+        elif kind == "battery":
+            vehicle.battery.set_remaining(float(arg or 0.0) / 100.0)
+        elif kind == "gps-loss":
+            self.gps_restore_at = None if arg is None else sim_now + arg
+            return commander.gps_lost()
+        elif kind == "reject":
+            self.reject_remaining += int(arg or 0)
+        elif kind == "motor-failure":
+            return commander.motor_failure()
+        else:
+            raise ValueError(f"unknown fault kind {kind!r}")
+        return []
+
+    def clear(self, kind: str, commander: Commander) -> Iterable[Event]:
+        """End a lasting fault early: link-loss, gps-loss, reject, or all of them."""
+        if kind not in ("link-loss", "gps-loss", "reject", "all"):
+            raise ValueError(f"{kind!r} cannot be cleared (only link-loss, gps-loss, reject, all)")
+        events: list[Event] = []
+        if kind in ("link-loss", "all"):
+            self.link_down_until = -math.inf
+        if kind in ("gps-loss", "all"):
+            self.gps_restore_at = None
+            events.extend(commander.gps_restored())
+        if kind in ("reject", "all"):
+            self.reject_remaining = 0
+        return events
+

@@ -14,8 +14,9 @@ it keeps the target being flown to. RTL goes to the nearest of home and the rall
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
-from mavlink_sim.events import INFO, Event, StatusText
+from mavlink_sim.events import CRITICAL, INFO, Event, StatusText
 from mavlink_sim.mission import Mission
 from mavlink_sim.mission_runner import MissionRunner
 from mavlink_sim.modes import FlightMode
@@ -37,6 +38,8 @@ class Navigator:
         self.locked_reason: str | None = None
         self.rally_points: tuple[tuple[float, float], ...] = ()  # (lat, lon)
         self.hold_speed: float | None = None  # DO_CHANGE_SPEED's, for repositions in HOLD
+        # PX4's mission feasibility check (the geofence's, set by the autopilot).
+        self.feasibility: Callable[[Mission], str | None] = lambda plan: None
         self._task: Task | None = None
         self._then_goto: GoTo | None = None
 
@@ -64,6 +67,10 @@ class Navigator:
             ]
         if mode is FlightMode.MISSION and not self.runner.valid:
             return False, [StatusText(INFO, "Mission start denied! No valid mission")]
+        if mode is FlightMode.MISSION and self.mode is not FlightMode.MISSION:
+            problem = self.feasibility(self.runner.plan)
+            if problem is not None:
+                return False, [StatusText(CRITICAL, problem)]
         if mode is self.mode:
             return True, []
         return True, self._enter(mode)

@@ -21,7 +21,7 @@ from mavlink_sim.geofence import Polygon as FencePolygon
 from mavlink_sim.mission import Mission
 from mavlink_sim.mission_protocol import MissionProtocol
 from mavlink_sim.runner import DEFAULT_HOME
-from tests.mavlink_sim.support import GCS, Recorder, first, healthy
+from tests.mavlink_sim.support import GCS, Recorder, Sim, first, healthy
 from tests.mavlink_sim.test_mavsdk_actions import airborne
 
 NAN = math.nan
@@ -188,3 +188,27 @@ def test_a_fence_polygon_whose_vertices_disagree_is_refused_and_the_old_fence_ke
     out = proto.handle(M.MAVLink_mission_count_message(1, 1, 1, 1), GCS, 0.0)
     out = proto.handle(vertex(0, 2, 0, 0), GCS, 0.0)  # fewer than 3 vertices: PX4's ERROR
     assert [m.type for m in out if hasattr(m, "type")] == [M.MAV_MISSION_ERROR]
+
+
+def test_a_mission_with_a_waypoint_beyond_the_fence_is_refused_at_start():
+    sim = Sim(speedup=10.0)
+    ap = sim.ap
+    home = ap.vehicle.home
+    corners = ((-30, -30), (-30, 30), (30, 30), (30, -30))
+    ring = tuple(geo.offset(home.lat, home.lon, n, e) for n, e in corners)
+    ap.commander.geofence = Geofence((FencePolygon(True, ring),))
+    lat, lon = geo.offset(home.lat, home.lon, 50.0, 0.0)
+    sim.send(M.MAVLink_mission_count_message(1, 1, 1, 0))
+    sim.send(M.MAVLink_mission_item_int_message(
+        1, 1, 0, 6, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 2, 0, NAN,
+        round(lat * 1e7), round(lon * 1e7), 10.0, 0,
+    ))
+    start = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_MISSION_START, 0, 0, 0, *[NAN] * 5)
+    out = sim.send(start)
+    assert [m.result for m in out if m.get_type() == "COMMAND_ACK"] == [
+        M.MAV_RESULT_TEMPORARILY_REJECTED
+    ]
+    texts = [m.text for m in out if m.get_type() == "STATUSTEXT"]
+    assert texts == ["Geofence violation for waypoint 1\t"]
+    ap.params.set("GF_ACTION", 0)  # no fence action: PX4 does not check the mission
+    assert sim.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED

@@ -155,3 +155,29 @@ def test_yaw_lock_counter_turns_as_the_vehicle_yaws():
     for heading in (0.0, 0.5, 1.0):
         gimbal.step(5.0, heading=heading)
         assert gimbal.yaw.angle == pytest.approx(math.radians(90) - heading)
+
+
+def test_a_mission_takes_gimbal_control_obeys_its_gimbal_items_and_gives_control_back():
+    sim = Sim(speedup=20.0)
+    sim.send(configure(*GCS))
+    lat, lon = geo.offset(sim.ap.vehicle.home.lat, sim.ap.vehicle.home.lon, 20.0, 0.0)
+    items = [
+        M.MAVLink_mission_item_int_message(
+            1, 1, 0, M.MAV_FRAME_MISSION, M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, 0, 1,
+            -80, 0, NAN, NAN, 0, 0, 154, 0,
+        ),
+        M.MAVLink_mission_item_int_message(
+            1, 1, 1, 6, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 2, 0, NAN,
+            round(lat * 1e7), round(lon * 1e7), 10.0, 0,
+        ),
+    ]
+    sim.send(M.MAVLink_mission_count_message(1, 1, len(items), 0))
+    for item in items:
+        sim.send(item)
+    sim.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    sim.command(M.MAV_CMD_MISSION_START, 0, 0)
+    assert sim.ap.gimbal.primary == (1, 1)  # PX4's navigator acquires it for the mission
+    sim.run(2.0)
+    assert math.degrees(sim.ap.gimbal.pitch.angle) == pytest.approx(-80.0, abs=0.1)
+    sim.command(M.MAV_CMD_DO_SET_MODE, 129, 4, 3)  # HOLD
+    assert sim.ap.gimbal.primary == (0, 0)
