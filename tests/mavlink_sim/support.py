@@ -15,11 +15,13 @@ from typing import Any, TypeVar
 
 from mavsdk.asyncio import Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.camera import CameraAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from mavlink_sim import DEFAULT_HOME, StubConfig, StubFleet
 from mavlink_sim.autopilot import Autopilot
+from mavlink_sim.dialect import CAMERA_COMPID
 from mavlink_sim.dialect import mavlink as M
 from mavlink_sim.telemetry import Now
 from tests.support import ProcessGroup, free_port_block
@@ -101,6 +103,29 @@ async def connect(
 
 async def healthy(drone: Drone) -> None:
     await first(drone.telemetry.subscribe_health_all_ok(), bool)
+
+
+async def airborne(drone: Drone, altitude_m: float = 10.0) -> None:
+    """Healthy, armed, taken off and at `altitude_m` above home."""
+    await healthy(drone)
+    await drone.action.set_takeoff_altitude(altitude_m)
+    await drone.action.arm()
+    await drone.action.takeoff()
+    await first(
+        drone.telemetry.subscribe_position(), lambda p: p.relative_altitude_m > altitude_m - 0.5
+    )
+
+
+async def take_photo(drone: Drone) -> Any:
+    """MAVSDK's camera plugin takes one photo with the stub's camera; its CaptureInfo."""
+    camera = CameraAsync(drone.system)
+    await first(camera.subscribe_camera_list(), lambda cams: len(cams.cameras) == 1)
+    captures = Recorder(camera.subscribe_capture_info())
+    await asyncio.sleep(0.2)  # the subscription is in place before the shot
+    await camera.take_photo(CAMERA_COMPID)
+    info = await captures.wait_for(lambda c: c.is_success)
+    await captures.stop()
+    return info
 
 
 @dataclass

@@ -10,8 +10,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 
 from mavlink_sim import control
 from mavlink_sim.runner import StubConfig
-from tests.mavlink_sim.support import Sim, first, healthy
-from tests.mavlink_sim.test_mavsdk_actions import airborne
+from tests.mavlink_sim.support import Sim, airborne, first, healthy
 
 CRUISE_A = 14.0  # the default airframe's draw at cruise
 

@@ -14,7 +14,7 @@ from mavsdk.plugins.mavlink_direct import MavlinkMessage
 from coverage.camera import camera_preset
 from mavlink_sim import geo
 from mavlink_sim.dialect import mavlink as M
-from tests.mavlink_sim.support import Recorder, Sim, first, healthy
+from tests.mavlink_sim.support import Recorder, Sim, airborne, first, take_photo
 
 
 async def test_mavsdk_take_photo_reports_the_capture_with_the_vehicle_position(
@@ -22,18 +22,8 @@ async def test_mavsdk_take_photo_reports_the_capture_with_the_vehicle_position(
 ):
     stub = await start_stub()
     drone = await mavsdk_to(stub.port)
-    await healthy(drone)
-    await drone.action.set_takeoff_altitude(8.0)
-    await drone.action.arm()
-    await drone.action.takeoff()
-    await first(drone.telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 7.5)
-    camera = CameraAsync(drone.system)
-    await first(camera.subscribe_camera_list(), lambda cams: len(cams.cameras) == 1)
-    captures = Recorder(camera.subscribe_capture_info())
-    await asyncio.sleep(0.2)
-    await camera.take_photo(100)
-    info = await captures.wait_for(lambda c: c.is_success)
-    await captures.stop()
+    await airborne(drone, 8.0)
+    info = await take_photo(drone)
     position = await first(drone.telemetry.subscribe_position())
     assert info.component_id == 100 and info.index == 0
     assert (
@@ -98,11 +88,7 @@ async def test_distance_triggering_spaces_captures_as_asked_along_a_goto_leg(
 ):
     stub = await start_stub(speedup=20.0, gimbal=False)
     drone = await mavsdk_to(stub.port)
-    await healthy(drone)
-    await drone.action.set_takeoff_altitude(10.0)
-    await drone.action.arm()
-    await drone.action.takeoff()
-    await first(drone.telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 9.5)
+    await airborne(drone)
     home = await first(drone.telemetry.subscribe_home())
     direct = MavlinkDirectAsync(drone.system)
     triggers = Recorder(direct.subscribe_message("CAMERA_TRIGGER"))

@@ -19,11 +19,11 @@ from mavlink_sim.modes import FlightMode
 from mavlink_sim.params import read_param_file
 from tests.mavlink_sim.support import (
     Sim,
+    airborne,
     connect,
     short_tempdir,
     start_stub_process,
 )
-from tests.mavlink_sim.test_mavsdk_actions import airborne
 from tests.support import ProcessGroup, eventually, free_port
 
 PX4_DEFAULTS_INT = {

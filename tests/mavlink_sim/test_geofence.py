@@ -21,8 +21,7 @@ from mavlink_sim.geofence import Polygon as FencePolygon
 from mavlink_sim.mission import Mission
 from mavlink_sim.mission_protocol import MissionProtocol
 from mavlink_sim.runner import DEFAULT_HOME
-from tests.mavlink_sim.support import GCS, Recorder, Sim, first, healthy
-from tests.mavlink_sim.test_mavsdk_actions import airborne
+from tests.mavlink_sim.support import GCS, Recorder, Sim, airborne, first, healthy
 
 NAN = math.nan
 

@@ -3,11 +3,9 @@ reads its attitude; limits and control are enforced; captures carry heading x gi
 
 from __future__ import annotations
 
-import asyncio
 import math
 
 import pytest
-from mavsdk.asyncio.plugins.camera import CameraAsync
 from mavsdk.asyncio.plugins.gimbal import GimbalAsync
 from mavsdk.plugins.gimbal import ControlMode, GimbalError, GimbalMode, SendMode
 
@@ -15,7 +13,7 @@ from mavlink_sim import geo
 from mavlink_sim.dialect import mavlink as M
 from mavlink_sim.gimbal import GIMBAL_COMPID, PITCH_MIN_DEG, Gimbal
 from mavlink_sim.rotation import from_euler, to_euler
-from tests.mavlink_sim.support import GCS, Recorder, Sim, first, healthy
+from tests.mavlink_sim.support import GCS, Sim, airborne, first, take_photo
 
 NAN = math.nan
 
@@ -40,11 +38,7 @@ async def test_mavsdk_takes_control_points_the_gimbal_and_captures_carry_its_att
     with pytest.raises(GimbalError):  # beyond the device's +30 deg: refused, not clamped
         await gimbal.set_angles(item.gimbal_id, 0, 60, 0, GimbalMode.YAW_FOLLOW, SendMode.ONCE)
 
-    await healthy(drone)
-    await drone.action.set_takeoff_altitude(10.0)
-    await drone.action.arm()
-    await drone.action.takeoff()
-    await first(drone.telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 9.5)
+    await airborne(drone)
     home = await first(drone.telemetry.subscribe_home())
     lat, lon = geo.offset(home.latitude_deg, home.longitude_deg, 1.0, 1.0)
     await drone.action.goto_location(lat, lon, home.absolute_altitude_m + 10.0, 45.0)
@@ -54,13 +48,7 @@ async def test_mavsdk_takes_control_points_the_gimbal_and_captures_carry_its_att
         gimbal.subscribe_attitude(), lambda a: abs(a.euler_angle_forward.pitch_deg + 60) < 0.5
     )
     assert attitude.euler_angle_north.yaw_deg == pytest.approx(45.0, abs=1.0)
-    camera = CameraAsync(drone.system)
-    await first(camera.subscribe_camera_list(), lambda c: len(c.cameras) == 1)
-    captures = Recorder(camera.subscribe_capture_info())
-    await asyncio.sleep(0.2)
-    await camera.take_photo(100)
-    shot = await captures.wait_for(lambda c: c.is_success)
-    await captures.stop()
+    shot = await take_photo(drone)
     assert shot.attitude_euler_angle.pitch_deg == pytest.approx(-60.0, abs=0.5)
     assert shot.attitude_euler_angle.yaw_deg == pytest.approx(45.0, abs=1.0)
     assert stub.state()["gimbal"]["primary_control"] == list(GCS)

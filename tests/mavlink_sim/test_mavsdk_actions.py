@@ -9,17 +9,7 @@ import pytest
 from mavsdk.plugins.telemetry import FlightMode
 
 from mavlink_sim import geo
-from tests.mavlink_sim.support import Recorder, first, healthy
-
-
-async def airborne(drone, altitude_m: float = 10.0) -> None:
-    await healthy(drone)
-    await drone.action.set_takeoff_altitude(altitude_m)
-    await drone.action.arm()
-    await drone.action.takeoff()
-    await first(
-        drone.telemetry.subscribe_position(), lambda p: p.relative_altitude_m > altitude_m - 0.5
-    )
+from tests.mavlink_sim.support import Recorder, airborne, first, healthy
 
 
 async def test_takeoff_altitude_set_is_read_back_and_used_as_mis_takeoff_alt(start_stub, mavsdk_to):

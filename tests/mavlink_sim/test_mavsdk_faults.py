@@ -9,23 +9,13 @@ from mavsdk.plugins.action import ActionError, ActionResult
 from mavsdk.plugins.telemetry import FlightMode
 
 from mavlink_sim import control
-from tests.mavlink_sim.support import Recorder, first, healthy
+from tests.mavlink_sim.support import Recorder, airborne, first, healthy
 
 
 async def inject(stub, spec: str) -> dict:
     reply = await control.request(stub.control, {"cmd": "fault", "spec": spec})
     assert reply["ok"], reply
     return reply
-
-
-async def airborne(drone, altitude_m: float = 20.0) -> None:
-    await healthy(drone)
-    await drone.action.set_takeoff_altitude(altitude_m)
-    await drone.action.arm()
-    await drone.action.takeoff()
-    await first(
-        drone.telemetry.subscribe_position(), lambda p: p.relative_altitude_m > altitude_m - 0.5
-    )
 
 
 async def test_crash_silences_the_vehicle_and_mavsdk_reports_it_disconnected(start_stub, mavsdk_to):
@@ -75,7 +65,7 @@ async def test_battery_drop_shows_in_mavsdk_and_low_battery_blocks_arming(start_
 async def test_battery_drop_in_flight_warns_low_battery(start_stub, mavsdk_to):
     stub = await start_stub()
     drone = await mavsdk_to(stub.port)
-    await airborne(drone)
+    await airborne(drone, 20.0)
     texts = Recorder(drone.telemetry.subscribe_status_text())
     await inject(stub, "battery:14")
     warning = await texts.wait_for(lambda t: "Low battery" in t.text)
@@ -124,7 +114,7 @@ async def test_gps_loss_in_flight_makes_px4_land(start_stub, mavsdk_to):
 async def test_motor_failure_descends_lands_and_the_vehicle_cannot_fly_again(start_stub, mavsdk_to):
     stub = await start_stub()
     drone = await mavsdk_to(stub.port)
-    await airborne(drone)
+    await airborne(drone, 20.0)
     track = Recorder(drone.telemetry.subscribe_position())
     await inject(stub, "motor-failure")
     assert await first(drone.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.LAND)
