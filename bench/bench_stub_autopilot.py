@@ -42,6 +42,10 @@ BUDGET_S = 170.0
 # MAVSDK instances per ground process. MAVSDK 4.1 corrupts its heap with 19 or more live
 # instances in one process (the process aborts at exit), so the ground side is split.
 GROUND_BATCH = 12
+CONNECT_TIMEOUT_S = 30.0
+# The stubs of a step start one after the other (each ~1 s, more on a loaded machine): the
+# last vehicle of a large step shows up that much later than the first.
+CONNECT_TIMEOUT_PER_VEHICLE_S = 3.0
 
 BARE_SENDER = """
 import asyncio, socket, sys
@@ -196,11 +200,11 @@ class Links:
         await mavsdk.add_any_connection(f"udpin://127.0.0.1:{port}")
         return mavsdk
 
-    async def wait_all(self) -> list[Any]:
+    async def wait_all(self, timeout_s: float = CONNECT_TIMEOUT_S) -> list[Any]:
         async def one(mavsdk: Any) -> Any:
-            system = await mavsdk.first_autopilot(timeout_s=30.0)
+            system = await mavsdk.first_autopilot(timeout_s=timeout_s)
             if system is None:
-                raise RuntimeError("an autopilot did not show up within 30 s")
+                raise RuntimeError(f"an autopilot did not show up within {timeout_s:g} s")
             return system
 
         self.systems = list(await asyncio.gather(*(one(m) for m in self.mavsdk)))
@@ -391,7 +395,7 @@ async def _capacity_step(n: int, per_process: bool, nominal: float, tmp: Path) -
         # MAVSDK side first, so that no stub's ephemeral port can take a ground port.
         for first in range(0, n, GROUND_BATCH):
             count = min(GROUND_BATCH, n - first)
-            grounds.append(await asyncio.to_thread(_start_ground, base + first, count))
+            grounds.append(await asyncio.to_thread(_start_ground, base + first, count, n))
         for g, members in enumerate(groups):
             stubs.append(
                 await asyncio.to_thread(
@@ -444,7 +448,9 @@ async def _capacity_step(n: int, per_process: bool, nominal: float, tmp: Path) -
     )
 
 
-def _start_ground(base: int, count: int) -> subprocess.Popen[str]:
+def _start_ground(base: int, count: int, step: int) -> subprocess.Popen[str]:
+    """MAVSDK for `count` of the `step` vehicles of a capacity step, in a child process."""
+    connect_timeout_s = CONNECT_TIMEOUT_S + CONNECT_TIMEOUT_PER_VEHICLE_S * step
     cmd = [
         sys.executable,
         "-m",
@@ -453,6 +459,7 @@ def _start_ground(base: int, count: int) -> subprocess.Popen[str]:
         str(base),
         str(count),
         str(CAPACITY_WINDOW_S),
+        str(connect_timeout_s),
     ]
     proc = subprocess.Popen(
         cmd,
@@ -496,14 +503,16 @@ def _sent(stubs: list[StubProcess]) -> tuple[int, float]:
 # --- ground side of the capacity run (a child process) --------------------------------
 
 
-async def _ground(base: int, count: int, window_s: float) -> dict[str, int]:
+async def _ground(
+    base: int, count: int, window_s: float, connect_timeout_s: float
+) -> dict[str, int]:
     """MAVSDK instances on `count` ports: wait for every vehicle, then count link drops."""
     links = Links()
     try:
         for k in range(count):
             await links.listen(base + k, 1 + (base + k) % 200)
         print("listening", flush=True)
-        systems = await links.wait_all()
+        systems = await links.wait_all(connect_timeout_s)
         links.watch()
         print("connected", flush=True)
         await asyncio.sleep(window_s)
@@ -518,7 +527,9 @@ def _ground_main(argv: list[str]) -> None:
 
     _quiet_mavsdk()
     try:
-        report = asyncio.run(_ground(int(argv[0]), int(argv[1]), float(argv[2])))
+        report = asyncio.run(
+            _ground(int(argv[0]), int(argv[1]), float(argv[2]), float(argv[3]))
+        )
     finally:
         log_unsubscribe()
     print(json.dumps(report), flush=True)

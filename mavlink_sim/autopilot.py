@@ -10,13 +10,14 @@ the autopilot sends itself; for a mission, the autopilot holds gimbal control, a
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import structlog
 
 from coverage.camera import CameraModel
 from mavlink_sim.bounds import Command
-from mavlink_sim.camera import Camera, Pose
+from mavlink_sim.camera import Camera, Pose, image_captured
 from mavlink_sim.commander import Commander
 from mavlink_sim.commands import HOUSEKEEPING, CommandHandler, Outgoing, Output
 from mavlink_sim.dialect import AUTOPILOT_COMPID, CAMERA_COMPID, MAVLinkMessage, mavlink
@@ -82,9 +83,13 @@ class Autopilot:
         self.sysid = instance + 1
         self.speedup = speedup
         self.log = structlog.get_logger().bind(drone_id=f"stub-{instance}", sysid=self.sysid)
+        config = config or VehicleConfig()
+        if params and "BAT1_CAPACITY" in params:  # the pack is what the parameter says
+            pack = replace(config.battery, capacity_mah=params["BAT1_CAPACITY"])
+            config = replace(config, battery=pack)
         self.vehicle = Vehicle(home, config)
         self.params = ParamStore(
-            {"BAT1_CAPACITY": self.vehicle.battery.config.capacity_mah, **(params or {})}
+            {"BAT1_CAPACITY": config.battery.capacity_mah, **(params or {})}
         )
         self.params.set("MAV_SYS_ID", self.sysid)
         self.navigator = Navigator(self.vehicle, self.params)
@@ -246,7 +251,9 @@ class Autopilot:
     def _triggered(
         self, start: tuple[float, float, float], t0: float, t1: float, now: Now
     ) -> list[Output]:
-        """CAMERA_TRIGGER and the capture of each trigger shot in this control step."""
+        """Each trigger shot of this control step, as PX4 reports it: CAMERA_TRIGGER and
+        CAMERA_IMAGE_CAPTURED from the autopilot (index = trigger sequence, no file), then
+        the camera's own exposure and CAMERA_IMAGE_CAPTURED from compid 100."""
         b = self.vehicle.body
         out: list[Output] = []
         for s in self.trigger.update((start[0], start[1]), (b.north, b.east), t0, t1):
@@ -256,6 +263,7 @@ class Autopilot:
             pose = self.pose(now, north=north, east=east, alt=alt, sim_time=t)
             seq = self.trigger.next_seq()
             out.append((AUTOPILOT_COMPID, M.MAVLink_camera_trigger_message(int(t * 1e6), seq)))
+            out.append((AUTOPILOT_COMPID, image_captured(pose, seq)))  # PX4's camera_feedback
             out.append(CaptureRequested("trigger", pose))
         return out
 
@@ -334,7 +342,7 @@ class Autopilot:
                 sent.append((AUTOPILOT_COMPID, M.MAVLink_mission_item_reached_message(item.seq)))
             elif isinstance(item, CaptureRequested):
                 pose = item.pose or self.pose(now)
-                sent.append((CAMERA_COMPID, self.camera.capture(pose, now.sim)))
+                sent.append((CAMERA_COMPID, self.camera.capture(pose)))
             elif isinstance(item, MissionCommand):
                 own = (self.sysid, AUTOPILOT_COMPID)
                 cmd = Command(item.command, item.params, None, self.sysid, AUTOPILOT_COMPID, own)

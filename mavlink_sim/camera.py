@@ -174,31 +174,41 @@ class Camera:
             self._next_shot = math.inf
         return shots
 
-    def capture(self, pose: Pose, sim_time: float) -> MAVLinkMessage:
+    def capture(self, pose: Pose) -> MAVLinkMessage:
         """Expose once at `pose`: CAMERA_IMAGE_CAPTURED (failed if the camera is still busy)."""
-        ok = sim_time - self._last_exposure >= MIN_INTERVAL_S - 1e-9
+        exposure_s = pose.boot_ms / 1000.0
+        ok = exposure_s - self._last_exposure >= MIN_INTERVAL_S - 1e-3
         if ok:
-            self._last_exposure = sim_time
+            self._last_exposure = exposure_s
         else:
             self.failed_captures += 1
         index = self.image_count
         self.image_count += 1
         extension = "tiff" if self.model.kind == "thermal" else "jpg"
-        msg = M.MAVLink_camera_image_captured_message(
-            pose.boot_ms,
-            int(pose.unix_s * 1e6),
-            0,
-            round(pose.lat * 1e7),
-            round(pose.lon * 1e7),
-            round(pose.alt_amsl * 1000),
-            round(pose.alt_rel * 1000),
-            list(pose.q),
-            index,
-            CAPTURE_OK if ok else CAPTURE_FAILED,
-            f"sim://img_{index:05d}.{extension}".encode() if ok else b"",
-        )
+        url = f"sim://img_{index:05d}.{extension}" if ok else ""
+        msg = image_captured(pose, index, ok=ok, file_url=url)
         self._history.append(msg)
         return msg
+
+
+def image_captured(
+    pose: Pose, index: int, *, ok: bool = True, file_url: str = ""
+) -> MAVLinkMessage:
+    """CAMERA_IMAGE_CAPTURED for an exposure at `pose`: the camera's report, or the autopilot's
+    own for a trigger it fired (PX4's camera_feedback, sent from compid 1 with no file)."""
+    return M.MAVLink_camera_image_captured_message(
+        pose.boot_ms,
+        int(pose.unix_s * 1e6),
+        0,
+        round(pose.lat * 1e7),
+        round(pose.lon * 1e7),
+        round(pose.alt_amsl * 1000),
+        round(pose.alt_rel * 1000),
+        list(pose.q),
+        index,
+        CAPTURE_OK if ok else CAPTURE_FAILED,
+        file_url.encode(),
+    )
 
 
 CAMERA_REQUESTS = {

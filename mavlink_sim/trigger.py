@@ -1,5 +1,6 @@
 """PX4's camera_trigger driver: the autopilot triggers the camera by distance flown or by
-time, and announces every trigger with CAMERA_TRIGGER (sans-IO, pure).
+time, and announces every trigger with CAMERA_TRIGGER (and, as PX4's camera_feedback, with
+its own CAMERA_IMAGE_CAPTURED; the autopilot sends both) (sans-IO, pure).
 
 TRIG_MODE (PX4's values): 0 off (the driver is not running, so its commands get no answer at
 all), 1 time-based on command, 2 time-based always on, 3 distance-based always on, 4

@@ -92,6 +92,7 @@ async def test_distance_triggering_spaces_captures_as_asked_along_a_goto_leg(
     home = await first(drone.telemetry.subscribe_home())
     direct = MavlinkDirectAsync(drone.system)
     triggers = Recorder(direct.subscribe_message("CAMERA_TRIGGER"))
+    reports = Recorder(direct.subscribe_message("CAMERA_IMAGE_CAPTURED"))
     captures = Recorder(CameraAsync(drone.system).subscribe_capture_info())
     await asyncio.sleep(0.3)
     ack = await direct.send_command(trigger_distance(drone, 5.0))
@@ -104,9 +105,13 @@ async def test_distance_triggering_spaces_captures_as_asked_along_a_goto_leg(
     )
     await direct.send_command(trigger_distance(drone, 0.0))  # 0 pauses the trigger
     await asyncio.sleep(0.5)
-    await captures.stop()
-    await triggers.stop()
-    shots = sorted(captures.values, key=lambda c: c.index)
+    for recorder in (captures, triggers, reports):
+        await recorder.stop()
+    # MAVSDK's camera plugin passes on both reports of a shot: the camera's (component 100)
+    # and the autopilot's own (component 1), as from PX4 v1.16 with a MAVLink camera.
+    shots = sorted((c for c in captures.values if c.component_id == 100), key=lambda c: c.index)
+    from_autopilot = [c for c in captures.values if c.component_id == 1]
+    assert [c.index for c in from_autopilot] == list(range(9))
     gaps = [
         geo.distance_m(
             a.position.latitude_deg, a.position.longitude_deg,
@@ -120,6 +125,14 @@ async def test_distance_triggering_spaces_captures_as_asked_along_a_goto_leg(
     seqs = [json.loads(m.fields_json)["seq"] for m in triggers.values]
     assert seqs == list(range(9))
     assert stub.state()["camera_triggers"] == 9
+    # PX4's own report of each trigger, from the autopilot: what a vehicle with no MAVLink
+    # camera (PX4 SITL) gives, with the trigger's sequence number as its index.
+    own = [json.loads(m.fields_json) for m in reports.values if m.component_id == 1]
+    assert [r["image_index"] for r in own] == seqs
+    assert [(r["lat"], r["lon"]) for r in own] == [
+        (round(c.position.latitude_deg * 1e7), round(c.position.longitude_deg * 1e7))
+        for c in shots
+    ]
 
 
 def trigger_distance(drone, metres: float) -> MavlinkMessage:
