@@ -15,7 +15,6 @@ from typing import Any
 
 import structlog
 
-from coverage.camera import CameraModel
 from mavlink_sim.bounds import Command
 from mavlink_sim.camera import Camera, Pose, image_captured
 from mavlink_sim.commander import Commander
@@ -44,6 +43,7 @@ from mavlink_sim.streams import PROFILES, StreamSchedule, Ticker, wall_rate
 from mavlink_sim.telemetry import Now, Telemetry
 from mavlink_sim.trigger import CameraTrigger
 from mavlink_sim.vehicle import Home, Vehicle, VehicleConfig
+from survey.camera import CameraModel
 
 M = mavlink
 CONTROL_STEP_S = 0.1

@@ -3,7 +3,7 @@ plugin expects: CAMERA_INFORMATION (the model's resolution, sensor size and foca
 CAMERA_SETTINGS, STORAGE_INFORMATION, CAMERA_CAPTURE_STATUS, and one CAMERA_IMAGE_CAPTURED
 per exposure with the pose it was taken at (sans-IO; the autopilot hands it the pose).
 
-The camera is one of `coverage.camera`'s models (`thermal-640`, `rgb-20mp` or a TOML file), so
+The camera is one of `survey.camera`'s models (`thermal-640`, `rgb-20mp` or a TOML file), so
 the stub presents the same sensor the plan was made for. It cannot expose faster than
 MIN_INTERVAL_S: an interval capture asking for more is refused, and a trigger that comes
 too early is reported as a failed capture (capture_result 0), as a busy camera reports it.
@@ -17,8 +17,8 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from coverage.camera import CameraModel, camera_preset
 from mavlink_sim.dialect import CAMERA_COMPID, MAVLinkMessage, mavlink
+from survey.camera import CameraModel, camera_preset
 
 M = mavlink
 DEFAULT_CAMERA = "rgb-20mp"

@@ -19,7 +19,6 @@ from typing import Any
 
 import structlog
 
-from coverage.camera import CameraModel, camera_preset
 from mavlink_sim import geo
 from mavlink_sim.autopilot import Autopilot
 from mavlink_sim.battery import BatteryConfig
@@ -31,6 +30,7 @@ from mavlink_sim.faults import FaultSpec, parse_fault
 from mavlink_sim.params import ParamStore
 from mavlink_sim.streams import PROFILES, wall_rate
 from mavlink_sim.vehicle import Home, VehicleConfig
+from survey.camera import CameraModel, camera_preset
 
 log = structlog.get_logger()
 

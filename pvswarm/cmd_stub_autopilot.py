@@ -265,21 +265,18 @@ def _param_file(text: str) -> dict[str, float]:
 
 
 def _camera(text: str) -> Any:
-    import tomllib
     from pathlib import Path
 
-    from coverage.camera import PRESETS, camera_from_mapping
+    from survey.camera import PRESETS, camera_from_toml
 
     if text in PRESETS:
         return PRESETS[text]
     path = Path(text)
     try:
-        table = tomllib.loads(path.read_text(encoding="utf-8"))
-        return camera_from_mapping(table, name=path.stem)
+        return camera_from_toml(path.read_text(encoding="utf-8"), name=path.stem)
     except FileNotFoundError:
         raise argparse.ArgumentTypeError(
             f"{text!r} is not a camera preset ({', '.join(PRESETS)}) or a camera TOML file"
         ) from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, ValueError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise argparse.ArgumentTypeError(f"camera file {text}: {exc}") from None
-

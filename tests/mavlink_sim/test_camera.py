@@ -11,9 +11,9 @@ from mavsdk.asyncio.plugins.camera import CameraAsync
 from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
 from mavsdk.plugins.mavlink_direct import MavlinkMessage
 
-from coverage.camera import camera_preset
 from mavlink_sim import geo
 from mavlink_sim.dialect import mavlink as M
+from survey.camera import camera_preset
 from tests.mavlink_sim.support import Recorder, Sim, airborne, first, take_photo
 
 

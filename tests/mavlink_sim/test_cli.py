@@ -117,6 +117,11 @@ async def test_cli_fault_plan_crashes_the_vehicle_at_its_time(procs, mavsdk_to):
         (["--param", "MPC_XY_CRUISE=99"], "out of range"),
         (["--count", "2", "--fault", "i5:crash"], "instance this process does not run"),
         (["--control", "/tmp/" + "x" * 120], "too long for a Unix socket"),
+        (["--camera", "hasselblad"], "not a camera preset"),
+        (["--endurance", "5"], "endurance must be"),
+        (["--count", "3", "--home", "35,-120,600", "--home", "35,-120,600"], "one home per"),
+        (["--params", "/nonexistent.params"], "cannot read"),
+        (["--param", "NAV_DLL_ACT=4"], "out of range"),
     ],
 )
 def test_bad_stub_arguments_exit_2_with_a_clear_message(args, complaint, capsys):
@@ -155,3 +160,28 @@ def test_flight_check_flies_a_self_started_stub_and_reports_every_step():
         "stub autopilot stopped (exit 0)",
     ):
         assert step in out, step
+
+
+async def test_camera_and_homes_from_the_command_line_reach_every_vehicle(procs, tmp_path):
+    camera_file = tmp_path / "wide.toml"
+    camera_file.write_text(
+        'kind = "rgb"\nwidth_px = 4000\nheight_px = 3000\npixel_pitch_um = 1.6\n'
+        "focal_mm = 4.5\nexposure_ms = 1.0\n"
+    )
+    d = short_tempdir()
+    path = os.path.join(d, "ctl.sock")
+    try:
+        start_stub_process(
+            procs, "--count", "2", "--mavlink-port", str(free_port_block(2)), "--local-port",
+            "0", "--camera", str(camera_file), "--control", path,
+            "--home", "35.38,-120.06,600", "--home", "35.39,-120.05,610",
+        )
+        vehicles = await asyncio.to_thread(control.state, path)
+        assert [v["camera"] for v in vehicles] == ["wide", "wide"]
+        assert [(v["home"]["lat"], v["home"]["alt_amsl_m"]) for v in vehicles] == [
+            (35.38, 600.0),
+            (35.39, 610.0),
+        ]
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
