@@ -1,5 +1,5 @@
-"""The in-process fleet of an offline auction run: every participant's real Auction Behavior
-on one InProcNetwork, kills injected at a bid round or an agreement step."""
+"""The in-process lab fleet of an offline auction run: every participant's real Auction
+Behavior on one InProcNetwork, kills injected at a bid round or an agreement step."""
 
 from __future__ import annotations
 
@@ -12,16 +12,17 @@ from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed
 from auction.events import AuctionConverged, AuctionEnded, AuctionStarted
 from auction.messages import AuctionDigest, Bid
 from auction.model import Participant, Waypoint
-from auctionlab.runner import Event, RunRequest, assignment_event, ended_event
+from auctionlab.events import AnyLabEvent, Converged, Ended, Exited, Failed, PeerChanged, Started
+from auctionlab.request import RunRequest
 from swarmlink import InProcNetwork, InProcNode, MembershipEvent
 
 
-class InProcFleet:
+class InProcLabFleet:
     """N behaviours on N in-process SwarmLink nodes in this event loop."""
 
     def __init__(self, request: RunRequest) -> None:
         self.request = request
-        self.events: asyncio.Queue[Event] = asyncio.Queue()
+        self.events: asyncio.Queue[AnyLabEvent] = asyncio.Queue()
         self.network = InProcNetwork(seed=0)
         self.nodes: dict[str, InProcNode] = {}
         self.behaviours: dict[str, AuctionBehaviour] = {}
@@ -51,8 +52,8 @@ class InProcFleet:
         await self.network.settle()
 
     def _membership(self, who: str, event: MembershipEvent) -> None:
-        self.events.put_nowait({"e": event.kind, "d": who, "peer": event.peer,
-                                "t": time.monotonic()})
+        self.events.put_nowait(PeerChanged(drone=who, t=time.monotonic(), kind=event.kind,
+                                           peer=event.peer))
 
     def _bid(self, who: str, kill_round: int, msg: Bid, _sender: str) -> None:
         if msg.round >= kill_round:
@@ -65,15 +66,15 @@ class InProcFleet:
         sent = self.behaviours[who].metrics.messages_sent
         now = time.monotonic()
         if isinstance(ev, AuctionStarted):
-            self.events.put_nowait({"e": "started", "d": who, "t": now, "sent": sent})
+            self.events.put_nowait(Started(drone=who, t=now, sent=sent))
             if self._kills.get(who) == "start":
                 self._kill(who)
         elif isinstance(ev, AuctionConverged):
-            self.events.put_nowait(assignment_event(who, ev.assignment, now, sent))
+            self.events.put_nowait(Converged.of(who, ev.assignment, now, sent))
             if self._kills.get(who) == "agreed":
                 self._kill(who)
         elif isinstance(ev, AuctionEnded):
-            self.events.put_nowait(ended_event(who, ev, now, sent))
+            self.events.put_nowait(Ended.of(who, ev, now, sent))
 
     def _kill(self, who: str) -> None:
         if who in self.killed:
@@ -81,7 +82,7 @@ class InProcFleet:
         self.killed.add(who)
         self.behaviours[who].close()
         self.network.kill(who)
-        self.events.put_nowait({"e": "exited", "d": who, "t": time.monotonic()})
+        self.events.put_nowait(Exited(drone=who, t=time.monotonic()))
 
     def go(self, drones: Sequence[str], waypoints: Sequence[Waypoint],
            participants: Sequence[Participant], reason: str, epoch: int) -> None:
@@ -100,7 +101,7 @@ class InProcFleet:
                                                  plugin=self.request.plugin,
                                                  cost=self.request.cost, epoch=epoch)
         except (AuctionFailed, ValueError) as exc:
-            self.events.put_nowait({"e": "error", "d": d, "error": str(exc)})
+            self.events.put_nowait(Failed(drone=d, t=time.monotonic(), error=str(exc)))
 
     def alive(self) -> set[str]:
         return set(self.nodes) - self.killed

@@ -2,10 +2,10 @@
 Zenoh processes on loopback, optionally with kills, and the allocation is measured.
 
 `run_auction_offline(request, transport)` is what `pvswarm auction run` and the benchmark
-call. A fleet (in-process or Zenoh) reports events as plain dicts (the worker process's
-stdout protocol), so one orchestration serves both transports. A drone killed after its
-fleet agreed leaves routes to nobody: then the survivors re-auction them as the agent would
-(scope policy), and the result combines both auctions.
+call. A lab fleet (`auctionlab/inproc.py`, `auctionlab/zenoh_fleet.py`) reports typed events
+(`auctionlab/events.py`), so one orchestration serves both transports. A drone killed after
+its fleet agreed leaves routes to nobody: then the survivors re-auction them as the agent
+would (scope policy), and the result combines both auctions.
 """
 
 from __future__ import annotations
@@ -14,44 +14,29 @@ import asyncio
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any
 
 import msgspec
 
-from auction.events import AuctionEnded
 from auction.geo import LocalFrame, path_length
-from auction.model import Assignment, AuctionId, Participant, Waypoint, sort_drones
-from auction.registry import DEFAULT_COST, DEFAULT_PLUGIN
-from auction.run import CoreConfig
-from auction.scope import Scope, merge_routes, plan_reauction
+from auction.model import Participant, Waypoint, sort_drones
+from auction.scope import merge_routes, plan_reauction
+from auctionlab.events import (
+    Converged,
+    Ended,
+    Exited,
+    LabFleet,
+    PeerChanged,
+    Started,
+)
+from auctionlab.inproc import InProcLabFleet
+from auctionlab.request import KILL_MOMENTS, KillAt, RunRequest, Transport, fleet_at, fleet_spread
+from auctionlab.zenoh_fleet import ZenohLabFleet
 
-Event = dict[str, Any]
-Transport = Literal["inproc", "zenoh"]
-KillAt = int | Literal["start", "digest", "agreed"]
-KILL_MOMENTS = ("start", "digest", "agreed")
-
-
-@dataclass(frozen=True)
-class RunRequest:
-    """One offline auction. `kills` maps a drone to when it dies: a round number (on receiving
-    a bid of that round), "start" (as it joins the auction: an initiator right after sending
-    its StartAuction), "digest" (on receiving the first digest: agreement under way) or
-    "agreed" (right after it agreed)."""
-
-    waypoints: tuple[Waypoint, ...]
-    drones: tuple[Participant, ...]
-    plugin: str = DEFAULT_PLUGIN
-    cost: str = DEFAULT_COST
-    starters: tuple[str, ...] = ()
-    kills: tuple[tuple[str, KillAt], ...] = ()
-    scope: Scope = "orphaned"
-    core: CoreConfig = field(default_factory=CoreConfig)
-    timeout_s: float = 120.0
-    lease_ms: int = 1000
-
-    @property
-    def first_starters(self) -> tuple[str, ...]:
-        return self.starters or (sort_drones(d.id for d in self.drones)[0],)
+__all__ = [
+    "KILL_MOMENTS", "KillAt", "RunRequest", "RunResult", "Transport", "fleet_at", "fleet_spread",
+    "route_lengths", "run_auction_offline", "run_with_fleet",
+]
 
 
 @dataclass
@@ -116,54 +101,19 @@ def route_lengths(
     return out
 
 
-def assignment_event(drone: str, a: Assignment, t: float, sent: int) -> Event:
-    aid = a.auction_id
-    return {
-        "e": "converged", "d": drone, "t": t, "epoch": aid.epoch, "initiator": aid.initiator,
-        "stamp": aid.stamp, "auction": str(aid), "digest": a.digest,
-        "routes": {k: list(v) for k, v in a.routes.items()}, "unassigned": list(a.unassigned),
-        "members": list(a.members), "excluded": list(a.excluded), "rounds": a.rounds,
-        "sent": sent,
-    }
-
-
-def ended_event(drone: str, e: AuctionEnded, t: float, sent: int) -> Event:
-    return {"e": "ended", "d": drone, "t": t, "auction": str(e.auction_id), "status": e.status,
-            "detail": e.detail, "successor": e.superseded_by is not None, "sent": sent}
-
-
-class Fleet(Protocol):
-    events: asyncio.Queue[Event]
-
-    async def start(self) -> None: ...
-
-    def go(self, drones: Sequence[str], waypoints: Sequence[Waypoint],
-           participants: Sequence[Participant], reason: str, epoch: int) -> None: ...
-
-    def alive(self) -> set[str]: ...
-
-    async def finish(self) -> dict[str, int]: ...
-
-    async def close(self) -> None: ...
-
-
 @dataclass
 class _Agreement:
-    final: Event | None
+    final: Converged | None
     survivors_agree: bool
     done_at: float
     detail: str = ""
     sent: dict[str, int] = field(default_factory=dict)
 
 
-def _auction_id(ev: Event) -> AuctionId:
-    return AuctionId(ev["epoch"], ev["initiator"], ev["stamp"])
-
-
 NOBODY_STARTED = "every starter died before any drone heard of its auction"
 
 
-async def _await_agreement(fleet: Fleet, deadline: float, after: Event | None, *,
+async def _await_agreement(fleet: LabFleet, deadline: float, after: Converged | None, *,
                            starters: Sequence[str] = (),
                            quiet_s: float = 0.3, orphan_grace_s: float = 2.0) -> _Agreement:
     """Consume events until every surviving drone holds the same latest assignment of a newer
@@ -171,7 +121,7 @@ async def _await_agreement(fleet: Fleet, deadline: float, after: Event | None, *
     every one of `starters` died and no survivor joined an auction for `orphan_grace_s`,
     report NOBODY_STARTED."""
     started: set[str] = set()
-    latest: dict[str, Event] = {}
+    latest: dict[str, Converged] = {}
     failed: dict[str, str] = {}
     lost: dict[str, set[str]] = {}
     dead: set[str] = set()
@@ -181,12 +131,12 @@ async def _await_agreement(fleet: Fleet, deadline: float, after: Event | None, *
         alive = fleet.alive()
         finals = [latest.get(d) for d in alive]
         settled = all(f is not None for f in finals) and len(
-            {(f["auction"], f["digest"]) for f in finals if f is not None}) == 1
+            {(f.auction_id, f.digest) for f in finals if f is not None}) == 1
         heard = all(dead <= lost.get(d, set()) | {d} for d in alive)
         if settled and heard and time.monotonic() - last_change >= quiet_s:
             final = finals[0]
             assert final is not None
-            done = max(f["t"] for f in finals if f is not None)
+            done = max(f.t for f in finals if f is not None)
             return _Agreement(final, True, done, sent=sent)
         orphaned = starters and set(starters) <= dead and not started & alive
         if orphaned and time.monotonic() - last_change >= orphan_grace_s:
@@ -203,25 +153,24 @@ async def _await_agreement(fleet: Fleet, deadline: float, after: Event | None, *
         except TimeoutError:
             continue
         last_change = time.monotonic()
-        who = ev.get("d", "")
-        if "sent" in ev:
-            sent[who] = ev["sent"]
-        kind = ev["e"]
-        if kind == "started":
+        who = ev.drone
+        if isinstance(ev, Started | Converged | Ended):
+            sent[who] = ev.sent
+        if isinstance(ev, Started):
             started.add(who)
-        if kind == "converged" and (
-                after is None or _auction_id(ev).supersedes(_auction_id(after))):
+        elif isinstance(ev, Converged) and (
+                after is None or ev.auction_id.supersedes(after.auction_id)):
             latest[who] = ev
             failed.pop(who, None)
-        elif kind == "ended" and ev["status"] == "failed" and not ev["successor"]:
-            failed[who] = ev["detail"]
-        elif kind == "lost":
-            lost.setdefault(who, set()).add(ev["peer"])
-        elif kind == "exited":
+        elif isinstance(ev, Ended) and ev.status == "failed" and not ev.successor:
+            failed[who] = ev.detail
+        elif isinstance(ev, PeerChanged) and ev.kind == "lost":
+            lost.setdefault(who, set()).add(ev.peer)
+        elif isinstance(ev, Exited):
             dead.add(who)
 
 
-async def run_with_fleet(request: RunRequest, fleet: Fleet, transport: str) -> RunResult:
+async def run_with_fleet(request: RunRequest, fleet: LabFleet, transport: str) -> RunResult:
     ids = list(sort_drones(d.id for d in request.drones))
     starts = {d.id: d for d in request.drones}
     all_ids = [w.id for w in request.waypoints]
@@ -238,23 +187,22 @@ async def run_with_fleet(request: RunRequest, fleet: Fleet, transport: str) -> R
     final = first.final
     routes: dict[str, list[str]] = {}
     if final is not None:
-        routes = {d: list(r) for d, r in final["routes"].items()}
+        routes = {d: list(r) for d, r in final.routes.items()}
         dead = set(ids) - fleet.alive()
         orphaned = sorted(d for d in dead if routes.get(d))
         if orphaned:
             survivors = [starts[d] for d in ids if d in fleet.alive()]
             plan = plan_reauction(request.scope, request.waypoints, routes, survivors, orphaned)
             fleet.go([d.id for d in survivors], plan.waypoints, plan.participants, "peer-lost",
-                     final["epoch"] + 1)
+                     final.auction_id.epoch + 1)
             result = await _await_agreement(fleet, deadline, final)
             auctions += 1
             if result.final is not None:
                 follow = result.final
-                merged = merge_routes(request.scope, routes, _as_assignment(follow), orphaned)
+                merged = merge_routes(request.scope, routes, follow.assignment(), orphaned)
                 routes = {d: list(r) for d, r in merged.items()}
-                final = {**final, "rounds": final["rounds"] + follow["rounds"],
-                         "auction": follow["auction"], "digest": follow["digest"],
-                         "unassigned": follow["unassigned"]}
+                final = msgspec.structs.replace(
+                    follow, rounds=final.rounds + follow.rounds, excluded=final.excluded)
             else:
                 final = None
     wall = (result.done_at if result.final is not None else time.monotonic()) - began
@@ -266,57 +214,24 @@ async def run_with_fleet(request: RunRequest, fleet: Fleet, transport: str) -> R
                          messages, 0, False, False, wall, killed=killed, auctions=auctions,
                          detail=result.detail or first.detail)
     routes = {d: r for d, r in routes.items() if d not in killed}
-    covered = sorted([w for r in routes.values() for w in r] + list(final["unassigned"]))
+    covered = sorted([w for r in routes.values() for w in r] + list(final.unassigned))
     converged = covered == sorted(all_ids)
     return RunResult(
         plugin=request.plugin, transport=transport, drone_ids=ids, waypoints=len(all_ids),
-        routes=routes, unassigned=list(final["unassigned"]),
+        routes=routes, unassigned=list(final.unassigned),
         distances_m=route_lengths(routes, request.waypoints, starts), messages=messages,
-        rounds=final["rounds"], converged=converged, agreed=result.survivors_agree,
-        wall_s=wall, auction_id=final["auction"], digest=final["digest"], killed=killed,
-        excluded=list(final["excluded"]), auctions=auctions,
+        rounds=final.rounds, converged=converged, agreed=result.survivors_agree,
+        wall_s=wall, auction_id=str(final.auction_id), digest=final.digest, killed=killed,
+        excluded=list(final.excluded), auctions=auctions,
         detail="" if converged else "routes do not cover every waypoint exactly once",
-    )
-
-
-def _as_assignment(ev: Event) -> Assignment:
-    return Assignment(
-        auction_id=_auction_id(ev),
-        routes={d: tuple(r) for d, r in ev["routes"].items()},
-        unassigned=tuple(ev["unassigned"]), members=tuple(ev["members"]),
-        excluded=tuple(ev["excluded"]), digest=ev["digest"], rounds=ev["rounds"], reason="",
     )
 
 
 async def run_auction_offline(request: RunRequest, transport: Transport = "inproc") -> RunResult:
     """Run `request` over `transport` and measure the allocation."""
-    fleet: Fleet
-    if transport == "inproc":
-        from auctionlab.inproc import InProcFleet
-
-        fleet = InProcFleet(request)
-    else:
-        from auctionlab.zenoh_fleet import ZenohFleet
-
-        fleet = ZenohFleet(request)
+    fleet: LabFleet = (InProcLabFleet(request) if transport == "inproc"
+                       else ZenohLabFleet(request))
     try:
         return await run_with_fleet(request, fleet, transport)
     finally:
         await fleet.close()
-
-
-def fleet_at(launch: tuple[float, float], n: int, **state: Any) -> tuple[Participant, ...]:
-    """`n` drones d1..dn at `launch` (state: battery_pct, speed_m_s, ... for every drone)."""
-    return tuple(msgspec.structs.replace(Participant(f"d{i + 1}", launch[0], launch[1]), **state)
-                 for i in range(n))
-
-
-def fleet_spread(waypoints: Sequence[Waypoint], n: int, **state: Any) -> tuple[Participant, ...]:
-    """`n` drones d1..dn on the ground spread over the plant: drone i below waypoint i*M/n
-    (as drones already out at a re-auction would be)."""
-    if not waypoints:
-        raise ValueError("no waypoints to spread the drones over")
-    m = len(waypoints)
-    return tuple(msgspec.structs.replace(
-        Participant(f"d{i + 1}", waypoints[i * m // n].lat, waypoints[i * m // n].lon), **state)
-        for i in range(n))

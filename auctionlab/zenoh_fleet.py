@@ -1,11 +1,12 @@
 """Offline auctions over real Zenoh: one process per drone, each with its own SwarmLinkNode on
 loopback (multicast scouting off, tcp/127.0.0.1 on a free port, full mesh of connects).
 
-Parent and worker speak JSON lines: the parent writes commands on the worker's stdin
-(`go` with waypoints and participants, `exit`), the worker writes events on stdout (ready,
-converged, ended, lost, joined, metrics). A worker told to die at round R SIGKILLs itself on
-receiving a bid of round R, so a kill lands mid-round, with its own traffic half sent (or at
-"start", "digest", "agreed": see RunRequest).
+Parent and worker speak JSON lines: the parent writes commands on the worker's stdin (`Go`
+with waypoints and participants, `Leave`), the worker writes the lab's typed events on stdout
+(`auctionlab/events.py`: ready, started, converged, ended, membership, metrics). A worker
+told to die at round R SIGKILLs itself on receiving a bid of round R, so a kill lands
+mid-round, with its own traffic half sent (or at "start", "digest", "agreed": see
+RunRequest).
 Run a worker by hand with `python -m auctionlab.zenoh_fleet JOB.json`.
 """
 
@@ -28,19 +29,49 @@ from typing import IO, Any
 import msgspec
 
 from auction.model import Participant, Waypoint
-from auctionlab.runner import Event, RunRequest, assignment_event, ended_event
+from auctionlab.events import (
+    AnyLabEvent,
+    Converged,
+    Ended,
+    Exited,
+    Failed,
+    LabEvent,
+    Metrics,
+    PeerChanged,
+    Ready,
+    Started,
+)
+from auctionlab.request import RunRequest
 from fleetsim.ports import free_loopback_ports
 
 _READY_TIMEOUT_S = 60.0
 _EXIT_TIMEOUT_S = 10.0
 
 
-class ZenohFleet:
+class Go(msgspec.Struct, frozen=True, kw_only=True, tag_field="cmd", tag="go"):
+    """Parent to worker: start an auction."""
+
+    reason: str
+    epoch: int
+    waypoints: list[Waypoint]
+    participants: list[Participant]
+
+
+class Leave(msgspec.Struct, frozen=True, kw_only=True, tag_field="cmd", tag="exit"):
+    """Parent to worker: report your metrics and exit."""
+
+
+Command = Go | Leave
+_read_event = msgspec.json.Decoder(AnyLabEvent).decode
+_read_command = msgspec.json.Decoder(Command).decode
+
+
+class ZenohLabFleet:
     """N worker processes, one SwarmLinkNode each; every process is killed on close()."""
 
     def __init__(self, request: RunRequest) -> None:
         self.request = request
-        self.events: asyncio.Queue[Event] = asyncio.Queue()
+        self.events: asyncio.Queue[AnyLabEvent] = asyncio.Queue()
         self.procs: dict[str, asyncio.subprocess.Process] = {}
         self.exited: set[str] = set()
         self._dir = Path(tempfile.mkdtemp(prefix="pvswarm-auction-"))
@@ -132,10 +163,10 @@ class ZenohFleet:
         assert proc.stdout is not None
         while line := await proc.stdout.readline():
             try:
-                ev = json.loads(line)
-            except json.JSONDecodeError:
+                ev = _read_event(line)
+            except msgspec.DecodeError:
                 continue
-            if ev.get("e") == "ready":
+            if isinstance(ev, Ready):
                 self._ready.add(drone)
                 if len(self._ready) == len(self.procs):
                     self._ready_event.set()
@@ -143,20 +174,19 @@ class ZenohFleet:
             self.events.put_nowait(ev)
         rc = await proc.wait()
         self.exited.add(drone)
-        self.events.put_nowait({"e": "exited", "d": drone, "rc": rc, "t": time.monotonic()})
+        self.events.put_nowait(Exited(drone=drone, t=time.monotonic(), rc=rc))
 
-    def _command(self, drone: str, cmd: dict[str, Any]) -> None:
+    def _command(self, drone: str, cmd: Command) -> None:
         proc = self.procs[drone]
         if drone in self.exited or proc.stdin is None or proc.returncode is not None:
             return
         with contextlib.suppress(ConnectionError, RuntimeError):
-            proc.stdin.write((json.dumps(cmd) + "\n").encode())
+            proc.stdin.write(msgspec.json.encode(cmd) + b"\n")
 
     def go(self, drones: Sequence[str], waypoints: Sequence[Waypoint],
            participants: Sequence[Participant], reason: str, epoch: int) -> None:
-        cmd = {"cmd": "go", "reason": reason, "epoch": epoch,
-               "waypoints": msgspec.to_builtins(list(waypoints)),
-               "participants": msgspec.to_builtins(list(participants))}
+        cmd = Go(reason=reason, epoch=epoch, waypoints=list(waypoints),
+                 participants=list(participants))
         for d in drones:
             self._command(d, cmd)
 
@@ -166,15 +196,15 @@ class ZenohFleet:
     async def finish(self) -> dict[str, int]:
         sent: dict[str, int] = {}
         for d in self.alive():
-            self._command(d, {"cmd": "exit"})
+            self._command(d, Leave())
         deadline = time.monotonic() + _EXIT_TIMEOUT_S
         while self.alive() and time.monotonic() < deadline:
             try:
                 ev = await asyncio.wait_for(self.events.get(), deadline - time.monotonic())
             except TimeoutError:
                 break
-            if ev.get("e") == "metrics":
-                sent[ev["d"]] = ev["sent"]
+            if isinstance(ev, Metrics):
+                sent[ev.drone] = ev.sent
         return sent
 
     async def close(self) -> None:
@@ -186,9 +216,9 @@ class ZenohFleet:
 # ---- the worker process -----------------------------------------------------------------
 
 
-def _emit(event: Event) -> None:
-    sys.stdout.write(json.dumps(event) + "\n")
-    sys.stdout.flush()
+def _emit(event: LabEvent) -> None:
+    sys.stdout.buffer.write(msgspec.json.encode(event) + b"\n")
+    sys.stdout.buffer.flush()
 
 
 def _die() -> None:
@@ -217,18 +247,18 @@ async def _worker(job: dict[str, Any]) -> None:
         def on_event(ev: AuctionEvent) -> None:
             sent = beh.metrics.messages_sent
             if isinstance(ev, AuctionStarted):
-                _emit({"e": "started", "d": drone, "t": time.monotonic(), "sent": sent})
+                _emit(Started(drone=drone, t=time.monotonic(), sent=sent))
                 if kill_at == "start":
                     _die()
             elif isinstance(ev, AuctionConverged):
-                _emit(assignment_event(drone, ev.assignment, time.monotonic(), sent))
+                _emit(Converged.of(drone, ev.assignment, time.monotonic(), sent))
                 if kill_at == "agreed":
                     _die()
             elif isinstance(ev, AuctionEnded):
-                _emit(ended_event(drone, ev, time.monotonic(), sent))
+                _emit(Ended.of(drone, ev, time.monotonic(), sent))
 
         def on_membership(ev: MembershipEvent) -> None:
-            _emit({"e": ev.kind, "d": drone, "peer": ev.peer, "t": time.monotonic()})
+            _emit(PeerChanged(drone=drone, t=time.monotonic(), kind=ev.kind, peer=ev.peer))
 
         def on_bid(msg: Bid, _sender: str) -> None:
             if isinstance(kill_at, int) and msg.round >= kill_at:
@@ -251,35 +281,32 @@ async def _worker(job: dict[str, Any]) -> None:
         on_peer(MembershipEvent("joined", drone))
         with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(all_seen.wait(), _READY_TIMEOUT_S)
-        _emit({"e": "ready", "d": drone, "peers": sorted(node.peers)})
+        _emit(Ready(drone=drone, t=time.monotonic(), peers=sorted(node.peers)))
 
-        async def go(cmd: dict[str, Any]) -> None:
+        async def go(cmd: Go) -> None:
             try:
-                await beh.run_auction(
-                    msgspec.convert(cmd["waypoints"], list[Waypoint]),
-                    msgspec.convert(cmd["participants"], list[Participant]),
-                    cmd.get("reason", ""), plugin=job["plugin"], cost=job["cost"],
-                    epoch=cmd.get("epoch"))
+                await beh.run_auction(cmd.waypoints, cmd.participants, cmd.reason,
+                                      plugin=job["plugin"], cost=job["cost"], epoch=cmd.epoch)
             except (AuctionFailed, ValueError) as exc:
-                _emit({"e": "error", "d": drone, "error": str(exc)})
+                _emit(Failed(drone=drone, t=time.monotonic(), error=str(exc)))
 
         reader = asyncio.StreamReader()
         await loop.connect_read_pipe(functools.partial(asyncio.StreamReaderProtocol, reader),
                                      sys.stdin)
         while line := await reader.readline():
-            cmd = json.loads(line)
-            if cmd["cmd"] == "go":
+            cmd = _read_command(line)
+            if isinstance(cmd, Go):
                 task = loop.create_task(go(cmd))
                 tasks.add(task)
                 task.add_done_callback(tasks.discard)
-            elif cmd["cmd"] == "exit":
+            else:
                 break
         for task in list(tasks):
             task.cancel()
         await beh.stop()
-        _emit({"e": "metrics", "d": drone, "sent": beh.metrics.messages_sent,
-               "by_type": dict(beh.metrics.sent), "received": dict(beh.metrics.received),
-               "swarmlink": node.stats()})
+        _emit(Metrics(drone=drone, t=time.monotonic(), sent=beh.metrics.messages_sent,
+                      by_type=dict(beh.metrics.sent), received=dict(beh.metrics.received),
+                      swarmlink=msgspec.to_builtins(node.stats())))
 
 
 def main(argv: list[str]) -> int:

@@ -82,7 +82,8 @@ def _run(args: argparse.Namespace) -> int:
 
     from auction.geo import south_west_corner
     from auction.registry import COSTS, PLUGINS, plugin_for_objective
-    from auctionlab.runner import RunRequest, fleet_at, fleet_spread, run_auction_offline
+    from auctionlab.request import RunRequest, fleet_at, fleet_spread
+    from auctionlab.runner import run_auction_offline
     from ground.plan_file import PlanError, read_plan
     from ground.pv_layout import pv_plant_layout
 
