@@ -21,7 +21,7 @@ import numpy as np
 import structlog
 
 from agent.config import load_operator_config
-from agent.kb.facts import MissionSpec, Waypoint
+from agent.kb.facts import MissionSpec, Target
 from agent.kb.state import MissionState, WaypointState
 from agent.messages import DroneStatus, FactsReply, FactsUpdate
 from auction.geo import LocalFrame, south_west_corner
@@ -43,7 +43,7 @@ SETTLE_WAIT_S = 15.0
 @dataclass(frozen=True)
 class SimOptions:
     drones: int
-    waypoints: tuple[Waypoint, ...]
+    waypoints: tuple[Target, ...]
     out: Path
     speedup: float = 10.0
     altitude_m: float = 20.0
@@ -100,7 +100,7 @@ class SimRun:
             ledger.observe(msg.facts)
 
 
-def launch_point(waypoints: tuple[Waypoint, ...]) -> tuple[float, float]:
+def launch_point(waypoints: tuple[Target, ...]) -> tuple[float, float]:
     """Where the fleet takes off: 15 m south-west of the plant's south-west corner."""
     lat, lon = south_west_corner([(w.lat, w.lon) for w in waypoints])
     frame = LocalFrame(lat, lon)

@@ -21,7 +21,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from agent.kb.facts import Waypoint
+from agent.kb.facts import Target
 
 MAV_CMD_NAV_WAYPOINT = 16
 
@@ -30,7 +30,7 @@ class PlanError(ValueError):
     """A plan file that cannot be used, with where and why."""
 
 
-def read_plan(path: str | Path) -> list[Waypoint]:
+def read_plan(path: str | Path) -> list[Target]:
     """Parse a plan file; PlanError on anything wrong (the message names the file)."""
     p = Path(path)
     try:
@@ -43,7 +43,7 @@ def read_plan(path: str | Path) -> list[Waypoint]:
         raise PlanError(f"{p}: {exc}") from None
 
 
-def parse_plan(text: str, suffix: str = "") -> list[Waypoint]:
+def parse_plan(text: str, suffix: str = "") -> list[Target]:
     stripped = text.lstrip()
     if suffix == ".csv" or (not stripped.startswith(("{", "[")) and suffix not in (
             ".json", ".geojson", ".plan")):
@@ -94,7 +94,7 @@ def _ident(value: Any, where: str) -> str:
     return text
 
 
-def _unique(points: list[Waypoint]) -> list[Waypoint]:
+def _unique(points: list[Target]) -> list[Target]:
     seen: set[str] = set()
     for p in points:
         if p.id in seen:
@@ -106,8 +106,8 @@ def _unique(points: list[Waypoint]) -> list[Waypoint]:
 # ---- formats ----------------------------------------------------------------------------
 
 
-def parse_csv(text: str) -> list[Waypoint]:
-    out: list[Waypoint] = []
+def parse_csv(text: str) -> list[Target]:
+    out: list[Target] = []
     rows = csv.reader(io.StringIO(text))
     for lineno, row in enumerate(rows, start=1):
         cells = [c.strip() for c in row]
@@ -119,7 +119,7 @@ def parse_csv(text: str) -> list[Waypoint]:
         if len(cells) not in (3, 4):
             raise PlanError(f"{where}: expected id,lat,lon[,alt_m], got {len(cells)} fields")
         lat, lon, alt = _point(cells[1], cells[2], cells[3] if len(cells) == 4 else None, where)
-        out.append(Waypoint(_ident(cells[0], where), lat, lon, alt))
+        out.append(Target(_ident(cells[0], where), lat, lon, alt))
     if not out:
         raise PlanError("no waypoints in the CSV")
     return out
@@ -136,8 +136,8 @@ def _features(doc: Any) -> Iterable[tuple[int, dict[str, Any]]]:
     return [(i, f) for i, f in enumerate(features)]
 
 
-def parse_geojson(doc: Any) -> list[Waypoint]:
-    out: list[Waypoint] = []
+def parse_geojson(doc: Any) -> list[Target]:
+    out: list[Target] = []
     for index, feature in _features(doc):
         where = f"feature {index}"
         if not isinstance(feature, dict) or feature.get("type") != "Feature":
@@ -156,14 +156,14 @@ def parse_geojson(doc: Any) -> list[Waypoint]:
         if kind == "Point":
             lat, lon, alt = _position(coords, where, alt_prop)
             fid = _ident(raw_id, where) if raw_id is not None else f"wp{index + 1}"
-            out.append(Waypoint(fid, lat, lon, alt))
+            out.append(Target(fid, lat, lon, alt))
         elif kind == "LineString":
             if not isinstance(coords, list) or len(coords) < 2:
                 raise PlanError(f"{where}: a LineString needs at least 2 positions")
             row = _ident(raw_id, where) if raw_id is not None else f"row{index + 1}"
             for k, position in enumerate(coords):
                 lat, lon, alt = _position(position, f"{where} vertex {k}", alt_prop)
-                out.append(Waypoint(f"{row}-{k}", lat, lon, alt, row=row))
+                out.append(Target(f"{row}-{k}", lat, lon, alt, row=row))
         else:
             raise PlanError(f"{where}: geometry {kind!r} is not supported (Point or LineString)")
     if not out:
@@ -178,12 +178,12 @@ def _position(coords: Any, where: str, alt_prop: Any) -> tuple[float, float, flo
     return _point(coords[1], coords[0], alt, where)
 
 
-def parse_qgc_plan(doc: dict[str, Any]) -> list[Waypoint]:
+def parse_qgc_plan(doc: dict[str, Any]) -> list[Target]:
     mission = doc.get("mission")
     items = mission.get("items") if isinstance(mission, dict) else None
     if not isinstance(items, list):
         raise PlanError("QGroundControl plan has no mission.items list")
-    out: list[Waypoint] = []
+    out: list[Target] = []
     for index, item in enumerate(items):
         where = f"mission item {index}"
         if not isinstance(item, dict):
@@ -198,7 +198,7 @@ def parse_qgc_plan(doc: dict[str, Any]) -> list[Waypoint]:
             raise PlanError(f"{where}: params must be a list of 7 numbers")
         lat, lon, alt = _point(params[4], params[5], params[6], where)
         jump = item.get("doJumpId", index + 1)
-        out.append(Waypoint(f"wp{_ident(jump, where)}", lat, lon, alt))
+        out.append(Target(f"wp{_ident(jump, where)}", lat, lon, alt))
     if not out:
         raise PlanError("no NAV_WAYPOINT items in the plan")
     return out

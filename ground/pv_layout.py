@@ -12,7 +12,7 @@ import random
 
 import numpy as np
 
-from agent.kb.facts import Waypoint
+from agent.kb.facts import Target
 from auction.geo import LocalFrame
 
 DEFAULT_ORIGIN = (37.4419, -5.9876)
@@ -20,7 +20,7 @@ DEFAULT_ORIGIN = (37.4419, -5.9876)
 
 def pv_plant_layout(
     m: int, seed: int = 0, origin: tuple[float, float] = DEFAULT_ORIGIN
-) -> list[Waypoint]:
+) -> list[Target]:
     """`m` row waypoints of a plant whose south-west corner is near `origin`."""
     if m < 0:
         raise ValueError("the number of waypoints must be >= 0")
@@ -49,5 +49,5 @@ def pv_plant_layout(
     north = np.array([p[2] for p in points])
     enu = np.column_stack([east - east.min(), north - north.min(), np.zeros(len(points))])
     geo = LocalFrame(origin[0], origin[1], 0.0).to_geodetic(enu)
-    return [Waypoint(pid, float(lat), float(lon)) for (pid, _, _), (lat, lon, _)
+    return [Target(pid, float(lat), float(lon)) for (pid, _, _), (lat, lon, _)
             in zip(points, geo, strict=True)]

@@ -9,8 +9,7 @@ from typing import Annotated
 
 import msgspec
 
-from auction.model import Waypoint as AuctionWaypoint
-from auction.model import drone_order_key
+from auction.model import Waypoint, drone_order_key
 
 Id = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
 Latitude = Annotated[float, msgspec.Meta(ge=-90.0, le=90.0)]
@@ -21,8 +20,9 @@ class Fact(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     pass
 
 
-class Waypoint(Fact, frozen=True):
-    """One inspection target (a panel-row point); `alt_m` is metres above home, None = default."""
+class Target(Fact, frozen=True):
+    """One inspection target of a mission (a panel-row point; the auction sees it as a
+    `auction.model.Waypoint`); `alt_m` is metres above home, None = the mission's altitude."""
 
     id: Id
     lat: Latitude
@@ -30,8 +30,8 @@ class Waypoint(Fact, frozen=True):
     alt_m: float | None = None
     row: str = ""
 
-    def to_auction(self, default_alt_m: float = 0.0) -> AuctionWaypoint:
-        return AuctionWaypoint(self.id, self.lat, self.lon,
+    def to_auction(self, default_alt_m: float = 0.0) -> Waypoint:
+        return Waypoint(self.id, self.lat, self.lon,
                                self.alt_m if self.alt_m is not None else default_alt_m)
 
 
@@ -43,12 +43,12 @@ class MissionSpec(Fact, frozen=True):
     name: str
     issued_at: float
     altitude_m: float
-    waypoints: tuple[Waypoint, ...]
+    waypoints: tuple[Target, ...]
 
     @staticmethod
     def create(
         fleet_id: str, name: str, issued_at: float, altitude_m: float,
-        waypoints: tuple[Waypoint, ...],
+        waypoints: tuple[Target, ...],
     ) -> MissionSpec:
         body = msgspec.msgpack.encode((fleet_id, name, issued_at, altitude_m, waypoints))
         mission_id = hashlib.sha256(body).hexdigest()[:16]

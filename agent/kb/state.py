@@ -31,7 +31,7 @@ from agent.kb.facts import (
     InspectionFact,
     MissionSpec,
     RejectionFact,
-    Waypoint,
+    Target,
 )
 
 T = TypeVar("T")
@@ -71,7 +71,7 @@ class MissionState:
 
     def _reset(self, spec: MissionSpec | None) -> None:
         self.spec = spec
-        self.waypoints: dict[str, Waypoint] = {w.id: w for w in spec.waypoints} if spec else {}
+        self.waypoints: dict[str, Target] = {w.id: w for w in spec.waypoints} if spec else {}
         self._assignments: dict[str, AssignmentFact] = {}
         self._inspections: dict[str, set[InspectionFact]] = {}
         self._rejections: dict[str, set[RejectionFact]] = {}

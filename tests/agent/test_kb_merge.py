@@ -14,11 +14,11 @@ from agent.kb.facts import (
     InspectionFact,
     MissionSpec,
     RejectionFact,
-    Waypoint,
+    Target,
 )
 from agent.kb.state import MissionState, WaypointState
 
-WAYPOINTS = tuple(Waypoint(id=f"w{i}", lat=37.0 + i * 1e-4, lon=-5.0) for i in range(8))
+WAYPOINTS = tuple(Target(id=f"w{i}", lat=37.0 + i * 1e-4, lon=-5.0) for i in range(8))
 SPEC = MissionSpec.create("fleet", "test", 1000.0, 20.0, WAYPOINTS)
 DRONES = ["1", "2", "3"]
 

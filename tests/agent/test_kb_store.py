@@ -5,11 +5,11 @@ from __future__ import annotations
 import sqlite3
 from pathlib import Path
 
-from agent.kb.facts import AssignmentFact, Facts, InspectionFact, MissionSpec, Waypoint
+from agent.kb.facts import AssignmentFact, Facts, InspectionFact, MissionSpec, Target
 from agent.kb.store import KnowledgeBase
 
 SPEC = MissionSpec.create(
-    "fleet", "t", 1.0, 20.0, tuple(Waypoint(f"w{i}", 37.0, -5.0 + i * 1e-4) for i in range(3))
+    "fleet", "t", 1.0, 20.0, tuple(Target(f"w{i}", 37.0, -5.0 + i * 1e-4) for i in range(3))
 )
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from agent.kb.facts import Facts, InspectionFact, MissionSpec, Waypoint
+from agent.kb.facts import Facts, InspectionFact, MissionSpec, Target
 from agent.kb.store import KnowledgeBase
 from agent.messages import MissionStart
 from agent.sync import MissionSync, split_facts
@@ -13,7 +13,7 @@ from swarmlink import InProcNetwork
 from tests.support import eventually
 
 SPEC = MissionSpec.create(
-    "fleet", "t", 1.0, 20.0, tuple(Waypoint(f"w{i}", 37.0, -5.0 + i * 1e-4) for i in range(400))
+    "fleet", "t", 1.0, 20.0, tuple(Target(f"w{i}", 37.0, -5.0 + i * 1e-4) for i in range(400))
 )
 
 
