@@ -1,4 +1,5 @@
-"""The drone's autopilot through MAVSDK 4 (in process): commands with retries and a telemetry cache.
+"""The drone's autopilot through MAVSDK 4 (in process): the `agent.vehicle.Vehicle` the agent
+flies in the field, with commands retried and a telemetry cache kept by owned tasks.
 
 Flying is done waypoint by waypoint with `goto` (MAVLink DO_REPOSITION) rather
 than by uploading the route as a PX4 mission: a re-auction can change the route
@@ -15,10 +16,8 @@ import contextlib
 import math
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable
-from dataclasses import dataclass, field
 from typing import Any
 
-import pymap3d
 import structlog
 from mavsdk import LogLevel, log_subscribe
 from mavsdk.asyncio import Configuration, Mavsdk, MavsdkConnectionError
@@ -26,11 +25,16 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.action import ActionError, ActionResult
 
+from agent.vehicle import AutopilotError, Telemetry
+
+__all__ = ["Autopilot", "AutopilotError", "Telemetry", "route_mavsdk_logs"]
+
 log = structlog.get_logger(__name__)
 
 # Results worth a retry: the link dropped a message or the vehicle was momentarily busy.
 RETRYABLE = {ActionResult.TIMEOUT, ActionResult.BUSY, ActionResult.CONNECTION_ERROR,
              ActionResult.UNKNOWN}
+RETRY_BACKOFF_S = 0.2  # times the attempt number
 
 
 def route_mavsdk_logs() -> None:
@@ -54,48 +58,9 @@ def _destroy_in_order(objects: list[Any]) -> None:
         obj.destroy()
 
 
-class AutopilotError(Exception):
-    """A command the autopilot did not carry out, after retries; the message says why."""
-
-
-@dataclass
-class Telemetry:
-    """The latest telemetry; NaN until the first sample arrives."""
-
-    connected: bool = False
-    lat: float = math.nan
-    lon: float = math.nan
-    abs_alt_m: float = math.nan
-    rel_alt_m: float = math.nan
-    home_lat: float = math.nan
-    home_lon: float = math.nan
-    home_abs_alt_m: float = math.nan
-    battery_pct: float = math.nan
-    battery_v: float = math.nan
-    in_air: bool = False
-    armed: bool = False
-    flight_mode: str = "UNKNOWN"
-    health_ok: bool = False
-    updated_at: float = field(default_factory=time.monotonic)
-
-    @property
-    def has_position(self) -> bool:
-        return math.isfinite(self.lat) and math.isfinite(self.lon)
-
-    @property
-    def has_home(self) -> bool:
-        return math.isfinite(self.home_lat) and math.isfinite(self.home_abs_alt_m)
-
-    def distance_to(self, lat: float, lon: float, rel_alt_m: float | None = None) -> float:
-        """Metres from the vehicle to a point (horizontal, or 3-D with an altitude)."""
-        e, n, _ = pymap3d.geodetic2enu(lat, lon, 0.0, self.lat, self.lon, 0.0)
-        if rel_alt_m is None:
-            return float(math.hypot(e, n))
-        return float(math.sqrt(e * e + n * n + (rel_alt_m - self.rel_alt_m) ** 2))
-
-
 class Autopilot:
-    """One vehicle: connect, fly, land; `telemetry` is kept current by owned tasks."""
+    """One vehicle over MAVSDK (a `Vehicle`): connect, fly, land; `telemetry` is kept current
+    by owned tasks."""
 
     def __init__(
         self, url: str, *, sysid: int = 245, compid: int = 190, command_retries: int = 2,
@@ -210,7 +175,7 @@ class Autopilot:
                                   result=exc.result.name, attempt=attempt + 1, retry=retry)
                 if not retry:
                     raise AutopilotError(f"{name}: {exc.result.name}") from None
-                await asyncio.sleep(0.2 * (attempt + 1))
+                await asyncio.sleep(RETRY_BACKOFF_S * (attempt + 1))
 
     # -- telemetry plumbing -----------------------------------------------------------------
 

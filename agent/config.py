@@ -67,6 +67,7 @@ class MissionSettings(_Table):
     bad_camera_after: Annotated[int, msgspec.Meta(ge=1, le=100)] = 3
     partition_policy: Literal["conservative", "optimistic"] = "conservative"
     partition_grace_s: Annotated[float, msgspec.Meta(ge=0.0)] = 60.0
+    on_stranded: Literal["wait", "fail"] = "wait"
 
 
 class ServiceSettings(_Table):

@@ -1,60 +1,63 @@
-"""The failure monitor and allocator: every disruption becomes one re-auction, and every agreed
-auction becomes knowledge-base facts.
+"""The coordinator: the I/O shell around the mission policy (`agent/policy.py`). It collects
+triggers, asks the policy what to do, runs the auctions it asks for and records every agreed
+auction in the knowledge base.
 
-Triggers — the mission arriving, a peer lost or (re)joining, a grace period running out, a
-capture rejected, this drone retiring — are collected for a short settle time and checked
-against the knowledge base (once every auction already agreed is written to it) before
-anything is started: only work that still needs an owner is auctioned. Every drone that
-notices a fleet event starts an auction with the same epoch (one more than the highest it
-knows), so the auction layer collapses the starts into one.
-Agreed assignments, this drone's own auctions and its peers' alike, are written as
-AssignmentFacts; the lowest member broadcasts them for drones that did not take part.
+Triggers come from two places only: the knowledge base (a mission arriving, a drone handing
+off, this drone's capture rejected, a retired drone back: `policy.triggers_from_facts`) and
+the swarm link's membership (a peer lost or joined, its grace over). They are collected for
+a short settle time, and judged once every auction already agreed is recorded, so only work
+that still needs an owner is auctioned. Every drone that notices a fleet event starts an
+auction with the same epoch (one more than the highest it knows), so the auction layer
+collapses the starts into one.
 
-Partition policy for a lost peer's unfinished route: `optimistic` re-auctions it at once
-(no hole, duplicates possible if the peer is alive on the other side of a partition);
-`conservative` leaves it with its owner for `partition_grace_s` (simulated seconds) first:
-no duplicate when the link comes back within the grace, but a crashed drone's route waits
-that long (README, "Network partitions", has the measured trade-off). A peer that rejoins
-while work remains triggers one auction over the merged fleet.
+How an agreed auction reaches the executor (the one path, every step owned):
+  AuctionBehaviour emits AuctionConverged -> `_on_auction_event` puts the Assignment on the
+  `_agreed` queue -> the `record-agreements` task (owned by `run`) turns it into facts
+  (`kb.facts.agreed_facts`) -> the lowest member publishes them (`MissionSync.publish`:
+  stored, then broadcast for drones that did not take part), the others store them
+  (`KnowledgeBase.apply`) -> `MissionState.merge` -> `KnowledgeBase.on_change` listeners ->
+  the executor's change event wakes its leg, which reads its new route (`route_of`).
+
+Partition policy for a lost peer's unfinished route: `optimistic` re-auctions it at once;
+`conservative` leaves it with its owner for `partition_grace_s` (simulated seconds) first
+(README, "Network partitions", has the measured trade-off). Work no live drone can take is
+reported stranded once (`on_stranded`, the drone's status) and, with `[mission] on_stranded
+= "fail"`, recorded as failed so the mission ends; otherwise it waits for a drone to join.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import time
-from collections.abc import Callable, Collection
-from dataclasses import dataclass
+from collections.abc import Callable
 
 import structlog
 
+from agent import policy
+from agent.clock import SYSTEM_CLOCK, wait_event
 from agent.config import AgentConfig
 from agent.fleet import FleetView
-from agent.kb.facts import AssignmentFact, AuctionRecord, Facts, FailureFact
+from agent.kb.facts import Facts, FailureFact, agreed_facts
 from agent.kb.store import KnowledgeBase
+from agent.policy import AgreedAuction, Decision, PolicySettings, Stranded, Trigger
 from agent.sync import MissionSync
 from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed
 from auction.events import AuctionConverged, AuctionEnded, AuctionStarted
-from auction.model import Assignment, AuctionId, Participant, Waypoint, drone_order_key
+from auction.model import Assignment, AuctionId, Participant, drone_order_key
 from auction.registry import plugin_for_objective
-from auction.scope import Scope, plan_reauction
+from auction.scope import ReauctionPlan
 from swarmlink import MembershipEvent
 
 log = structlog.get_logger(__name__)
 
-SETTLE_S = 0.3
-JOIN_SETTLE_S = 1.5
-CHECK_INTERVAL_S = 2.0
-AUCTION_WAIT_S = 10.0
-RETRY_BACKOFF_S = (1.0, 2.0, 5.0, 10.0)
-
-
-@dataclass(frozen=True)
-class Trigger:
-    reason: str
-    raised_at: float
-    joined: str | None = None
-    rejected: str | None = None
+SETTLE_S = 0.3  # triggers are collected this long before they are judged
+JOIN_SETTLE_S = 1.5  # ... and this long when a peer joined (its digest and status arrive)
+CHECK_INTERVAL_S = 2.0  # with no trigger, look for unowned or stranded work this often
+AUCTION_WAIT_S = 10.0  # a peer's auction under way is given this long before judging
+RETRY_BACKOFF_S = (1.0, 2.0, 5.0, 10.0)  # after the n-th failed auction in a row
+GRACE_MARGIN_S = 0.1  # the grace trigger fires this long after the grace ends
+DEFAULT_LEASE_MS = 1000  # SwarmLink's liveliness lease when the config sets none
+STARTUP_SETTLE_S = 0.5  # after one lease from start, liveliness history is in
 
 
 class Coordinator:
@@ -64,8 +67,10 @@ class Coordinator:
         self, *, config: AgentConfig, kb: KnowledgeBase, sync: MissionSync,
         behaviour: AuctionBehaviour, fleet: FleetView,
         self_state: Callable[[], Participant | None], clock: Callable[[], float] = time.monotonic,
+        on_stranded: Callable[[Stranded | None], None] | None = None,
     ) -> None:
         self.config = config
+        self.settings = PolicySettings.from_config(config)
         self.drone_id = config.drone_id
         self.kb = kb
         self.sync = sync
@@ -73,15 +78,16 @@ class Coordinator:
         self.fleet = fleet
         self.self_state = self_state
         self.clock = clock
-        self.auctions_seen: list[tuple[float, Assignment]] = []
+        self.on_stranded = on_stranded
+        self.stranded: Stranded | None = None
+        self.auctions_seen: list[AgreedAuction] = []
         self._triggers: list[Trigger] = []
         self._wake = asyncio.Event()
+        self._agreed: asyncio.Queue[Assignment] = asyncio.Queue()
         self._started_at: dict[AuctionId, float] = {}
         self._epoch_floor = 0
         self._failures = 0
-        self._record_lock = asyncio.Lock()
         self._auction_done = asyncio.Event()
-        self._tasks: set[asyncio.Task[None]] = set()
         self._timers: list[asyncio.TimerHandle] = []
         self._born = clock()
         self._log = log.bind(drone_id=self.drone_id)
@@ -89,80 +95,82 @@ class Coordinator:
         fleet.on_membership(self._on_membership)
         kb.on_change(self._on_kb_change)
 
-    # -- time in the vehicle's clock ---------------------------------------------------------
-
-    def _wall(self, sim_s: float) -> float:
-        return sim_s / self.config.time_scale
-
     # -- inputs -----------------------------------------------------------------------------
 
     def trigger(self, reason: str, *, joined: str | None = None,
                 rejected: str | None = None) -> None:
-        self._triggers.append(Trigger(reason, self.clock(), joined, rejected))
+        self._add(Trigger(reason, self.clock(), joined, rejected))
+
+    def _add(self, trigger: Trigger) -> None:
+        self._triggers.append(trigger)
         self._wake.set()
 
     def _on_kb_change(self, new: Facts) -> None:
-        if new.spec is not None:
-            self.trigger("mission start")
-        elif new.drones and any(d.retired for d in new.drones):
-            self.trigger("hand-off")
+        for trigger in policy.triggers_from_facts(new, self.kb.state, self.settings,
+                                                  self.clock()):
+            self._add(trigger)
 
     def _on_membership(self, event: MembershipEvent) -> None:
         if self.kb.state.spec is None:
             return
         if event.kind == "lost":
             self.trigger(f"peer {event.peer} lost")
-            grace = self._grace_wall_s()
+            grace = self.settings.grace
             if grace > 0:
                 loop = asyncio.get_running_loop()
                 self._timers.append(loop.call_later(
-                    grace + 0.1, self.trigger, f"grace for {event.peer} over"
+                    grace + GRACE_MARGIN_S, self.trigger, f"grace for {event.peer} over"
                 ))
         else:
             self.trigger(f"peer {event.peer} joined", joined=event.peer)
 
-    def _grace_wall_s(self) -> float:
-        if self.config.mission.partition_policy != "conservative":
-            return 0.0
-        return self._wall(self.config.mission.partition_grace_s)
+    def snapshot(self) -> policy.FleetSnapshot:
+        return self.fleet.snapshot(self.self_state(), self.clock() - self._born)
 
     # -- the loop ---------------------------------------------------------------------------
 
     async def run(self) -> None:
-        """Run until cancelled: settle triggers, check them, auction what needs it."""
+        """Run until cancelled: decide on triggers, and record every agreed auction."""
         try:
-            while True:
-                with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(self._wake.wait(), CHECK_INTERVAL_S)
-                self._wake.clear()
-                if not self._triggers:
-                    if self.kb.state.spec is not None and self._orphans():
-                        self.trigger("unowned work")
-                    continue
-                joining = any(t.joined for t in self._triggers)
-                await asyncio.sleep(JOIN_SETTLE_S if joining else SETTLE_S)
-                await self._startup_settled()
-                await self._join_running_auction()
-                triggers, self._triggers = self._triggers, []
-                needed = [t for t in triggers if self._still_needed(t)]
-                self._log.info("triggers_checked", triggers=[t.reason for t in triggers],
-                               needed=[t.reason for t in needed])
-                if needed:
-                    reason = ", ".join(dict.fromkeys(t.reason for t in needed))
-                    rejected = {t.rejected for t in needed if t.rejected is not None}
-                    only_rejections = all(t.rejected is not None for t in needed)
-                    await self._auction(reason, rejected, reassign_only=only_rejections)
+            async with asyncio.TaskGroup() as tasks:
+                tasks.create_task(self._record_agreements(), name="record-agreements")
+                tasks.create_task(self._decide_forever(), name="decide")
         finally:
             for timer in self._timers:
                 timer.cancel()
-            for task in self._tasks:
-                task.cancel()
-            await asyncio.gather(*self._tasks, return_exceptions=True)
+
+    async def _decide_forever(self) -> None:
+        while True:
+            await wait_event(SYSTEM_CLOCK, self._wake, CHECK_INTERVAL_S)
+            self._wake.clear()
+            if not self._triggers:
+                await self._periodic_check()
+                continue
+            joining = any(t.joined for t in self._triggers)
+            await asyncio.sleep(JOIN_SETTLE_S if joining else SETTLE_S)
+            await self._startup_settled()
+            await self._join_running_auction()
+            triggers, self._triggers = self._triggers, []
+            decision = policy.decide(self.kb.state, self.snapshot(), self.settings, triggers,
+                                     self.auctions_seen)
+            self._log.info("triggers_checked", triggers=[t.reason for t in triggers],
+                           needed=[t.reason for t in decision.needed])
+            await self._act(decision)
+
+    async def _periodic_check(self) -> None:
+        state = self.kb.state
+        if state.spec is None:
+            return
+        snapshot = self.snapshot()
+        await self._act(policy.decide(state, snapshot, self.settings, ()))
+        periodic = policy.periodic_trigger(state, snapshot, self.settings, self.clock())
+        if periodic is not None:
+            self._add(periodic)
 
     async def _startup_settled(self) -> None:
         """A freshly started agent waits for liveliness history before judging who is gone."""
-        lease_s = int(self.config.swarmlink.get("lease_ms", 1000)) / 1000
-        wait = self._born + lease_s + 0.5 - self.clock()
+        lease_s = int(self.config.swarmlink.get("lease_ms", DEFAULT_LEASE_MS)) / 1000
+        wait = self._born + lease_s + STARTUP_SETTLE_S - self.clock()
         if wait > 0:
             await asyncio.sleep(wait)
 
@@ -171,132 +179,42 @@ class Coordinator:
         first, then judge what is still needed (saves N-1 competing starts per event)."""
         if self.behaviour.running:
             self._auction_done.clear()
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._auction_done.wait(), AUCTION_WAIT_S)
-        if self._tasks:  # an agreed auction not yet in the knowledge base: judge after it is
-            await asyncio.wait(set(self._tasks))
+            await wait_event(SYSTEM_CLOCK, self._auction_done, AUCTION_WAIT_S)
+        await self._agreed.join()  # every agreed auction in the knowledge base first
 
-    def _still_needed(self, trigger: Trigger) -> bool:
-        state = self.kb.state
-        if state.spec is None:
-            return False
-        remaining = state.remaining(self.config.mission.max_attempts)
-        if not remaining:
-            return False
-        if trigger.joined is not None:
-            return trigger.joined in self._active() and not self._covered_since(
-                trigger.raised_at, member=trigger.joined)
-        if trigger.rejected is not None:
-            return trigger.rejected in remaining and not self._covered_since(
-                trigger.raised_at, waypoint=trigger.rejected)
-        return bool(self._orphans())
+    # -- acting on a decision ---------------------------------------------------------------
 
-    def _covered_since(self, since: float, *, member: str | None = None,
-                       waypoint: str | None = None) -> bool:
-        """Has an auction that started after `since` agreed, with that member / waypoint?"""
-        for started, assignment in self.auctions_seen:
-            if started < since:
-                continue
-            if member is not None and member in assignment.members:
-                return True
-            if waypoint is not None and waypoint in assignment.waypoint_ids:
-                return True
-        return False
+    async def _act(self, decision: Decision) -> None:
+        self._note_stranded(decision.stranded)
+        if decision.give_up:
+            state = self.kb.state
+            assert decision.stranded is not None
+            now = time.time()
+            reason = f"stranded: {decision.stranded.reason}"
+            await self.sync.publish(Facts(state.mission_id, failures=tuple(
+                FailureFact(w, self.drone_id, now, reason) for w in decision.give_up)))
+            self._log.warning("stranded_work_given_up", work=list(decision.give_up),
+                              reason=reason)
+        if decision.auction is not None:
+            await self._auction(decision.reason, decision.auction)
 
-    # -- what to auction --------------------------------------------------------------------
-
-    def _active(self) -> list[str]:
-        """Drones that can take work: reachable, not retired, and this one if it is able."""
-        state = self.kb.state
-        drones = {p for p in self.fleet.alive() if not state.retired(p)}
-        if not state.retired(self.drone_id) and self.self_state() is not None:
-            drones.add(self.drone_id)
-        return sorted(drones, key=drone_order_key)
-
-    def _held_in_grace(self) -> set[str]:
-        """Drones lost so recently that the conservative policy leaves their routes alone."""
-        grace = self._grace_wall_s()
-        if grace <= 0:
-            return set()
-        held = set()
-        for drone in self.kb.state.drones():
-            if drone == self.drone_id or self.kb.state.retired(drone):
-                continue
-            gone = self.fleet.lost_for(drone)
-            if gone is None and drone not in self.fleet.alive():
-                gone = self.clock() - self._born
-            if gone is not None and gone < grace:
-                held.add(drone)
-        return held
-
-    def _orphans(self) -> list[str]:
-        """Remaining waypoints with no active owner (and no owner still in its grace period)."""
-        state = self.kb.state
-        active = set(self._active())
-        held = self._held_in_grace()
-        orphans = []
-        for w in state.remaining(self.config.mission.max_attempts):
-            owner = state.assignment(w)
-            if owner is None or (owner.drone_id not in active and owner.drone_id not in held):
-                orphans.append(w)
-        return orphans
-
-    def _participant(self, drone: str) -> Participant | None:
-        if drone == self.drone_id:
-            return self.self_state()
-        status = self.fleet.status(drone)
-        me = self.self_state()
-        flight = self.config.flight
-        if status is not None:
-            return Participant(
-                drone, status.lat, status.lon, 0.0, max(0.0, min(100.0, status.battery_pct)),
-                flight.cruise_speed_m_s, flight.endurance_s, flight.battery_reserve_pct,
-            )
-        if me is not None:  # not heard from yet: it states its own position when it bids
-            return Participant(drone, me.lat, me.lon, 0.0, 100.0, flight.cruise_speed_m_s,
-                               flight.endurance_s, flight.battery_reserve_pct)
-        return None
+    def _note_stranded(self, stranded: Stranded | None) -> None:
+        """Report stranded work once when it appears or changes, and when it is taken up."""
+        if stranded == self.stranded:
+            return
+        if stranded is not None:
+            self._log.warning("work_stranded", work=list(stranded.work), reason=stranded.reason,
+                              unblock=stranded.unblock)
+        else:
+            self._log.info("stranded_work_unblocked")
+        self.stranded = stranded
+        if self.on_stranded is not None:
+            self.on_stranded(stranded)
 
     def _next_epoch(self) -> int:
         return max(self.kb.state.max_epoch(), self._epoch_floor) + 1
 
-    async def _auction(self, reason: str, rejected: Collection[str] = (), *,
-                       reassign_only: bool = False) -> None:
-        """Auction what needs an owner. Rejected captures are handed to other drones: their
-        waypoints leave every route, and a reassignment-only auction excludes the drones
-        that already failed them (unless nobody else is left)."""
-        state = self.kb.state
-        max_attempts = self.config.mission.max_attempts
-        active = self._active()
-        scope: Scope = self.config.auction.scope
-        left = state.remaining(max_attempts)
-        wanted = set(left)
-        if reassign_only:
-            scope = "orphaned"
-            wanted &= set(rejected) | set(self._orphans())
-            rejecters = {r.drone_id for w in rejected for r in state.rejections(w)}
-            if set(active) - rejecters:
-                active = [d for d in active if d not in rejecters]
-        held = self._held_in_grace()
-        held_wps = {w for d in held for w in state.route_of(d, max_attempts)}
-        spec_wps = state.waypoints
-        remaining = [
-            Waypoint(w, spec_wps[w].lat, spec_wps[w].lon, 0.0)
-            for w in left if w in wanted and w not in held_wps
-        ]
-        participants = [p for d in active if (p := self._participant(d)) is not None]
-        if not remaining or not participants:
-            return
-        routes = {
-            d: [w for w in state.route_of(d, max_attempts) if w not in rejected] for d in active
-        }
-        lost = {
-            a.drone_id for w in left
-            if (a := state.assignment(w)) is not None and a.drone_id not in active
-        }
-        plan = plan_reauction(scope, remaining, routes, participants, lost)
-        if not plan.waypoints or not plan.participants:
-            return
+    async def _auction(self, reason: str, plan: ReauctionPlan) -> None:
         self._log.info("auction_requested", reason=reason, waypoints=len(plan.waypoints),
                        participants=[p.id for p in plan.participants], scope=plan.scope)
         try:
@@ -324,44 +242,33 @@ class Coordinator:
             aid = event.assignment.auction_id
             self._epoch_floor = max(self._epoch_floor, aid.epoch)
             started = self._started_at.get(aid, self.clock())
-            self.auctions_seen.append((started, event.assignment))
-            task = asyncio.ensure_future(self._record(event.assignment))
-            self._tasks.add(task)
-            task.add_done_callback(self._tasks.discard)
+            self.auctions_seen.append(AgreedAuction(started, event.assignment))
+            self._agreed.put_nowait(event.assignment)
         elif isinstance(event, AuctionEnded):
             if event.status == "failed":
                 self._epoch_floor = max(self._epoch_floor, event.auction_id.epoch)
             self._auction_done.set()
 
+    async def _record_agreements(self) -> None:
+        while True:
+            assignment = await self._agreed.get()
+            try:
+                await self._record(assignment)
+            finally:
+                self._agreed.task_done()
+
     async def _record(self, assignment: Assignment) -> None:
         state = self.kb.state
         if state.spec is None:
             return
-        aid = assignment.auction_id
-        revision = len(assignment.excluded)
-        assignments = tuple(
-            AssignmentFact(w, drone, str(aid), aid.epoch, aid.initiator, aid.stamp, seq, revision)
-            for drone, route in assignment.routes.items() for seq, w in enumerate(route)
-            if w in state.waypoints
-        )
-        now = time.time()
-        failures = tuple(
-            FailureFact(w, self.drone_id, now,
-                        "no drone can reach it and return with the battery reserve")
-            for w in assignment.unassigned if w in state.waypoints
-        )
-        # Every member writes this same record: it holds nothing that differs between them.
-        record = AuctionRecord(str(aid), aid.epoch, aid.initiator, assignment.reason,
-                               assignment.members, assignment.digest, aid.stamp / 1000)
-        facts = Facts(state.mission_id, assignments=assignments, failures=failures,
-                      auctions=(record,))
+        facts = agreed_facts(state.mission_id, assignment, state.waypoints, self.drone_id,
+                             time.time())
         announcer = min(assignment.members, key=drone_order_key, default=None)
-        async with self._record_lock:
-            if announcer == self.drone_id:
-                await self.sync.publish(facts)
-            else:
-                await self.kb.apply(facts)
+        if announcer == self.drone_id:
+            await self.sync.publish(facts)
+        else:
+            await self.kb.apply(facts)
         self._auction_done.set()
-        self._log.info("assignment_recorded", auction_id=str(aid), reason=assignment.reason,
-                       route=list(assignment.route(self.drone_id)),
-                       members=list(assignment.members), revision=revision)
+        self._log.info("assignment_recorded", auction_id=str(assignment.auction_id),
+                       reason=assignment.reason, route=list(assignment.route(self.drone_id)),
+                       members=list(assignment.members), revision=len(assignment.excluded))

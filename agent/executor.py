@@ -1,55 +1,80 @@
 """The mission executor: flies this drone's route, captures and scores at each waypoint, reports
-every outcome to the fleet, and returns and lands when it has nothing left to do.
+every outcome to the fleet as facts, and returns and lands when it has nothing left to do.
 
-The route is read from the knowledge base at every step, so a new assignment takes effect
-at once, even mid-leg: any change wakes the leg in progress, which re-targets if the first
-waypoint of the route changed. Before capturing, the executor checks again that the
-waypoint is still its own and not inspected already, so a hand-over never flies twice.
+The route is read from the knowledge base at every step (`MissionState.route_of`), so a new
+assignment takes effect at once, even mid-leg: any change of the knowledge base wakes the
+leg in progress, which re-targets if the first waypoint of the route changed. Before
+capturing, the executor checks again that the waypoint is still its own and not inspected
+already, so a hand-over never flies twice. Outcomes leave as facts only (an inspection, a
+rejection, this drone retiring); the coordinator reads them from the knowledge base like
+every other fact, so nothing here calls it.
+
+It flies any `agent.vehicle.Vehicle` and keeps time on an `agent.clock.Clock`, so its tests
+run on `agent.testing` in milliseconds. Durations in the config are the vehicle's seconds;
+with a vehicle clock `time_scale` times faster (simulation) they are divided by it.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
-import time
 from collections.abc import Callable
 
 import structlog
 
-from agent.autopilot import Autopilot, AutopilotError
 from agent.capture.pipeline import CapturePipeline
 from agent.capture.sources import Shot
+from agent.clock import SYSTEM_CLOCK, Clock, first_of, wait_event
 from agent.config import AgentConfig
-from agent.coordinator import Coordinator
 from agent.kb.facts import DroneFact, Facts
 from agent.kb.store import KnowledgeBase
 from agent.sync import MissionSync
+from agent.vehicle import AutopilotError, Vehicle
 from auction.geo import LocalFrame, path_length
 
 log = structlog.get_logger(__name__)
 
-LINK_LOSS_HAND_OFF_S = 5.0
 FAILSAFE_MODES = {"RETURN_TO_LAUNCH", "LAND"}
+DEFAULT_ALTITUDE_M = 20.0  # take-off altitude before any mission is known
+# Take-off is done at this share of the target altitude, within TAKEOFF_S (vehicle) +
+# TAKEOFF_MARGIN_S (wall: command latency that does not scale with the vehicle's clock).
+TAKEOFF_DONE_FRACTION = 0.8
+TAKEOFF_S = 60.0
+TAKEOFF_MARGIN_S = 10.0
+# A leg may take LEG_TIME_FACTOR times its straight-line time plus LEG_SLACK_S (vehicle: the
+# turn, acceleration, wind) plus LEG_MARGIN_S (wall) before the drone gives up on it.
+LEG_TIME_FACTOR = 2.0
+LEG_SLACK_S = 30.0
+LEG_MARGIN_S = 5.0
+ARRIVAL_ALTITUDE_TOLERANCE_M = 2.0
+# Returning home may take RETURN_S (vehicle) + RETURN_MARGIN_S (wall) before it is an error.
+RETURN_S = 600.0
+RETURN_MARGIN_S = 30.0
+VEHICLE_POLL_S = 0.5  # longest wait on the vehicle before the route is read again (wall)
+FAILSAFE_CLEAR_S = 3.0  # wait for the vehicle to leave our own RTL when new work comes (wall)
+IDLE_RECHECK_S = 5.0  # with nothing to fly, look again at least this often (vehicle)
+AFTER_FAILURE_S = 5.0  # after a failed command, wait this long before trying again (vehicle)
+LINK_LOSS_HAND_OFF_S = 5.0  # autopilot link down this long: hand the route off (wall)
+BATTERY_LANDING_MARGIN_S = 60.0  # flight time kept for descent and landing (vehicle)
 
 
 class MissionExecutor:
     """One drone's flying: see the module docstring."""
 
     def __init__(
-        self, *, config: AgentConfig, autopilot: Autopilot, kb: KnowledgeBase,
-        sync: MissionSync, capture: CapturePipeline, coordinator: Coordinator,
-        incarnation: int, on_state: Callable[[str], None],
+        self, *, config: AgentConfig, vehicle: Vehicle, kb: KnowledgeBase,
+        sync: MissionSync, capture: CapturePipeline, incarnation: int,
+        on_state: Callable[[str], None], clock: Clock = SYSTEM_CLOCK,
     ) -> None:
         self.config = config
         self.drone_id = config.drone_id
-        self.autopilot = autopilot
+        self.vehicle = vehicle
         self.kb = kb
         self.sync = sync
         self.capture = capture
-        self.coordinator = coordinator
         self.incarnation = incarnation
         self.on_state = on_state
+        self.clock = clock
         self.state = "idle"
         self.inspected = 0
         self.rejected = 0
@@ -63,8 +88,8 @@ class MissionExecutor:
 
     # -- helpers ----------------------------------------------------------------------------
 
-    def _wall(self, sim_s: float) -> float:
-        return sim_s / self.config.time_scale
+    def _wall(self, vehicle_s: float) -> float:
+        return vehicle_s / self.config.time_scale
 
     def _set_state(self, state: str) -> None:
         if state != self.state:
@@ -106,46 +131,39 @@ class MissionExecutor:
 
     async def _wait_change(self, timeout_s: float) -> None:
         self._changed.clear()
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(self._changed.wait(), timeout_s)
+        await wait_event(self.clock, self._changed, timeout_s)
 
     async def _vehicle_or_change(self, condition: Callable[[], bool]) -> None:
-        """Wait (at most 0.5 s) until the vehicle meets `condition` or the knowledge base
-        changes, whichever comes first."""
+        """Wait (at most VEHICLE_POLL_S) until the vehicle meets `condition` or the knowledge
+        base changes, whichever comes first."""
         self._changed.clear()
-        vehicle = asyncio.ensure_future(self.autopilot.wait_for(lambda _t: condition(), 0.5))
-        change = asyncio.ensure_future(self._changed.wait())
-        await asyncio.wait({vehicle, change}, return_when=asyncio.FIRST_COMPLETED)
-        for pending in (vehicle, change):
-            pending.cancel()
+        await first_of(self.vehicle.wait_for(lambda _t: condition(), VEHICLE_POLL_S),
+                       self._changed.wait())
 
     # -- the loop ---------------------------------------------------------------------------
 
     async def run(self) -> None:
-        """Run until cancelled."""
-        watchdog = asyncio.create_task(self._watch_vehicle(), name="vehicle-watch")
-        try:
-            while True:
-                try:
-                    await self._step()
-                except AutopilotError as exc:
-                    self._log.error("autopilot_command_failed", error=str(exc))
-                    await self.retire(f"autopilot: {exc}")
-                    await self._wait_change(self._wall(5.0))
-        finally:
-            watchdog.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await watchdog
+        """Run until cancelled (the vehicle watch runs beside it and ends with it)."""
+        await first_of(self._fly_forever(), self._watch_vehicle())
+
+    async def _fly_forever(self) -> None:
+        while True:
+            try:
+                await self._step()
+            except AutopilotError as exc:
+                self._log.error("autopilot_command_failed", error=str(exc))
+                await self.retire(f"autopilot: {exc}")
+                await self._wait_change(self._wall(AFTER_FAILURE_S))
 
     async def _step(self) -> None:
         route = self.route()
-        telemetry = self.autopilot.telemetry
+        telemetry = self.vehicle.telemetry
         if not route:
             if telemetry.in_air:
                 await self._return_and_land()
             else:
                 self._set_state(self._resting_state())
-            await self._wait_change(self._wall(5.0))
+            await self._wait_change(self._wall(IDLE_RECHECK_S))
             return
         target = route[0]
         if not telemetry.in_air:
@@ -169,15 +187,17 @@ class MissionExecutor:
 
     async def _take_off(self) -> None:
         self._set_state("taking off")
-        altitude = self.kb.state.spec.altitude_m if self.kb.state.spec else 20.0
+        altitude = self.kb.state.spec.altitude_m if self.kb.state.spec else DEFAULT_ALTITUDE_M
+        done_at = TAKEOFF_DONE_FRACTION * altitude
         self._commanded_return = False
-        await self.autopilot.arm()
-        await self.autopilot.takeoff(altitude)
-        ok = await self.autopilot.wait_for(
-            lambda t: t.in_air and t.rel_alt_m > 0.8 * altitude, self._wall(60.0) + 10.0
+        await self.vehicle.arm()
+        await self.vehicle.takeoff(altitude)
+        ok = await self.vehicle.wait_for(
+            lambda t: t.in_air and t.rel_alt_m > done_at,
+            self._wall(TAKEOFF_S) + TAKEOFF_MARGIN_S,
         )
         if not ok:
-            raise AutopilotError(f"takeoff: did not reach {0.8 * altitude:.0f} m")
+            raise AutopilotError(f"takeoff: did not reach {done_at:.0f} m")
 
     async def _fly_to(self, target: str) -> bool:
         """Fly to `target`; False when the route changed on the way (the caller re-plans)."""
@@ -186,22 +206,24 @@ class MissionExecutor:
         waypoint = state.waypoints[target]
         altitude = waypoint.alt_m if waypoint.alt_m is not None else state.spec.altitude_m
         self._set_state(self._progress_text())
-        await self.autopilot.goto(waypoint.lat, waypoint.lon, altitude)
+        await self.vehicle.goto(waypoint.lat, waypoint.lon, altitude)
         if self._commanded_return:  # leaving our own return: RTL from now on is a failsafe
-            await self.autopilot.wait_for(lambda t: t.flight_mode not in FAILSAFE_MODES, 3.0)
+            await self.vehicle.wait_for(lambda t: t.flight_mode not in FAILSAFE_MODES,
+                                        FAILSAFE_CLEAR_S)
             self._commanded_return = False
-        telemetry = self.autopilot.telemetry
+        telemetry = self.vehicle.telemetry
         distance = telemetry.distance_to(waypoint.lat, waypoint.lon)
         speed = self.config.flight.cruise_speed_m_s
-        deadline = time.monotonic() + self._wall(2.0 * distance / speed + 30.0) + 5.0
+        deadline = (self.clock.monotonic()
+                    + self._wall(LEG_TIME_FACTOR * distance / speed + LEG_SLACK_S) + LEG_MARGIN_S)
         radius = self.config.flight.acceptance_radius_m
 
         def arrived() -> bool:
             return (telemetry.distance_to(waypoint.lat, waypoint.lon) <= radius
-                    and abs(telemetry.rel_alt_m - altitude) < 2.0)
+                    and abs(telemetry.rel_alt_m - altitude) < ARRIVAL_ALTITUDE_TOLERANCE_M)
 
         while not arrived():
-            if time.monotonic() > deadline:
+            if self.clock.monotonic() > deadline:
                 raise AutopilotError(f"did not reach waypoint {target}")
             await self._vehicle_or_change(arrived)
             route = self.route()
@@ -211,13 +233,13 @@ class MissionExecutor:
         return True
 
     async def _inspect(self, target: str) -> None:
-        await asyncio.sleep(self._wall(self.config.flight.capture_hover_s))
+        await self.clock.sleep(self._wall(self.config.flight.capture_hover_s))
         state = self.kb.state
         route = self.route()
         if not route or route[0] != target:
             return  # handed over, or inspected by someone else, while we got here
-        t = self.autopilot.telemetry
-        shot = Shot(target, t.lat, t.lon, t.rel_alt_m, time.time())
+        t = self.vehicle.telemetry
+        shot = Shot(target, t.lat, t.lon, t.rel_alt_m, self.clock.time())
         outcome = await self.capture.capture(state.mission_id, shot)
         if outcome.ok:
             self.inspected += 1
@@ -234,8 +256,6 @@ class MissionExecutor:
                 await self.retire(
                     f"bad camera: {self._consecutive_rejections} captures in a row rejected"
                 )
-            else:
-                self.coordinator.trigger(f"capture of {target} rejected", rejected=target)
         self._set_state(self._progress_text())
 
     def _progress_text(self) -> str:
@@ -246,15 +266,15 @@ class MissionExecutor:
         """Return home, but take any work the fleet gives meanwhile (e.g. after a merge)."""
         self._set_state("returning")
         self._commanded_return = True
-        await self.autopilot.return_to_launch()
-        deadline = time.monotonic() + self._wall(600.0) + 30.0
-        telemetry = self.autopilot.telemetry
+        await self.vehicle.return_to_launch()
+        deadline = self.clock.monotonic() + self._wall(RETURN_S) + RETURN_MARGIN_S
+        telemetry = self.vehicle.telemetry
         while telemetry.in_air:
             route = self.route()
             if route:
                 self._log.info("new_work_on_the_way_home", route=route)
                 return
-            if time.monotonic() > deadline:
+            if self.clock.monotonic() > deadline:
                 raise AutopilotError("return to launch: still in the air")
             await self._vehicle_or_change(lambda: not telemetry.in_air)
         self._set_state(self._resting_state())
@@ -266,13 +286,14 @@ class MissionExecutor:
         interval = self._wall(self.config.flight.battery_check_interval_s)
         link_lost_at: float | None = None
         while True:
-            await asyncio.sleep(interval)
-            t = self.autopilot.telemetry
+            await self.clock.sleep(interval)
+            t = self.vehicle.telemetry
             if not self.route():
                 continue
             if not t.connected:
-                link_lost_at = link_lost_at or time.monotonic()
-                if time.monotonic() - link_lost_at > LINK_LOSS_HAND_OFF_S:
+                now = self.clock.monotonic()
+                link_lost_at = link_lost_at or now
+                if now - link_lost_at > LINK_LOSS_HAND_OFF_S:
                     await self.retire("autopilot link lost")
                 continue
             link_lost_at = None
@@ -283,7 +304,7 @@ class MissionExecutor:
 
     def _battery_short(self) -> bool:
         """Is the battery below what the rest of the route and the way home need, plus reserve?"""
-        t = self.autopilot.telemetry
+        t = self.vehicle.telemetry
         state = self.kb.state
         if not math.isfinite(t.battery_pct) or not t.has_home:
             return False
@@ -292,7 +313,7 @@ class MissionExecutor:
         lons = [t.lon, *(w.lon for w in stops), t.home_lon]
         metres = path_length(LocalFrame(t.lat, t.lon).to_enu(lats, lons, [0.0] * len(lats)))
         flight = self.config.flight
-        seconds = metres / flight.cruise_speed_m_s + len(stops) * flight.capture_hover_s + 60.0
+        seconds = (metres / flight.cruise_speed_m_s + len(stops) * flight.capture_hover_s
+                   + BATTERY_LANDING_MARGIN_S)
         needed_pct = 100.0 * seconds / flight.endurance_s
         return t.battery_pct - needed_pct < flight.battery_reserve_pct
-

@@ -1,4 +1,5 @@
-"""This drone's view of the fleet: who is reachable, since when, and what each last reported."""
+"""This drone's view of the fleet: who is reachable, since when, and what each last reported;
+`snapshot()` freezes it for the mission policy (`agent.policy.FleetSnapshot`)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ from dataclasses import dataclass
 import structlog
 
 from agent.messages import DroneStatus
+from agent.policy import FleetSnapshot
+from auction.model import Participant
 from swarmlink import MembershipEvent, SwarmLinkClient
 
 log = structlog.get_logger(__name__)
@@ -53,6 +56,14 @@ class FleetView:
         if record is None or record.alive or drone_id in self.client.peers:
             return None
         return self.clock() - record.since
+
+    def snapshot(self, me: Participant | None, uptime_s: float) -> FleetSnapshot:
+        """The view now, with this drone as `me` (None while it cannot fly)."""
+        now = self.clock()
+        alive = frozenset(self.client.peers)
+        lost = {p: now - r.since for p, r in self.peers.items() if not r.alive and p not in alive}
+        reported = {p: r.status for p, r in self.peers.items() if r.status is not None}
+        return FleetSnapshot(me, alive, lost, reported, uptime_s)
 
     def status(self, drone_id: str) -> DroneStatus | None:
         record = self.peers.get(drone_id)

@@ -1,13 +1,18 @@
 """The agent's SwarmLink messages: mission commands, shared facts, status and anti-entropy.
 
 Who sends what:
-- `MissionStart`, `MissionAbort`: the operator (`pvswarm mission start|abort`), to every drone.
+- `MissionStart`, `MissionAbort`: the operator (`ground/operator_link.py`, from `pvswarm
+  mission start|abort`), to every drone; handled by `agent/sync.py` (start) and the
+  executor (abort, wired in `agent/runtime.py`).
 - `FactsUpdate`: a drone, to every peer, with the facts its own events produced
-  (captures accepted or rejected, assignments it converged on, its retirement).
-- `DroneStatus`: every drone, about once a second; read by `pvswarm mission status`,
-  the fleet simulation and peers' fleet views.
+  (captures accepted or rejected, assignments it converged on, its retirement); sent and
+  handled by `agent/sync.py`.
+- `DroneStatus`: every drone, about once a second (`agent/presence.py`); read by `pvswarm
+  mission status`, the fleet simulation and peers' fleet views (`agent/fleet.py`).
 - `StateDigest` / `FactsRequest` / `FactsReply`: anti-entropy between drones, so two
-  knowledge bases that diverged (missed message, restart, partition) converge again.
+  knowledge bases that diverged (missed message, restart, partition) converge again;
+  all in `agent/sync.py`.
+The auction's own messages are in `auction/messages.py`.
 """
 
 from __future__ import annotations
@@ -46,7 +51,11 @@ class FactsUpdate(Message, frozen=True):
 
 
 class DroneStatus(Message, frozen=True):
-    """What a drone is doing now; positions are WGS84, altitude relative to home."""
+    """What a drone is doing now; positions are WGS84, altitude relative to home.
+
+    `stranded` counts remaining work no live drone can take (its `state` says why and what
+    would unblock it). Fields added later carry defaults, so older senders still decode.
+    """
 
     TYPE = "mission.status"
     VERSION = 1
@@ -65,6 +74,7 @@ class DroneStatus(Message, frozen=True):
     distance_m: float
     digest: str
     sent_at: float
+    stranded: int = 0
 
 
 class StateDigest(Message, frozen=True):

@@ -1,5 +1,7 @@
 """The agent process: wires the autopilot, the swarm link, the knowledge base, the auction, the
-capture pipeline and the executor together, and runs them until told to stop.
+policy's coordinator, the capture pipeline, the executor and the drone's presence together,
+and runs them until told to stop. The only place that builds them; each is defined in its
+own module (README, "Layout").
 
 Start-up order follows what systemd is told: the watchdog first, then the autopilot
 (connected and healthy), then the SwarmLink node; READY=1 only after both. On SIGTERM it
@@ -9,16 +11,14 @@ says STOPPING=1, lands, returns or hands off (`[service] on_stop`) and exits 0.
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import math
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import structlog
 
 import quality
-from agent.autopilot import Autopilot, AutopilotError, Telemetry, route_mavsdk_logs
+from agent import policy
+from agent.autopilot import Autopilot, route_mavsdk_logs
 from agent.capture.pipeline import CapturePipeline
 from agent.capture.sources import (
     SIM_FAULT_FILE,
@@ -32,20 +32,21 @@ from agent.config import AgentConfig, ConfigError
 from agent.coordinator import Coordinator
 from agent.executor import MissionExecutor
 from agent.fleet import FleetView
-from agent.kb.facts import DroneFact, Facts
 from agent.kb.store import KnowledgeBase
-from agent.messages import DroneStatus, MissionAbort
+from agent.messages import MissionAbort
+from agent.policy import PolicySettings, Stranded
+from agent.presence import Presence
 from agent.service.notify import SystemdNotifier
 from agent.sync import MissionSync
 from agent.track import TrackRecorder
+from agent.vehicle import AutopilotError
 from auction.behaviour import AuctionBehaviour
 from auction.model import Participant
 from swarmlink import SwarmLinkNode
 
 log = structlog.get_logger(__name__)
 
-STATUS_INTERVAL_S = 1.0  # in simulated seconds, but never faster than MIN_STATUS_WALL_S
-MIN_STATUS_WALL_S = 0.2
+MAVSDK_THREADS = 16  # MAVSDK's calls each hold a default-executor thread for up to their timeout
 
 
 def build_camera(config: AgentConfig, executor: ThreadPoolExecutor) -> Camera:
@@ -94,8 +95,8 @@ class Agent:
 
     async def run(self, stop: asyncio.Event) -> int:
         loop = asyncio.get_running_loop()
-        # MAVSDK's calls each hold a default-executor thread for up to their timeout.
-        loop.set_default_executor(ThreadPoolExecutor(max_workers=16, thread_name_prefix="mavsdk"))
+        loop.set_default_executor(ThreadPoolExecutor(max_workers=MAVSDK_THREADS,
+                                                     thread_name_prefix="mavsdk"))
         await loop.run_in_executor(None, lambda: self.data_dir.mkdir(parents=True, exist_ok=True))
         kb = await loop.run_in_executor(None, KnowledgeBase, self.data_dir / "kb.sqlite")
         route_mavsdk_logs()
@@ -111,7 +112,7 @@ class Agent:
             self.on_state("joining swarm")
             node = SwarmLinkNode(self.swarmlink_config)
             await node.start()
-            await Mission(self, kb, node).run(stop)
+            await Behaviours(self, kb, node).run(stop)
             return 0
         except AutopilotError as exc:
             self.log.error("autopilot_unavailable", error=str(exc))
@@ -127,7 +128,7 @@ class Agent:
             kb.close()
 
 
-class Mission:
+class Behaviours:
     """The behaviours of a running agent over one knowledge base and one SwarmLink node."""
 
     def __init__(self, agent: Agent, kb: KnowledgeBase, node: SwarmLinkNode) -> None:
@@ -137,27 +138,47 @@ class Mission:
         self.sync = MissionSync(node.client(), kb)
         self.fleet = FleetView(node.client())
         autopilot = agent.autopilot
-        self.behaviour = AuctionBehaviour(
-            node.client(), min_epoch=kb.state.max_epoch(),
-            my_state=lambda: self_participant(config, autopilot.telemetry),
-        )
+        settings = PolicySettings.from_config(config)
+
+        def me() -> Participant | None:
+            return policy.participant_from_telemetry(config.drone_id, autopilot.telemetry,
+                                                     settings)
+
+        self.behaviour = AuctionBehaviour(node.client(), min_epoch=kb.state.max_epoch(),
+                                          my_state=me)
         self.coordinator = Coordinator(
             config=config, kb=kb, sync=self.sync, behaviour=self.behaviour, fleet=self.fleet,
-            self_state=lambda: self_participant(config, autopilot.telemetry),
+            self_state=me, on_stranded=self._on_stranded,
         )
         pipeline = CapturePipeline(
             config.drone_id, agent.camera, CaptureStore(agent.data_dir / "captures"),
             agent.thresholds, agent.capture_pool,
         )
         self.executor = MissionExecutor(
-            config=config, autopilot=autopilot, kb=kb, sync=self.sync, capture=pipeline,
-            coordinator=self.coordinator, incarnation=agent.incarnation,
-            on_state=agent.on_state,
+            config=config, vehicle=autopilot, kb=kb, sync=self.sync, capture=pipeline,
+            incarnation=agent.incarnation, on_state=self._on_executor_state,
         )
         self.track = TrackRecorder(agent.data_dir, autopilot, config.time_scale)
-        self._mission_arrived = asyncio.Event()
+        self.presence = Presence(
+            drone_id=config.drone_id, incarnation=agent.incarnation, client=self.client, kb=kb,
+            sync=self.sync, vehicle=autopilot, executor=self.executor, track=self.track,
+            state_text=lambda: agent.state_text, time_scale=config.time_scale,
+            stranded=lambda: len(self.coordinator.stranded.work)
+            if self.coordinator.stranded else 0,
+        )
         self.client.register(MissionAbort, lambda msg, _s: self.executor.abort(msg.mission_id))
-        kb.on_change(lambda new: self._mission_arrived.set() if new.spec else None)
+
+    def _describe(self) -> str:
+        """The executor's state, and stranded work while there is some."""
+        stranded = self.coordinator.stranded
+        state = self.executor.state
+        return state if stranded is None else f"{state}; {stranded.describe()}"
+
+    def _on_executor_state(self, _state: str) -> None:
+        self.agent.on_state(self._describe())
+
+    def _on_stranded(self, _stranded: Stranded | None) -> None:
+        self.agent.on_state(self._describe())
 
     async def run(self, stop: asyncio.Event) -> None:
         agent = self.agent
@@ -167,9 +188,9 @@ class Mission:
         tasks = [
             executor,
             asyncio.create_task(self.coordinator.run(), name="coordinator"),
-            asyncio.create_task(self._broadcast_status(), name="status"),
+            asyncio.create_task(self.presence.run_status(), name="status"),
             asyncio.create_task(self.track.run(), name="track"),
-            asyncio.create_task(self._announce_incarnation(), name="incarnation"),
+            asyncio.create_task(self.presence.run_incarnation(), name="incarnation"),
         ]
         agent.notifier.ready(agent.state_text)
         agent.log.info("agent_ready", mission_id=self.kb.state.mission_id or None)
@@ -187,68 +208,22 @@ class Mission:
             stopped.cancel()
             for task in tasks:
                 task.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
+            await asyncio.gather(stopped, *tasks, return_exceptions=True)
             await self.behaviour.stop()
             await self.sync.stop()
 
     async def _leave_vehicle_safe(self) -> None:
         """On stop: land, return home, or hand the work to the fleet and return."""
-        policy = self.config.service.on_stop
+        policy_on_stop = self.config.service.on_stop
         autopilot = self.agent.autopilot
         if not autopilot.telemetry.in_air:
             return
         try:
-            if policy == "hand-off":
+            if policy_on_stop == "hand-off":
                 await self.executor.retire("agent stopped")
-            if policy == "land":
+            if policy_on_stop == "land":
                 await autopilot.land()
             else:
                 await autopilot.return_to_launch()
         except AutopilotError as exc:
-            self.agent.log.error("stop_manoeuvre_failed", policy=policy, error=str(exc))
-
-    async def _announce_incarnation(self) -> None:
-        """Tell the fleet, for each mission, that this incarnation of the drone takes part."""
-        me, incarnation = self.config.drone_id, self.agent.incarnation
-        while True:
-            state = self.kb.state
-            if state.spec is not None and state.incarnation(me) < incarnation:
-                await self.sync.publish(
-                    Facts(state.mission_id, drones=(DroneFact(me, incarnation),))
-                )
-            await self._mission_arrived.wait()
-            self._mission_arrived.clear()
-
-    async def _broadcast_status(self) -> None:
-        autopilot, executor = self.agent.autopilot, self.executor
-        while True:
-            t = autopilot.telemetry
-            state = self.kb.state
-            status = DroneStatus(
-                drone_id=self.config.drone_id, incarnation=self.agent.incarnation,
-                mission_id=state.mission_id, state=self.agent.state_text,
-                battery_pct=_finite(t.battery_pct), lat=_finite(t.lat), lon=_finite(t.lon),
-                rel_alt_m=_finite(t.rel_alt_m), in_air=t.in_air,
-                assigned=len(executor.route()), inspected=executor.inspected,
-                rejected=executor.rejected, distance_m=self.track.distance_m,
-                digest=state.digest() if state.spec else "", sent_at=time.time(),
-            )
-            with contextlib.suppress(ValueError, RuntimeError):
-                self.client.forward(DroneStatus, status)
-            await asyncio.sleep(max(MIN_STATUS_WALL_S, STATUS_INTERVAL_S / self.config.time_scale))
-
-
-def self_participant(config: AgentConfig, t: Telemetry) -> Participant | None:
-    """This drone as an auction participant, or None while it cannot fly."""
-    if not (t.connected and t.has_position and math.isfinite(t.battery_pct)):
-        return None
-    flight = config.flight
-    home = (t.home_lat, t.home_lon, 0.0) if t.has_home else None
-    return Participant(
-        config.drone_id, t.lat, t.lon, 0.0, max(0.0, min(100.0, t.battery_pct)),
-        flight.cruise_speed_m_s, flight.endurance_s, flight.battery_reserve_pct, home,
-    )
-
-
-def _finite(value: float) -> float:
-    return value if math.isfinite(value) else 0.0
+            self.agent.log.error("stop_manoeuvre_failed", policy=policy_on_stop, error=str(exc))

@@ -8,7 +8,7 @@ import math
 import time
 from pathlib import Path
 
-from agent.autopilot import Autopilot
+from agent.vehicle import Vehicle
 
 SAMPLE_SIM_S = 1.0
 MIN_SAMPLE_WALL_S = 0.1
@@ -19,9 +19,9 @@ class TrackRecorder:
     """Appends `time,lat,lon,rel_alt_m,in_air` rows to `<data_dir>/track.csv` while flying,
     about once per simulated second."""
 
-    def __init__(self, data_dir: Path, autopilot: Autopilot, time_scale: float = 1.0) -> None:
+    def __init__(self, data_dir: Path, vehicle: Vehicle, time_scale: float = 1.0) -> None:
         self.path = data_dir / "track.csv"
-        self.autopilot = autopilot
+        self.vehicle = vehicle
         self.interval_s = max(MIN_SAMPLE_WALL_S, SAMPLE_SIM_S / time_scale)
         self.distance_m = 0.0
         self._last: tuple[float, float] | None = None
@@ -34,7 +34,7 @@ class TrackRecorder:
                 writer.writerow(["time", "lat", "lon", "rel_alt_m", "in_air"])
             while True:
                 await asyncio.sleep(self.interval_s)
-                t = self.autopilot.telemetry
+                t = self.vehicle.telemetry
                 if not (t.has_position and t.in_air):
                     self._last = None
                     continue

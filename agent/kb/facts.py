@@ -5,14 +5,16 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
+from collections.abc import Collection
 from typing import Annotated
 
 import msgspec
 
-from auction.model import Waypoint, drone_order_key
+from auction.model import Assignment, Waypoint, drone_order_key
 
 Id = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
 Latitude = Annotated[float, msgspec.Meta(ge=-90.0, le=90.0)]
+UNREACHABLE = "no drone can reach it and return with the battery reserve"
 Longitude = Annotated[float, msgspec.Meta(ge=-180.0, le=180.0)]
 
 
@@ -202,3 +204,23 @@ class Facts(Fact, frozen=True):
         for insp in self.inspections:
             if any(not math.isfinite(v) for _, v in insp.scores):
                 raise ValueError(f"inspection {insp.capture_id}: non-finite score")
+
+
+def agreed_facts(mission_id: str, assignment: Assignment, known: Collection[str],
+                 recorder: str, at: float) -> Facts:
+    """What an agreed auction leaves in a knowledge base: each route as AssignmentFacts (in
+    visit order), the work no member could take as failures (by `recorder`, at `at`), and
+    the auction's record. Work the mission does not `know` is left out."""
+    aid = assignment.auction_id
+    revision = len(assignment.excluded)
+    assignments = tuple(
+        AssignmentFact(w, drone, str(aid), aid.epoch, aid.initiator, aid.stamp, seq, revision)
+        for drone, route in assignment.routes.items() for seq, w in enumerate(route)
+        if w in known
+    )
+    failures = tuple(FailureFact(w, recorder, at, UNREACHABLE)
+                     for w in assignment.unassigned if w in known)
+    # Every member writes this same record: it holds nothing that differs between them.
+    record = AuctionRecord(str(aid), aid.epoch, aid.initiator, assignment.reason,
+                           assignment.members, assignment.digest, aid.stamp / 1000)
+    return Facts(mission_id, assignments=assignments, failures=failures, auctions=(record,))

@@ -247,6 +247,12 @@ class MissionState:
         )
         return reasons[0] if reasons else ""
 
+    def was_retired(self, drone_id: str) -> bool:
+        """Did an earlier incarnation of the drone leave the mission?"""
+        latest = self.incarnation(drone_id)
+        return any(d.drone_id == drone_id and d.incarnation < latest and d.retired
+                   for d in self._drones)
+
     def drones(self) -> list[str]:
         return sorted({d.drone_id for d in self._drones})
 

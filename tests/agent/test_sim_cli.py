@@ -152,7 +152,9 @@ def test_low_battery_hands_off_and_returns(procs: ProcessGroup, tmp_path: Path) 
 def test_an_agent_killed_and_restarted_resumes_from_its_knowledge_base(
     procs: ProcessGroup, tmp_path: Path,
 ) -> None:
-    summary = run_sim(procs, tmp_path, *small(tmp_path), "--restart", "2@0.4")
+    # The grace (10 s wall here) must outlast the restart, however loaded the machine is.
+    summary = run_sim(procs, tmp_path, *small(tmp_path), "--restart", "2@0.4",
+                      "--partition-grace", "200")
     assert summary["completed"]
     assert summary["waypoints_inspected"] == 12
     assert summary["waypoints_duplicated"] == 0
