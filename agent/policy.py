@@ -338,6 +338,8 @@ def _why_nobody(state: MissionState, fleet: FleetSnapshot, settings: PolicySetti
     reasons = []
     me = settings.drone_id
     for drone in sort_drones(set(state.drones()) | set(fleet.alive) | {me}):
+        if drone == me and fleet.me is None and drone not in state.drones():
+            continue  # an observer (the operator), not a drone of the mission
         retired = state.retired(drone)
         if retired:
             reasons.append(f"{drone} retired ({retired})")

@@ -70,6 +70,7 @@ class AgentSettings:
     scope: str = "remaining"
     plugin: str = ""
     objective: str = "makespan"
+    on_stranded: str = "wait"
 
 
 @dataclass(frozen=True)
@@ -153,6 +154,7 @@ objective = "{a.objective}"
 [mission]
 partition_policy = "{a.partition_policy}"
 partition_grace_s = {a.partition_grace_s}
+on_stranded = "{a.on_stranded}"
 """)
 
     # -- processes --------------------------------------------------------------------------

@@ -1,8 +1,13 @@
 """The simulation's report: a JSON summary, the captures, and the map of planned and flown routes.
 
-Latencies come from the agents' own structured logs: detection is a kill until a survivor
-logs the peer lost; recovery is a kill until every survivor has recorded an assignment
-that no longer includes the dead drone.
+Detection comes from the agents' own structured logs: a kill until a survivor logs the peer
+lost. Recovery is a kill until every row the dead drone still had is done or assigned to a
+living drone (`fleetsim/recovery.py`, from the launcher's replica); `recovery_grace_s` is
+the part of it the conservative partition policy held the rows on purpose.
+
+`outcome` says how the run ended: `complete` (every row inspected or failed), `stranded`
+(the rest is listed in `stranded`, with why and what would unblock it), `timed out`, or
+`error: ...` (the harness itself failed; the rest of the summary is what it saw until then).
 
 Partitions: `waypoints_duplicated` counts waypoints with more than one accepted capture in
 the merged knowledge, whatever caused them; `merge_conflicts` counts waypoints that two
@@ -45,31 +50,32 @@ def _log_events(path: Path) -> Iterator[dict[str, Any]]:
             yield event
 
 
-def latencies(run: SimRun) -> tuple[dict[str, float], dict[str, float]]:
-    """(detection, recovery) seconds per killed drone, from the survivors' logs."""
+def detection_latencies(run: SimRun) -> dict[str, float]:
+    """Seconds per killed drone until a survivor logged it lost."""
     detection: dict[str, float] = {}
-    recovery: dict[str, float] = {}
     kills = {e.drone_id: e.at for e in run.events
              if e.drone_id is not None and e.description.startswith("kill")}
     survivors = [d for d in run.fleet.drones.values() if d.alive]
     for dead, killed_at in kills.items():
         seen: list[float] = []
-        agreed: list[float] = []
         for drone in survivors:
-            events = [e for e in _log_events(drone.agent_log) if e["_t"] >= killed_at]
-            lost = [e["_t"] for e in events if e.get("event") == "peer_lost"
-                    and e.get("peer") == dead]
+            lost = [e["_t"] for e in _log_events(drone.agent_log) if e["_t"] >= killed_at
+                    and e.get("event") == "peer_lost" and e.get("peer") == dead]
             if lost:
                 seen.append(min(lost))
-            recorded = [e["_t"] for e in events if e.get("event") == "assignment_recorded"
-                        and dead not in e.get("members", [dead])]
-            if recorded:
-                agreed.append(min(recorded))
         if seen:
             detection[dead] = round(min(seen) - killed_at, 3)
-        if agreed and len(agreed) == len(survivors):
-            recovery[dead] = round(max(agreed) - killed_at, 3)
-    return detection, recovery
+    return detection
+
+
+def outcome(run: SimRun) -> str:
+    if run.error:
+        return f"error: {run.error}"
+    if run.completed:
+        return "complete"
+    if run.stranded is not None:
+        return "stranded"
+    return "timed out"
 
 
 def summarise(run: SimRun) -> dict[str, Any]:
@@ -79,7 +85,11 @@ def summarise(run: SimRun) -> dict[str, Any]:
     inspected = [s for s in statuses if s.state is WaypointState.INSPECTED]
     duplicated = [s for s in inspected if len(state.inspections(s.waypoint_id)) > 1]
     failed = [s for s in statuses if s.state is WaypointState.FAILED]
-    detection, recovery = latencies(run)
+    stranded = run.stranded
+    agents = run.options.agents
+    grace_wall = (agents.partition_grace_s / run.options.speedup
+                  if agents.partition_policy == "conservative" else 0.0)
+    recovery = run.recovery.latencies()
     per_drone: dict[str, dict[str, Any]] = {}
     for drone_id in run.fleet.drones:
         status = run.statuses.get(drone_id, {})
@@ -95,15 +105,20 @@ def summarise(run: SimRun) -> dict[str, Any]:
     merges = [ledger.summary() for ledger in run.ledgers]
     return {
         "completed": run.completed,
+        "outcome": outcome(run),
         "waypoints_total": len(statuses),
         "waypoints_inspected": len(inspected),
         "waypoints_duplicated": len(duplicated),
         "waypoints_failed": len(failed),
+        "waypoints_stranded": len(stranded.work) if stranded else 0,
         "captures_rejected": sum(s.rejections for s in statuses),
         "failed": {s.waypoint_id: list(s.reasons) for s in failed},
+        "stranded": {w: stranded.reason for w in stranded.work} if stranded else {},
+        "unblock": stranded.unblock if stranded else "",
         "auctions": len({a.auction_id for a in state.auctions()}),
-        "detection_latency_s": detection,
+        "detection_latency_s": detection_latencies(run),
         "recovery_latency_s": recovery,
+        "recovery_grace_s": {d: round(grace_wall, 3) for d in recovery},
         "mission_time_s": round((run.ended_at - run.started_at) * run.options.speedup, 1),
         "wall_time_s": round(run.ended_at - run.started_at, 1),
         "speedup": run.options.speedup,
@@ -115,6 +130,7 @@ def summarise(run: SimRun) -> dict[str, Any]:
         "faults": [{"fault": e.description, "mission_s": round(e.mission_s, 1)}
                    for e in run.events],
         "faults_not_applied": run.not_applied,
+        "faults_skipped": [{"fault": f.fault, "why": f.why} for f in run.skipped],
         "partitions": run.partitions_applied,
         "partition_merges": merges,
         "merge_conflicts": sum(m["merge_conflicts"] for m in merges),

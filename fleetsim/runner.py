@@ -1,15 +1,18 @@
 """One simulated mission: start the fleet, hand it the mission as an operator would, inject
-the fault plan as each drone reaches its point, and wait until the fleet is done.
+the fault plan as each drone reaches its point (`fleetsim/schedule.py` says when,
+`fleetsim/inject.py` does it), and wait until the fleet is done: every row inspected or
+failed, or the rest stranded (no live drone can take it; the drones say so in their
+statuses), and every living drone on the ground.
 
 The launcher is only an operator and a fault injector: allocation, recovery and reporting
-happen in the agents, exactly as in the field.
+happen in the agents, exactly as in the field. Whatever goes wrong in the harness itself is
+caught and written into the run (`error`), so a summary is always written.
 """
 
 from __future__ import annotations
 
 import asyncio
 import json
-import math
 import shutil
 import time
 from collections.abc import Callable
@@ -20,24 +23,29 @@ from typing import Any
 import numpy as np
 import structlog
 
+from agent import policy
 from agent.config import load_operator_config
-from agent.kb.facts import MissionSpec, Target
+from agent.kb.facts import Facts, MissionSpec, Target
 from agent.kb.state import MissionState, WaypointState
 from agent.messages import DroneStatus, FactsReply, FactsUpdate
 from auction.geo import LocalFrame, south_west_corner
 from fleetsim.faults import DroneFault, PartitionFault
 from fleetsim.fleet import AgentSettings, FleetOptions, SimFleet
+from fleetsim.inject import FaultEvent, FaultInjector, FaultSkipped
 from fleetsim.partition import PartitionSwitch
+from fleetsim.recovery import RecoveryWatch
+from fleetsim.schedule import DroneProgress, FaultSchedule, Skip
 from fleetsim.sides import PartitionLedger
 from ground.operator_link import OperatorLink
 
 log = structlog.get_logger(__name__)
 
 POLL_S = 0.2
-CAMERA_FAULTS = ("blur", "glare")
-RESTART_DELAY_S = 1.0
 MAX_ATTEMPTS = 3
 SETTLE_WAIT_S = 15.0
+FLEET_UP_S = 90.0  # every agent connected and on the swarm link within this
+RESEND_MISSION_S = 2.0  # a drone still without the mission gets it again this often
+LAUNCH_OFFSET_M = 15.0  # the fleet takes off this far south and west of the plant
 
 
 @dataclass(frozen=True)
@@ -53,14 +61,6 @@ class SimOptions:
     autopilots: tuple[str, ...] = ()
     agents: AgentSettings = field(default_factory=AgentSettings)
     name: str = "simulated mission"
-
-
-@dataclass
-class FaultEvent:
-    description: str
-    drone_id: str | None
-    at: float  # wall clock (time.time())
-    mission_s: float  # simulated seconds since the mission started
 
 
 @dataclass
@@ -92,7 +92,11 @@ class SimRun:
     partitions_applied: int = 0
     ledgers: list[PartitionLedger] = field(default_factory=list)
     not_applied: list[str] = field(default_factory=list)
-    restarts: set[asyncio.Task[None]] = field(default_factory=set)  # agents coming back
+    skipped: list[FaultSkipped] = field(default_factory=list)
+    stranded: policy.Stranded | None = None
+    error: str = ""
+    recovery: RecoveryWatch = field(default_factory=lambda: RecoveryWatch(MAX_ATTEMPTS))
+    dead: set[str] = field(default_factory=set)  # killed by the fault plan, for good
 
     def observe_facts(self, msg: FactsUpdate | FactsReply, _sender: str) -> None:
         """Every fact the launcher hears also goes to the open partitions' side replicas."""
@@ -101,10 +105,10 @@ class SimRun:
 
 
 def launch_point(waypoints: tuple[Target, ...]) -> tuple[float, float]:
-    """Where the fleet takes off: 15 m south-west of the plant's south-west corner."""
+    """Where the fleet takes off: south-west of the plant's south-west corner."""
     lat, lon = south_west_corner([(w.lat, w.lon) for w in waypoints])
     frame = LocalFrame(lat, lon)
-    point = frame.to_geodetic(np.array([[-15.0, -15.0, 0.0]]))[0]
+    point = frame.to_geodetic(np.array([[-LAUNCH_OFFSET_M, -LAUNCH_OFFSET_M, 0.0]]))[0]
     return float(point[0]), float(point[1])
 
 
@@ -126,6 +130,8 @@ async def run_simulation(
     spec = MissionSpec.create("sim", options.name, time.time(), options.altitude_m,
                               options.waypoints)
     run = SimRun(options, fleet, spec, launch)
+    run.state = MissionState()
+    run.state.merge(Facts(spec.mission_id, spec=spec))
     operator_toml = work / "operator.toml"
     operator_toml.write_text(
         f'fleet_id = "sim"\nfleet_secret_file = "{fleet.secret_file}"\n\n[swarmlink]\n'
@@ -141,13 +147,25 @@ async def run_simulation(
             async with OperatorLink(operator_cfg, kb_dir=work, serve=False) as op:
                 op.client.register(FactsUpdate, run.observe_facts)
                 op.client.register(FactsReply, run.observe_facts)
-                await _wait_for_fleet(op, fleet, options)
-                run.started_at = time.time()
-                await op.start_mission(spec)
-                await _fly(run, op, switch, on_progress)
-                await _settle(run, op)
-                run.state = op.kb.state
+                op.kb.on_change(lambda _new: run.recovery.observe(op.kb.state, run.dead,
+                                                                  time.time()))
+                try:
+                    await _wait_for_fleet(op, fleet, options)
+                    run.started_at = time.time()
+                    await op.start_mission(spec)
+                    await _fly(run, op, switch, on_progress)
+                    await _settle(run, op)
+                except Exception as exc:  # the harness failed: still report what happened
+                    run.error = f"{type(exc).__name__}: {exc}"
+                    log.exception("simulation_failed", error=run.error)
+                    run.ended_at = run.ended_at or time.time()
+                if op.kb.state.spec is not None:
+                    run.state = op.kb.state
                 _collect(run, op)
+        except Exception as exc:
+            run.error = run.error or f"{type(exc).__name__}: {exc}"
+            log.exception("simulation_failed", error=run.error)
+            run.ended_at = run.ended_at or time.time()
         finally:
             if switch is not None:
                 await switch.stop()
@@ -172,7 +190,7 @@ async def _wait_for_fleet(op: OperatorLink, fleet: SimFleet, options: SimOptions
     def ready() -> bool:
         return ids <= set(op.statuses) and ids <= op.drones
 
-    deadline = time.monotonic() + 90
+    deadline = time.monotonic() + FLEET_UP_S
     while not ready():
         exited = fleet.exited()
         if exited:
@@ -181,48 +199,58 @@ async def _wait_for_fleet(op: OperatorLink, fleet: SimFleet, options: SimOptions
                                f"see {fleet.drones[drone].agent_log}")
         if time.monotonic() > deadline:
             missing = sorted(ids - set(op.statuses))
-            raise RuntimeError(f"drones {', '.join(missing)} did not come up within 90 s")
+            raise RuntimeError(f"drones {', '.join(missing)} did not come up within "
+                               f"{FLEET_UP_S:g} s")
         await op.wait_until(ready, 1.0)
 
 
 async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
                on_progress: Callable[[SimProgress], None] | None) -> None:
-    pending = list(run.options.faults)
+    schedule = FaultSchedule(run.options.faults)
+    injector = FaultInjector(run.fleet, vehicles_die=not run.options.autopilots)
+    injector.events = run.events
     partitions = list(run.options.partitions)
     deadline = time.monotonic() + run.options.timeout_s
     try:
-        await _poll(run, op, switch, on_progress, pending=pending, partitions=partitions,
-                    deadline=deadline)
+        await _poll(run, op, switch, on_progress, schedule=schedule, injector=injector,
+                    partitions=partitions, deadline=deadline)
     finally:
-        for task in run.restarts:
-            task.cancel()
-        await asyncio.gather(*run.restarts, return_exceptions=True)
-    run.ended_at = time.time()
-    run.not_applied = [f.describe() for f in pending] + [p.describe() for p in partitions]
-    for description in run.not_applied:
-        log.warning("fault_never_applied", fault=description,
-                    why="the drone never reached that share of its work")
+        await injector.cancel_restarts()
+        run.ended_at = time.time()
+        run.skipped = injector.skipped
+        run.not_applied = schedule.never_applied() + [p.describe() for p in partitions]
+        for description in run.not_applied:
+            log.warning("fault_never_applied", fault=description,
+                        why="the drone never reached that share of its work")
+
+
+def _progress(run: SimRun, op: OperatorLink) -> dict[str, DroneProgress]:
+    return {
+        d: DroneProgress(up=drone.alive and d in op.statuses,
+                         on_mission=s is not None and s.mission_id == run.spec.mission_id,
+                         inspected=s.inspected if s else 0, assigned=s.assigned if s else 0)
+        for d, drone in run.fleet.drones.items()
+        for s in [op.statuses.get(d)]
+    }
 
 
 async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
                 on_progress: Callable[[SimProgress], None] | None, *,
-                pending: list[DroneFault], partitions: list[PartitionFault],
-                deadline: float) -> None:
+                schedule: FaultSchedule, injector: FaultInjector,
+                partitions: list[PartitionFault], deadline: float) -> None:
     """Inject faults and partitions as the mission reaches them, report progress, and
-    return once the mission is finished (or at the deadline)."""
+    return once the mission is finished or stranded (or at the deadline)."""
     options, fleet = run.options, run.fleet
     healing: list[tuple[float, PartitionFault]] = []
     total = len(run.spec.waypoints)
     last_resend = time.monotonic()
     while time.monotonic() < deadline:
         await asyncio.sleep(POLL_S)
-        for task in [t for t in run.restarts if t.done()]:
-            run.restarts.discard(task)
-            task.result()  # an agent that cannot be restarted fails the run
+        injector.reap_restarts()  # an agent that cannot be restarted fails the run
         now = time.time()
         mission_s = (now - run.started_at) * options.speedup
         statuses = {d: s for d, s in op.statuses.items() if fleet.drones[d].alive}
-        if time.monotonic() - last_resend > 2.0 and any(
+        if time.monotonic() - last_resend > RESEND_MISSION_S and any(
             s.mission_id != run.spec.mission_id for s in statuses.values()
         ):
             op.resend_mission()
@@ -231,17 +259,11 @@ async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
             run.planned_routes = {
                 d: op.kb.state.route_of(d, MAX_ATTEMPTS) for d in fleet.drones
             }
-        for fault in list(pending):
-            status = statuses.get(fault.drone_id)
-            if status is None or status.mission_id != run.spec.mission_id:
-                continue
-            work = status.inspected + status.assigned
-            if work and fault.kind in CAMERA_FAULTS:
-                pending.remove(fault)  # the camera itself degrades from the right shot on
-                _degrade_camera(run, fault, math.ceil(fault.fraction * work - 1e-9), mission_s)
-            elif work and status.inspected / work >= fault.fraction - 1e-9:
-                pending.remove(fault)
-                await _apply(run, fault, mission_s)
+        for decision in schedule.due(_progress(run, op)):
+            if decision.fault.kind == "kill" and not isinstance(decision, Skip):
+                run.dead.add(decision.fault.drone_id)
+                run.recovery.killed(decision.fault.drone_id, time.time(), op.kb.state)
+            await injector.act(decision, mission_s)
         state = op.kb.state
         done = sum(1 for s in state.statuses(MAX_ATTEMPTS)
                    if s.state in (WaypointState.INSPECTED, WaypointState.FAILED))
@@ -268,11 +290,15 @@ async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
                 for d, s in op.statuses.items()
             } | {d: ("killed", 0, 0, 0.0) for d, x in fleet.drones.items() if not x.alive},
                 run.events))
-        if not run.restarts and _finished(run, op):
+        if injector.restarts:
+            continue
+        if _finished(run, op):
             for _, partition in healing:  # the mission ended before the partition did
                 if switch is not None:
                     _heal(run, switch, partition, now, mission_s)
             run.completed = True
+            return
+        if not healing and _stranded(run, op):
             return
 
 
@@ -334,41 +360,26 @@ def _finished(run: SimRun, op: OperatorLink) -> bool:
     return True
 
 
-async def _restart_later(fleet: SimFleet, drone_id: str) -> None:
-    await asyncio.sleep(RESTART_DELAY_S)
-    await fleet.restart_agent(drone_id)
-
-
-async def _apply(run: SimRun, fault: DroneFault, mission_s: float) -> None:
-    fleet = run.fleet
-    drone = fleet.drones[fault.drone_id]
-    log.warning("fault_injected", fault=fault.describe(), mission_s=round(mission_s, 1))
-    run.events.append(FaultEvent(fault.describe(), fault.drone_id, time.time(), mission_s))
-    if fault.kind == "kill":
-        fleet.kill(fault.drone_id, vehicle=not run.options.autopilots)
-    elif fault.kind == "restart":
-        fleet.kill(fault.drone_id, vehicle=False)
-        # Comes back after a pause without holding up the launcher's loop meanwhile.
-        task = asyncio.create_task(_restart_later(fleet, fault.drone_id))
-        run.restarts.add(task)
-    elif fault.kind == "battery":
-        from mavlink_sim.control import send
-
-        reply = await asyncio.to_thread(
-            send, drone.control_path, {"cmd": "fault", "spec": f"battery:{fault.battery_pct:g}"}
-        )
-        if not reply.get("ok"):
-            log.error("fault_not_applied", fault=fault.describe(), reply=reply)
-
-
-def _degrade_camera(run: SimRun, fault: DroneFault, from_shot: int, mission_s: float) -> None:
-    """Tell the drone's simulated camera to blur or glare its captures from `from_shot` on."""
-    from agent.capture.sources import schedule_sim_camera_fault  # OpenCV only when needed
-
-    schedule_sim_camera_fault(run.fleet.drones[fault.drone_id].folder, fault.kind, from_shot)
-    log.warning("fault_scheduled", fault=fault.describe(), from_shot=from_shot)
-    run.events.append(FaultEvent(f"{fault.describe()} (from capture {from_shot + 1})",
-                                 fault.drone_id, time.time(), mission_s))
+def _stranded(run: SimRun, op: OperatorLink) -> bool:
+    """The rest of the work is stranded: every living drone is on the ground, at rest, and
+    says its knowledge base's remaining work is stranded (no drone left to take it). The run
+    ends then; `run.stranded` says which rows, why, and what would unblock them."""
+    state = op.kb.state
+    remaining = state.remaining(MAX_ATTEMPTS)
+    if state.mission_id != run.spec.mission_id or not remaining:
+        return False
+    alive = [d for d, drone in run.fleet.drones.items() if drone.alive]
+    for drone_id in alive:
+        status = op.statuses.get(drone_id)
+        if (status is None or status.in_air or status.state.startswith("returning")
+                or status.mission_id != run.spec.mission_id
+                or status.stranded != len(remaining)):
+            return False
+    snapshot = policy.FleetSnapshot(None, frozenset(alive) & op.drones,
+                                    reported=dict(op.statuses))
+    run.stranded = policy.stranded_work(state, snapshot, policy.PolicySettings(
+        drone_id=op.client.self_id, max_attempts=MAX_ATTEMPTS, grace_s=0.0))
+    return run.stranded is not None
 
 
 def _collect(run: SimRun, op: OperatorLink) -> None:

@@ -133,8 +133,10 @@ async def _status(link: Any, wait_s: float, once: bool, as_json: bool) -> int:
             counts = {s.value: 0 for s in WaypointState}
             for status in state.statuses(MissionSettings().max_attempts):
                 counts[status.state.value] += 1
+            stranded = max((s.stranded for s in op.statuses.values()), default=0)
             return {
                 "mission_id": op.current_mission_id(), "waypoints": counts,
+                "stranded": stranded,
                 "drones": {d: {"state": s.state, "battery_pct": round(s.battery_pct, 1),
                                "inspected": s.inspected, "assigned": s.assigned,
                                "in_air": s.in_air, "lat": s.lat, "lon": s.lon,
@@ -148,9 +150,11 @@ async def _status(link: Any, wait_s: float, once: bool, as_json: bool) -> int:
                         v["inspected"], v["assigned"], v["battery_pct"])
                     for d, v in snap["drones"].items()}
             counts = snap["waypoints"]
+            stuck = (f" ({snap['stranded']} stranded: no live drone can take them; a drone "
+                     f"joining would)" if snap["stranded"] else "")
             return drone_table(rows, f"mission {snap['mission_id'] or '-'}: "
                                      f"{counts['inspected']} inspected, {counts['failed']} failed,"
-                                     f" {counts['assigned'] + counts['unassigned']} to do")
+                                     f" {counts['assigned'] + counts['unassigned']} to do{stuck}")
 
         if as_json:
             print(json.dumps(snapshot(), sort_keys=True))

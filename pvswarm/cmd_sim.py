@@ -46,6 +46,9 @@ def add_parser(subparsers: Any) -> None:
                    default="conservative")
     p.add_argument("--partition-grace", type=float, default=60.0, metavar="S",
                    help="conservative policy: simulated seconds a lost drone keeps its route")
+    p.add_argument("--on-stranded", choices=["wait", "fail"], default="wait",
+                   help="work no live drone can take: wait for a drone to join (the run ends "
+                        "and reports it stranded), or record it failed and finish")
     p.add_argument("--scope", choices=["remaining", "orphaned"], default="remaining",
                    help="what a re-auction covers")
     p.add_argument("--plugin", default="", help="auction plugin (default: the agent's)")
@@ -95,7 +98,7 @@ def _options(args: argparse.Namespace) -> Any:
         agents=AgentSettings(
             camera_kind=args.camera, partition_policy=args.partition_policy,
             partition_grace_s=args.partition_grace, scope=args.scope, plugin=args.plugin,
-            objective=args.objective,
+            objective=args.objective, on_stranded=args.on_stranded,
         ),
         name=str(args.plan.name) if args.plan else f"generated plant, seed {args.seed}",
     )
@@ -117,16 +120,16 @@ async def _run(options: Any, as_json: bool, view: Any) -> int:
     from fleetsim.runner import run_simulation
 
     with view:
-        try:
-            sim = await run_simulation(options, view.update)
-        except RuntimeError as exc:
-            print(f"pvswarm sim: {exc}", file=sys.stderr)
-            return 1
+        sim = await run_simulation(options, view.update)
     summary = write_report(sim)
     if as_json:
         print(json.dumps(summary, sort_keys=True))
     else:
         view.print_summary(summary)
-    ok = (summary["completed"] and summary["waypoints_inspected"] + summary["waypoints_failed"]
-          == summary["waypoints_total"])
-    return 0 if ok else 1
+    if sim.error:
+        print(f"pvswarm sim: {sim.error} (summary: {summary['summary']})", file=sys.stderr)
+        return 1
+    accounted = (summary["waypoints_inspected"] + summary["waypoints_failed"]
+                 + summary["waypoints_stranded"])
+    ended = summary["outcome"] in ("complete", "stranded")
+    return 0 if ended and accounted == summary["waypoints_total"] else 1

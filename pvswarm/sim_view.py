@@ -61,19 +61,29 @@ class SimView:
 
     def print_summary(self, summary: dict[str, Any]) -> None:
         out = Console()
-        verdict = "[green]complete[/]" if summary["completed"] else "[red]NOT complete[/]"
+        verdict = {"complete": "[green]complete[/]", "stranded": "[yellow]stranded[/]"}.get(
+            summary["outcome"], f"[red]NOT complete ({summary['outcome']})[/]")
         out.print(f"\nMission {verdict}: {summary['waypoints_inspected']}/"
                   f"{summary['waypoints_total']} waypoints inspected, "
                   f"{summary['waypoints_duplicated']} duplicated, "
-                  f"{summary['waypoints_failed']} failed, {summary['auctions']} auctions")
+                  f"{summary['waypoints_failed']} failed, "
+                  f"{summary['waypoints_stranded']} stranded, {summary['auctions']} auctions")
+        if summary["stranded"]:
+            why = next(iter(summary["stranded"].values()))
+            out.print(f"Stranded: {', '.join(summary['stranded'])} — {why}; "
+                      f"waiting for {summary['unblock']}")
+        for skipped in summary["faults_skipped"]:
+            out.print(f"Fault {skipped['fault']} skipped: {skipped['why']}")
         out.print(f"Mission time {summary['mission_time_s']} s simulated "
                   f"({summary['wall_time_s']} s wall at {summary['speedup']:g}x); "
                   f"total distance {summary['total_distance_m']} m, "
                   f"makespan {summary['makespan_m']} m")
         for key, label in (("detection_latency_s", "failure detected after"),
-                           ("recovery_latency_s", "survivors agreed on its work after")):
+                           ("recovery_latency_s", "all its rows with survivors after")):
             for drone, seconds in summary[key].items():
-                out.print(f"Drone {drone} lost: {label} {seconds:.2f} s (wall)")
+                grace = summary["recovery_grace_s"].get(drone) if key.startswith("rec") else 0
+                held = f" (of which {grace:g} s grace)" if grace else ""
+                out.print(f"Drone {drone} lost: {label} {seconds:.2f} s (wall){held}")
         if summary["recovery_latency_s"] and summary["partition_policy"] == "conservative":
             out.print(f"  (conservative partition policy: a lost drone keeps its route for "
                       f"{summary['partition_grace_s']:g} s simulated, "

@@ -166,3 +166,36 @@ def test_an_agent_killed_and_restarted_resumes_from_its_knowledge_base(
     after_restart = events[ready[1]:]
     assert any(e.get("event") == "capture_scored" for e in after_restart)
     assert ready[1] > 0 and events[ready[1]].get("incarnation") == 1
+
+
+def test_a_fault_aimed_at_a_drone_already_dead_is_skipped_and_the_run_goes_on(
+    procs: ProcessGroup, tmp_path: Path,
+) -> None:
+    # Both fall due at the same poll; the kill comes first in the plan.
+    summary = run_sim(procs, tmp_path, *small(tmp_path), "--kill", "2@0.25",
+                      "--battery", "2@0.25:26")
+    assert summary["faults_skipped"] == [{"fault": "battery 2@0.25:26",
+                                          "why": "drone 2 is already dead"}]
+    assert summary["outcome"] == "complete"
+    assert summary["waypoints_inspected"] == 12
+    assert summary["per_drone"]["2"]["state"] == "killed"
+
+
+def test_work_no_live_drone_can_take_is_reported_stranded_at_once(
+    procs: ProcessGroup, tmp_path: Path,
+) -> None:
+    # Two bad cameras retire 2 and 3; then 1, the last able drone, is killed.
+    summary = run_sim(procs, tmp_path, *small(tmp_path), "--blur", "3@0", "--glare", "2@0",
+                      "--kill", "1@0.5", "--timeout", "200")
+    assert summary["outcome"] == "stranded"
+    stranded = summary["stranded"]
+    assert stranded and summary["waypoints_stranded"] == len(stranded)
+    assert (summary["waypoints_inspected"] + summary["waypoints_failed"] + len(stranded)
+            == summary["waypoints_total"] == 12)
+    why = set(stranded.values())
+    assert len(why) == 1 and "1 lost" in why.pop()
+    assert "joining" in summary["unblock"]
+    for drone in ("2", "3"):
+        state = summary["per_drone"][drone]["state"]
+        assert state.startswith("retired: bad camera") and "stranded" in state
+    assert summary["wall_time_s"] < 100  # ended by itself, not at the timeout
