@@ -9,7 +9,7 @@ import signal
 import socket
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -51,7 +51,9 @@ listen = ["tcp/127.0.0.1:{free_port()}"]
     return config
 
 
-def collect(sock: socket.socket, until: float, stop_at: str | None = None) -> list[str]:
+def collect(sock: socket.socket, until: float, stop_at: str | None = None,
+            done: Callable[[list[str]], bool] | None = None) -> list[str]:
+    """Notifications until `until`, or until `stop_at` arrives or `done(lines)` holds."""
     lines: list[str] = []
     while time.monotonic() < until:
         try:
@@ -59,9 +61,14 @@ def collect(sock: socket.socket, until: float, stop_at: str | None = None) -> li
         except TimeoutError:
             continue
         lines.extend(data.splitlines())
-        if stop_at is not None and stop_at in data:
+        if (stop_at is not None and stop_at in data) or (done is not None and done(lines)):
             break
     return lines
+
+
+def connecting_and_watched(lines: list[str]) -> bool:
+    return ("WATCHDOG=1" in lines
+            and any(line.startswith("STATUS=connecting to autopilot") for line in lines))
 
 
 def test_ready_status_watchdog_and_stopping(
@@ -73,7 +80,9 @@ def test_ready_status_watchdog_and_stopping(
     env = {"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "400000"}
     agent = procs.start([sys.executable, "-m", "pvswarm", "--log-format", "json",
                          "agent", "--config", str(config)], env=env)
-    before_stub = collect(sock, time.monotonic() + 1.5)
+    # However long the interpreter takes to start, READY cannot come before the autopilot.
+    before_stub = collect(sock, time.monotonic() + 30, done=connecting_and_watched)
+    before_stub += collect(sock, time.monotonic() + 0.5)
     assert "READY=1" not in before_stub, "READY before the autopilot is there"
     assert any(line.startswith("STATUS=connecting to autopilot") for line in before_stub)
     assert "WATCHDOG=1" in before_stub  # the watchdog runs from the very start
