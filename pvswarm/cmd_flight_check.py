@@ -24,6 +24,9 @@ from fleetsim.ports import free_loopback_port
 
 log = structlog.get_logger()
 
+AUTOPILOT_TYPE_WAIT_S = 15.0
+AUTOPILOT_TYPE_POLL_S = 0.05
+
 
 def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
@@ -146,10 +149,13 @@ async def _fly(url: str, args: argparse.Namespace, report: Report) -> int:
         system = await mavsdk.first_autopilot(timeout_s=30.0)
         if system is None:
             raise RuntimeError("no autopilot found within 30 s")
-        for _ in range(50):  # the type is known once MAVSDK has parsed a full heartbeat
+        # The type is known once MAVSDK has parsed a full heartbeat: on a loaded machine,
+        # seconds after the system appeared.
+        deadline = time.monotonic() + AUTOPILOT_TYPE_WAIT_S
+        while time.monotonic() < deadline:
             if (await system.autopilot_type()).name != "UNKNOWN":
                 break
-            await asyncio.sleep(0.05)
+            await asyncio.sleep(AUTOPILOT_TYPE_POLL_S)
         report.step(
             f"connected: system {await system.get_system_id()}, autopilot "
             f"{(await system.autopilot_type()).name}, vehicle {(await system.vehicle_type()).name}"
