@@ -2,8 +2,9 @@
 against fleet size for one plant, and one agent's RSS and CPU idle and flying.
 
 Baselines measured in the same run: N=1 for mission time, and a bare process holding one
-connected MAVSDK instance for the agent's footprint. Detection and recovery are printed with
-the policy that decides them (the conservative grace dominates recovery by design).
+connected MAVSDK instance for the agent's footprint. Detection and recovery (until every row
+of the dead drone is with a survivor) are printed with the policy that decides them and the
+grace it held the rows for (the conservative grace dominates recovery by design).
 """
 
 from __future__ import annotations
@@ -143,7 +144,9 @@ async def run_all() -> None:
         summary, _ = await simulate(5, faults=(DroneFault("kill", "2", 0.4),), policy=policy)
         detect = summary["detection_latency_s"].get("2")
         recover = summary["recovery_latency_s"].get("2")
-        print(f"  {policy:12s} detection {detect} s  recovery {recover} s (wall)  "
+        grace = summary["recovery_grace_s"].get("2")
+        print(f"  {policy:12s} detection {detect} s  recovery {recover} s (wall, of which "
+              f"{grace} s grace)  "
               f"inspected {summary['waypoints_inspected']}/{summary['waypoints_total']}  "
               f"duplicated {summary['waypoints_duplicated']}  auctions {summary['auctions']}")
     print("  (conservative holds a lost drone's route for its 60 s simulated grace "
