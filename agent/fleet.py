@@ -30,6 +30,7 @@ class FleetView:
 
     `since` is when the peer last joined or was lost (monotonic clock), which the
     conservative partition policy needs to know how long a lost peer has been gone.
+    `snapshot()` is what the policy reads.
     """
 
     def __init__(self, client: SwarmLinkClient, clock: Callable[[], float] = time.monotonic):
@@ -50,13 +51,6 @@ class FleetView:
     def alive(self) -> set[str]:
         return {p for p in self.client.peers}
 
-    def lost_for(self, drone_id: str) -> float | None:
-        """Seconds since the peer was lost, or None if it is reachable or never seen."""
-        record = self.peers.get(drone_id)
-        if record is None or record.alive or drone_id in self.client.peers:
-            return None
-        return self.clock() - record.since
-
     def snapshot(self, me: Participant | None, uptime_s: float) -> FleetSnapshot:
         """The view now, with this drone as `me` (None while it cannot fly)."""
         now = self.clock()
@@ -64,10 +58,6 @@ class FleetView:
         lost = {p: now - r.since for p, r in self.peers.items() if not r.alive and p not in alive}
         reported = {p: r.status for p, r in self.peers.items() if r.status is not None}
         return FleetSnapshot(me, alive, lost, reported, uptime_s)
-
-    def status(self, drone_id: str) -> DroneStatus | None:
-        record = self.peers.get(drone_id)
-        return record.status if record else None
 
     def _on_status(self, msg: DroneStatus, sender: str) -> None:
         if msg.drone_id != sender:

@@ -1,4 +1,5 @@
-"""The coordinator over the in-process transport: one auction per event, recorded in every KB."""
+"""The coordinator over the in-process transport: one auction per event, recorded in every KB;
+work nobody can take reported stranded once, then waiting or failed as configured."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import pytest
 from agent.config import AgentConfig, parse_config
 from agent.coordinator import Coordinator
 from agent.fleet import FleetView
-from agent.kb.facts import Facts, MissionSpec
+from agent.kb.facts import DroneFact, Facts, MissionSpec
 from agent.kb.store import KnowledgeBase
 from agent.sync import MissionSync
 from auction.behaviour import AuctionBehaviour
@@ -39,15 +40,17 @@ class Drone:
         return self.kb.state.route_of(self.drone_id, 3)
 
 
-def config(drone_id: str, policy: str) -> AgentConfig:
+def config(drone_id: str, policy: str, on_stranded: str = "wait") -> AgentConfig:
     return parse_config({
         "drone_id": drone_id, "fleet_id": "fleet", "fleet_secret_file": "x", "data_dir": "x",
-        "mission": {"partition_policy": policy, "partition_grace_s": 2.0},
+        "mission": {"partition_policy": policy, "partition_grace_s": 2.0,
+                    "on_stranded": on_stranded},
         "swarmlink": {"lease_ms": 200},
     })
 
 
-async def start_drone(network: InProcNetwork, tmp: Path, drone_id: str, policy: str) -> Drone:
+async def start_drone(network: InProcNetwork, tmp: Path, drone_id: str, policy: str,
+                      on_stranded: str = "wait") -> Drone:
     node = network.node(drone_id, lease_ms=200)
     await node.start()
     kb = KnowledgeBase(tmp / f"kb-{drone_id}.sqlite")
@@ -56,7 +59,7 @@ async def start_drone(network: InProcNetwork, tmp: Path, drone_id: str, policy: 
     lat, lon = WAYPOINTS[0].lat - 0.0002, WAYPOINTS[0].lon - 0.0002 + int(drone_id) * 1e-5
     me = Participant(drone_id, lat, lon, 0.0)
     behaviour = AuctionBehaviour(node.client(), my_state=lambda: me)
-    coordinator = Coordinator(config=config(drone_id, policy), kb=kb, sync=sync,
+    coordinator = Coordinator(config=config(drone_id, policy, on_stranded), kb=kb, sync=sync,
                               behaviour=behaviour, fleet=fleet, self_state=lambda: me)
     await sync.start()
     await behaviour.start()
@@ -120,3 +123,50 @@ async def test_a_lost_drone_s_route_goes_to_the_survivors_and_a_rejoin_rebalance
         lambda: any("3" in a.participants for a in drones["1"].kb.state.auctions()
                     if "joined" in a.reason))
     assert all_assigned_once(list(drones.values()))
+
+
+async def retire_two_and_lose_the_third(network: InProcNetwork, drones: dict[str, Drone]) -> None:
+    await drones["1"].sync.publish(Facts(SPEC.mission_id, spec=SPEC))
+    assert await eventually(lambda: all(d.kb.state.auctions() for d in drones.values()))
+    for d in ("2", "3"):
+        await drones[d].sync.publish(Facts(SPEC.mission_id, drones=(
+            DroneFact(d, 0, "bad camera: 3 captures in a row rejected"),)))
+    assert await eventually(lambda: all_assigned_once([drones["1"]]))  # the hand-offs went to 1
+    network.partition([{"1"}, {"2", "3"}])
+
+
+async def test_work_nobody_can_take_is_reported_stranded_once_and_waits(tmp_path: Path) -> None:
+    network = InProcNetwork()
+    drones = {d: await start_drone(network, tmp_path, d, "optimistic") for d in ("1", "2", "3")}
+    try:
+        await retire_two_and_lose_the_third(network, drones)
+        side = [drones["2"], drones["3"]]
+        assert await eventually(lambda: all(d.coordinator.stranded is not None for d in side))
+        stranded = drones["2"].coordinator.stranded
+        assert stranded is not None and set(stranded.work) == set(
+            drones["2"].kb.state.remaining(3))
+        auctions = len(drones["2"].kb.state.auctions())
+        await asyncio.sleep(2.5)  # longer than the periodic check: nothing is re-tried
+        assert len(drones["2"].kb.state.auctions()) == auctions
+        assert drones["2"].kb.state.remaining(3)  # waits for a drone to join
+    finally:
+        for drone in drones.values():
+            await stop_drone(drone)
+
+
+async def test_with_on_stranded_fail_the_mission_ends_with_the_work_failed(
+    tmp_path: Path,
+) -> None:
+    network = InProcNetwork()
+    drones = {d: await start_drone(network, tmp_path, d, "optimistic", on_stranded="fail")
+              for d in ("1", "2", "3")}
+    try:
+        await retire_two_and_lose_the_third(network, drones)
+        state = drones["3"].kb.state
+        assert await eventually(lambda: not state.remaining(3))
+        failed = [s for s in state.statuses(3) if s.state.value == "failed"]
+        assert failed and all(any(r.startswith("stranded: no live drone can take it")
+                                  for r in s.reasons) for s in failed)
+    finally:
+        for drone in drones.values():
+            await stop_drone(drone)
