@@ -25,6 +25,9 @@ from fleetsim.ports import free_loopback_port
 log = structlog.get_logger(__name__)
 
 PR_SET_PDEATHSIG = 1
+STUB_START_S = 30.0  # a stub autopilot prints its ready line within this
+STOP_GRACE_S = 10.0  # after SIGTERM, a process gets this long before SIGKILL
+PIPE_CHUNK = 65536
 PVSWARM = [sys.executable, "-m", "pvswarm", "--log-format", "json"]
 
 
@@ -182,7 +185,7 @@ on_stranded = "{a.on_stranded}"
         ], drone.folder / "stub.log", stdout=asyncio.subprocess.PIPE)
         assert drone.stub.stdout is not None
         try:
-            line = await asyncio.wait_for(drone.stub.stdout.readline(), 30)
+            line = await asyncio.wait_for(drone.stub.stdout.readline(), STUB_START_S)
         except TimeoutError:
             raise RuntimeError(f"stub autopilot of drone {drone.drone_id} did not start") from None
         if not line:
@@ -239,7 +242,7 @@ on_stranded = "{a.on_stranded}"
                         os.killpg(proc.pid, signal.SIGTERM)
             for proc in group:
                 try:
-                    await asyncio.wait_for(proc.wait(), 10)
+                    await asyncio.wait_for(proc.wait(), STOP_GRACE_S)
                 except TimeoutError:
                     with contextlib.suppress(ProcessLookupError):
                         os.killpg(proc.pid, signal.SIGKILL)
@@ -263,5 +266,5 @@ def _die_with_parent() -> None:
 
 async def _drain(stream: asyncio.StreamReader) -> None:
     """Read and drop a child's stdout so it can never block on a full pipe."""
-    while await stream.read(65536):
+    while await stream.read(PIPE_CHUNK):
         pass
