@@ -9,6 +9,8 @@ Who sends what:
   handled by `agent/sync.py`.
 - `DroneStatus`: every drone, about once a second (`agent/presence.py`); read by `pvswarm
   mission status`, the fleet simulation and peers' fleet views (`agent/fleet.py`).
+- `RejectThumbnail`: a drone, to every node, once per rejected capture (rate-limited): a
+  small JPEG of it for the operator's live view (`pvswarm mission watch`); drones ignore it.
 - `StateDigest` / `FactsRequest` / `FactsReply`: anti-entropy between drones, so two
   knowledge bases that diverged (missed message, restart, partition) converge again;
   all in `agent/sync.py`.
@@ -21,7 +23,7 @@ from typing import Annotated
 
 import msgspec
 
-from agent.kb.facts import Facts, MissionSpec
+from agent.kb.facts import Facts, Id, Latitude, Longitude, MissionSpec
 from swarmlink.messages import Message
 
 
@@ -55,6 +57,8 @@ class DroneStatus(Message, frozen=True):
 
     `stranded` counts remaining work no live drone can take (its `state` says why and what
     would unblock it). Fields added later carry defaults, so older senders still decode.
+    `heading_deg` (compass, None: unknown) and `work` (the waypoint or pass it works on or
+    heads for next, empty: none) likewise.
     """
 
     TYPE = "mission.status"
@@ -75,6 +79,32 @@ class DroneStatus(Message, frozen=True):
     digest: str
     sent_at: float
     stranded: int = 0
+    heading_deg: Annotated[float, msgspec.Meta(ge=0.0, le=360.0)] | None = None
+    work: Annotated[str, msgspec.Meta(max_length=64)] = ""
+
+
+THUMBNAIL_MAX_BYTES = 12 * 1024
+JPEG_MAGIC = b"\xff\xd8\xff"
+
+
+class RejectThumbnail(Message, frozen=True):
+    """A downscaled JPEG (a few KB) of a capture that failed the quality check, so an operator
+    can see why without fetching the frame from the drone."""
+
+    TYPE = "mission.reject_thumbnail"
+    VERSION = 1
+    mission_id: Id
+    capture_id: Id
+    waypoint_id: Id
+    lat: Latitude
+    lon: Longitude
+    reasons: Annotated[tuple[Annotated[str, msgspec.Meta(max_length=200)], ...],
+                       msgspec.Meta(max_length=8)]
+    jpeg: Annotated[bytes, msgspec.Meta(max_length=THUMBNAIL_MAX_BYTES)]
+
+    def check(self) -> None:
+        if not self.jpeg.startswith(JPEG_MAGIC):
+            raise ValueError("thumbnail is not a JPEG")
 
 
 class StateDigest(Message, frozen=True):
@@ -104,4 +134,5 @@ class FactsReply(Message, frozen=True):
 
 AGENT_MESSAGES: tuple[type[Message], ...] = (
     MissionStart, MissionAbort, FactsUpdate, DroneStatus, StateDigest, FactsRequest, FactsReply,
+    RejectThumbnail,
 )

@@ -52,15 +52,18 @@ class Presence:
 
     def status(self) -> DroneStatus:
         t, executor, state = self.vehicle.telemetry, self.executor, self.kb.state
+        route = executor.route()
         return DroneStatus(
             drone_id=self.drone_id, incarnation=self.incarnation,
             mission_id=state.mission_id, state=self.state_text(),
             battery_pct=_finite(t.battery_pct), lat=_finite(t.lat), lon=_finite(t.lon),
             rel_alt_m=_finite(t.rel_alt_m), in_air=t.in_air,
-            assigned=len(executor.route()), inspected=executor.inspected,
+            assigned=len(route), inspected=executor.inspected,
             rejected=executor.rejected, distance_m=self.track.distance_m,
             digest=state.digest() if state.spec else "", sent_at=time.time(),
             stranded=self.stranded(),
+            heading_deg=t.heading_deg % 360.0 if math.isfinite(t.heading_deg) else None,
+            work=route[0] if route else "",
         )
 
     async def run_status(self) -> None:

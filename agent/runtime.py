@@ -28,6 +28,7 @@ from agent.capture.sources import (
     SimCamera,
 )
 from agent.capture.store import CaptureStore
+from agent.capture.thumbnail import RejectThumbnails
 from agent.config import AgentConfig, ConfigError
 from agent.coordinator import Coordinator
 from agent.executor import MissionExecutor
@@ -153,6 +154,7 @@ class Behaviours:
         pipeline = CapturePipeline(
             config.drone_id, agent.camera, CaptureStore(agent.data_dir / "captures"),
             agent.thresholds, agent.capture_pool,
+            thumbnails=RejectThumbnails(node.client(), agent.capture_pool),
         )
         self.executor = MissionExecutor(
             config=config, vehicle=autopilot, kb=kb, sync=self.sync, capture=pipeline,

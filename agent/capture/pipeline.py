@@ -17,6 +17,7 @@ import structlog
 import quality
 from agent.capture.sources import Camera, CameraError, Shot
 from agent.capture.store import CaptureStore
+from agent.capture.thumbnail import RejectThumbnails
 from agent.kb.facts import InspectionFact, RejectionFact
 
 log = structlog.get_logger(__name__)
@@ -34,8 +35,10 @@ class CaptureOutcome:
 
 class CapturePipeline:
     def __init__(self, drone_id: str, camera: Camera, store: CaptureStore,
-                 thresholds: quality.Thresholds, executor: Executor) -> None:
+                 thresholds: quality.Thresholds, executor: Executor, *,
+                 thumbnails: RejectThumbnails | None = None) -> None:
         self.drone_id = drone_id
+        self.thumbnails = thumbnails
         self.camera = camera
         self.store = store
         self.thresholds = thresholds
@@ -73,6 +76,8 @@ class CapturePipeline:
         scores = tuple(sorted((k, float(v)) for k, v in report.scores.items()))
         self._log.info("capture_scored", waypoint=shot.waypoint_id, capture_id=capture_id,
                        ok=report.ok, reasons=report.reasons)
+        if not report.ok and self.thumbnails is not None:
+            await self.thumbnails.send(mission_id, capture_id, shot, frame, report.reasons)
         if report.ok:
             return CaptureOutcome(
                 InspectionFact(shot.waypoint_id, self.drone_id, capture_id, shot.at, scores), report
