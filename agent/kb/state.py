@@ -24,6 +24,7 @@ import msgspec
 
 from agent.kb.facts import (
     AssignmentFact,
+    AuctionOrder,
     AuctionRecord,
     DroneFact,
     Facts,
@@ -217,8 +218,21 @@ class MissionState:
             a for w, a in self._assignments.items()
             if a.drone_id == drone_id and not self.is_done(w, max_attempts)
         ]
-        mine.sort(key=lambda a: (a.auction_order(), a.seq))
+        mine.sort(key=_route_order)
         return [a.waypoint_id for a in mine]
+
+    def routes(self, max_attempts: int,
+               statuses: Iterable[WaypointStatus] | None = None) -> dict[str, list[str]]:
+        """Every drone's `route_of` at once; `statuses` are `self.statuses(max_attempts)`
+        when the caller has them already."""
+        if statuses is None:
+            statuses = self.statuses(max_attempts)
+        todo = sorted((self._assignments[s.waypoint_id] for s in statuses
+                       if s.state is WaypointState.ASSIGNED), key=_route_order)
+        routes: dict[str, list[str]] = {}
+        for a in todo:
+            routes.setdefault(a.drone_id, []).append(a.waypoint_id)
+        return routes
 
     def inspections(self, waypoint_id: str) -> frozenset[InspectionFact]:
         return frozenset(self._inspections.get(waypoint_id, ()))
@@ -255,6 +269,10 @@ class MissionState:
 
     def drones(self) -> list[str]:
         return sorted({d.drone_id for d in self._drones})
+
+
+def _route_order(a: AssignmentFact) -> tuple[AuctionOrder, int]:
+    return (a.auction_order(), a.seq)
 
 
 def _canon(fact: msgspec.Struct) -> bytes:
