@@ -1,5 +1,6 @@
 """The operator's seat in the fleet: a SwarmLink node of role operator that hands out missions,
-follows every drone's status and keeps its own replica of the mission state.
+follows every drone's status, keeps its own replica of the mission state and the latest
+thumbnails of rejected captures.
 
 Used by `pvswarm mission start|status|abort` on a laptop and by the fleet simulation. The
 mission never depends on it: drones carry on whether or not an operator is connected.
@@ -11,6 +12,7 @@ import asyncio
 import contextlib
 import tempfile
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
@@ -19,28 +21,32 @@ import structlog
 
 from agent.kb.facts import MissionSpec
 from agent.kb.store import KnowledgeBase
-from agent.messages import DroneStatus, MissionAbort, MissionStart
+from agent.messages import DroneStatus, MissionAbort, MissionStart, RejectThumbnail
 from agent.sync import MissionSync
-from swarmlink import SwarmLinkConfig, SwarmLinkNode
+from swarmlink import Node, SwarmLinkConfig, SwarmLinkNode
 
 log = structlog.get_logger(__name__)
+
+MAX_THUMBNAILS = 100
 
 
 class OperatorLink:
     """`async with OperatorLink(config) as op:` joins the fleet as an operator.
 
     With `serve=False` the operator only listens: it never announces its own state nor
-    answers requests, so it cannot carry facts across a partition it is watching.
+    answers requests, so it cannot carry facts across a partition it is watching. `node`
+    replaces the Zenoh node (e.g. an in-process one); `config` must be its config.
     """
 
     def __init__(self, config: SwarmLinkConfig, kb_dir: Path | None = None, *,
-                 serve: bool = True) -> None:
+                 serve: bool = True, node: Node | None = None) -> None:
         if config.role != "operator":
             raise ValueError("an operator link needs a SwarmLink config with role 'operator'")
-        self.node = SwarmLinkNode(config)
+        self.node: Node = node if node is not None else SwarmLinkNode(config)
         self.client = self.node.client()
         self.statuses: dict[str, DroneStatus] = {}
         self.heard_at: dict[str, float] = {}
+        self.thumbnails: OrderedDict[str, RejectThumbnail] = OrderedDict()
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
         if kb_dir is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="pvswarm-operator-")
@@ -49,6 +55,7 @@ class OperatorLink:
         self.sync = MissionSync(self.client, self.kb, serve=serve)
         self._changed = asyncio.Event()
         self.client.register(DroneStatus, self._on_status)
+        self.client.register(RejectThumbnail, self._on_thumbnail)
         self.kb.on_change(lambda _new: self._changed.set())
 
     async def __aenter__(self) -> OperatorLink:
@@ -70,6 +77,15 @@ class OperatorLink:
         self.statuses[sender] = msg
         self.heard_at[sender] = time.monotonic()
         self._changed.set()
+
+    def _on_thumbnail(self, msg: RejectThumbnail, sender: str) -> None:
+        """Keep the newest MAX_THUMBNAILS, each from the drone that took the capture."""
+        if not msg.capture_id.startswith(f"{sender}-"):
+            return
+        self.thumbnails[msg.capture_id] = msg
+        self.thumbnails.move_to_end(msg.capture_id)
+        while len(self.thumbnails) > MAX_THUMBNAILS:
+            self.thumbnails.popitem(last=False)
 
     @property
     def drones(self) -> frozenset[str]:
