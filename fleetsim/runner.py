@@ -12,6 +12,7 @@ caught and written into the run (`error`), so a summary is always written.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import shutil
 import time
@@ -113,8 +114,11 @@ def launch_point(waypoints: tuple[Target, ...]) -> tuple[float, float]:
 
 
 async def run_simulation(
-    options: SimOptions, on_progress: Callable[[SimProgress], None] | None = None
+    options: SimOptions, on_progress: Callable[[SimProgress], None] | None = None,
+    watch: Callable[[OperatorLink], contextlib.AbstractAsyncContextManager[Any]] | None = None,
 ) -> SimRun:
+    """Fly the mission; `watch(op)`, if given, runs around the operator link's life (the
+    live view follows the link inside it)."""
     work = options.out.resolve() / "fleet"
     _clear_previous_run(options.out)
     launch = launch_point(options.waypoints)
@@ -144,7 +148,8 @@ async def run_simulation(
             await switch.start()
         try:
             await fleet.start()
-            async with OperatorLink(operator_cfg, kb_dir=work, serve=False) as op:
+            async with (OperatorLink(operator_cfg, kb_dir=work, serve=False) as op,
+                        watch(op) if watch else contextlib.nullcontext()):
                 op.client.register(FactsUpdate, run.observe_facts)
                 op.client.register(FactsReply, run.observe_facts)
                 op.kb.on_change(lambda _new: run.recovery.observe(op.kb.state, run.dead,

@@ -1,11 +1,12 @@
-"""`pvswarm mission start|status|abort`: the operator's commands, from a laptop on the fleet's
-network. Starting a mission needs no ground station afterwards: the command may exit."""
+"""`pvswarm mission start|status|watch|abort`: the operator's commands, from a laptop on the
+fleet's network. Starting a mission needs no ground station afterwards: the command may exit."""
 
 from __future__ import annotations
 
 import argparse
 import asyncio
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -42,6 +43,17 @@ def add_parser(subparsers: Any) -> None:
     status.add_argument("--json", action="store_true", help="one JSON object (implies --once)")
     common(status)
     status.set_defaults(handler=run_status)
+
+    watch = sub.add_parser("watch", help="a live map of the fleet in the browser (read-only)")
+    watch.add_argument("--http", default="127.0.0.1:8470", metavar="HOST:PORT",
+                       help="where to serve the page (default 127.0.0.1:8470); any address but "
+                            "loopback needs the access token printed at start")
+    watch.add_argument("--tiles", default=None, metavar="URL",
+                       help="a map tile URL template ({z}/{x}/{y}) where a network has one")
+    watch.add_argument("--require-token", action="store_true",
+                       help="ask for the access token on loopback too")
+    common(watch)
+    watch.set_defaults(handler=run_watch)
 
     abort = sub.add_parser("abort", help="every drone returns and lands")
     abort.add_argument("--mission", default=None, help="mission id (default: the current one)")
@@ -171,6 +183,46 @@ async def _status(link: Any, wait_s: float, once: bool, as_json: bool) -> int:
             except asyncio.CancelledError:
                 pass
         return 0
+
+
+def run_watch(args: argparse.Namespace) -> int:
+    from ground.web import parse_bind
+
+    try:
+        bind = parse_bind(args.http)
+    except ValueError as exc:
+        _fail(f"--http {exc}")
+    return asyncio.run(_watch(_operator(args), bind, args.tiles, args.require_token))
+
+
+async def _watch(link: Any, bind: Any, tiles: str | None, require_token: bool) -> int:
+    """Join as a listening operator (it sends no mission command) and serve the page until
+    interrupted."""
+    from agent.config import MissionSettings
+    from ground.operator_link import OperatorLink
+    from ground.web import LiveView
+
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    view = LiveView(bind, fleet_id=link.fleet_id, max_attempts=MissionSettings().max_attempts,
+                    tiles=tiles, require_token=require_token)
+    async with OperatorLink(link, serve=False) as op:
+        try:
+            url = await view.start()
+        except OSError as exc:
+            _fail(f"cannot serve on {bind.host}:{bind.port}: {exc.strerror or exc}")
+        try:
+            async with view.watching(op):
+                print(f"live view of fleet {link.fleet_id}: {url}", flush=True)
+                if view.guard.token is not None:
+                    print("the page needs the token in this URL; it is printed only here",
+                          flush=True)
+                await stop.wait()
+        finally:
+            await view.stop()
+    return 0
 
 
 def run_abort(args: argparse.Namespace) -> int:

@@ -59,6 +59,11 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--timeout", type=float, default=600.0, help="give up after S wall seconds")
     p.add_argument("--out", type=Path, default=None, help="report folder (default: a temp dir)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--web", metavar="HOST:PORT", default=None,
+                   help="serve the live view (a map of the fleet) on HOST:PORT; a non-loopback "
+                        "address needs the access token printed at start")
+    p.add_argument("--tiles", metavar="URL", default=None,
+                   help="live view: a map tile URL template ({z}/{x}/{y}); default: none")
     p.add_argument("--verbose", action="store_true",
                    help="log the operator link's events here too (default: warnings only; "
                         "each agent's log is in OUT/fleet/drone-N/agent.log)")
@@ -109,18 +114,49 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         options = _options(args)
+        web = _live_view(args.web, args.tiles) if args.web else None
     except (ValueError, FaultSpecError) as exc:
         print(f"pvswarm sim: {exc}", file=sys.stderr)
         return 2
-    return asyncio.run(_run(options, args.json, SimView(enabled=not args.json)))
+    return asyncio.run(_run(options, args.json, SimView(enabled=not args.json), web))
 
 
-async def _run(options: Any, as_json: bool, view: Any) -> int:
+def _live_view(bind_text: str, tiles: str | None) -> Any:
+    from fleetsim.runner import MAX_ATTEMPTS
+    from ground.web import LiveView, parse_bind
+
+    return LiveView(parse_bind(bind_text), fleet_id="sim", max_attempts=MAX_ATTEMPTS, tiles=tiles)
+
+
+async def _run(options: Any, as_json: bool, view: Any, web: Any = None) -> int:
     from fleetsim.report import write_report
     from fleetsim.runner import run_simulation
 
-    with view:
-        sim = await run_simulation(options, view.update)
+    update, watch = view.update, None
+    if web is not None:
+        try:
+            url = await web.start()
+        except OSError as exc:
+            print(f"pvswarm sim: cannot serve the live view on {web.bind.host}:{web.bind.port}: "
+                  f"{exc.strerror or exc}", file=sys.stderr)
+            return 2
+        print(f"live view: {url}", file=sys.stderr, flush=True)
+        noted = 0
+
+        def update(progress: Any) -> None:
+            nonlocal noted
+            view.update(progress)
+            for event in progress.events[noted:]:  # the faults this launcher injected
+                web.note("fault", event.description, event.drone_id, event.at)
+            noted = len(progress.events)
+
+        watch = web.watching
+    try:
+        with view:
+            sim = await run_simulation(options, update, watch)
+    finally:
+        if web is not None:
+            await web.stop()
     summary = write_report(sim)
     if as_json:
         print(json.dumps(summary, sort_keys=True))
