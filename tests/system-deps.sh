@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the Debian packages the test suite uses as independent tools, when they are missing:
 # systemd-nspawn (the service under a real systemd), shellcheck (install.sh), exiftool (frame
-# metadata read back), openssl (TLS certificates), iproute2 (network-namespace partitions).
+# metadata read back), openssl (TLS certificates), iproute2 (network-namespace partitions),
+# chromium and its chromedriver (the live view in a real browser).
 # Needs root and apt-get; elsewhere it says what is missing and the tests that need it skip.
 set -euo pipefail
 
@@ -11,6 +12,8 @@ declare -A needs=(
     [exiftool]=libimage-exiftool-perl
     [openssl]=openssl
     [ip]=iproute2
+    [chromium]=chromium
+    [chromedriver]=chromium-driver
 )
 missing=()
 for tool in "${!needs[@]}"; do
