@@ -83,8 +83,7 @@ class AccessGuard:
     def verdict(self, request: web.Request) -> tuple[int, str, bool]:
         """(HTTP status, why, whether to set the token cookie); 200 lets it through."""
         if self.token is None:
-            host = (request.host or "").rsplit(":", 1)[0] if request.host else ""
-            if not is_loopback(host):
+            if not is_loopback(_host_name(request.host or "")):
                 return 403, "this view answers only to a loopback host name", False
             return 200, "", False
         offered = request.query.get(TOKEN_PARAM)
@@ -112,3 +111,10 @@ class AccessGuard:
             response.set_cookie(TOKEN_COOKIE, self.token, httponly=True, samesite="Strict",
                                 path="/")
         return response
+
+
+def _host_name(host: str) -> str:
+    """The name in a Host header: `[::1]:80` -> `::1`, `localhost:80` -> `localhost`."""
+    if host.startswith("["):
+        return host[1:].split("]", 1)[0]
+    return host.rsplit(":", 1)[0] if host.count(":") == 1 else host

@@ -135,11 +135,14 @@ class Feed:
         self._queues.clear()
 
     async def run(self) -> None:
-        """Tick until cancelled."""
+        """Tick until cancelled; a tick that fails is logged and the next one tried."""
         interval = 1.0 / UPDATE_HZ
         while not self.ended:
             await asyncio.sleep(interval)
-            self.tick()
+            try:
+                self.tick()
+            except Exception as exc:  # a bug here must cost one update, never the view
+                log.error("live_view_tick_failed", error=repr(exc), exc_info=exc)
 
     # -- diffs ------------------------------------------------------------------------------
 

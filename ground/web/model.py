@@ -13,6 +13,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+import pymap3d
+
 from agent.kb.facts import Facts, RejectionFact
 from agent.kb.state import MissionState, WaypointState
 from agent.messages import DroneStatus, RejectThumbnail
@@ -40,7 +42,6 @@ TRACK_STEP_M = 2.0
 MAX_TRACK_POINTS = 3000
 """Per drone; past it the track keeps every other point (and is sent again whole)."""
 RECENT_EVENTS = 100
-EARTH_RADIUS_M = 6_371_000.0
 
 
 @dataclass
@@ -258,8 +259,6 @@ def _has_position(status: DroneStatus) -> bool:
 
 
 def _metres(a: tuple[float, float], b: tuple[float, float]) -> float:
-    """Distance between two [lon, lat] points (equirectangular: metres apart, not kilometres)."""
-    mean_lat = math.radians((a[1] + b[1]) / 2)
-    dx = math.radians(b[0] - a[0]) * math.cos(mean_lat)
-    dy = math.radians(b[1] - a[1])
-    return EARTH_RADIUS_M * math.hypot(dx, dy)
+    """Horizontal distance between two [lon, lat] points."""
+    east, north, _ = pymap3d.geodetic2enu(b[1], b[0], 0.0, a[1], a[0], 0.0)
+    return float(math.hypot(east, north))

@@ -119,7 +119,12 @@ class LiveView:
         self._runner = web.AppRunner(self.app, access_log=None, shutdown_timeout=SHUTDOWN_S)
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.bind.host, self.bind.port)
-        await site.start()
+        try:
+            await site.start()
+        except OSError:
+            await self._runner.cleanup()
+            self._runner = None
+            raise
         self._ticker = asyncio.create_task(self.feed.run(), name="live-view-feed")
         url = self.bind.url(self.guard.token)
         log.info("live_view_serving", bind=f"{self.bind.host}:{self.bind.port}",

@@ -181,7 +181,8 @@ async def test_on_loopback_only_a_loopback_host_name_is_answered() -> None:
         assert (await client.get("/api/state")).status == 200
         rebound = await client.get("/api/state", headers={"Host": "evil.example:8470"})
         assert rebound.status == 403
-        assert (await client.get("/", headers={"Host": "localhost:8470"})).status == 200
+        for name in ("localhost:8470", "[::1]:8470", "127.0.0.2"):
+            assert (await client.get("/", headers={"Host": name})).status == 200, name
     view.feed.end()
 
 

@@ -7,6 +7,7 @@ import asyncio
 import contextlib
 import json
 import signal
+import socket
 import sys
 from collections.abc import AsyncIterator
 from pathlib import Path
@@ -93,11 +94,28 @@ async def test_watch_serves_the_fleet_behind_its_token(tmp_path: Path) -> None:
     assert "mission.start" not in heard and "mission.abort" not in heard
 
 
-@pytest.mark.parametrize("bad", ["127.0.0.1:http", "::1:8470"])
-async def test_watch_refuses_a_malformed_address(tmp_path: Path, bad: str) -> None:
+async def test_watch_refuses_a_malformed_address(tmp_path: Path) -> None:
     proc = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "pvswarm", "mission", "watch", "--config", str(tmp_path / "x"),
-        "--http", bad, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+        "--http", "::1:8470", stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
     _, err = await asyncio.wait_for(proc.communicate(), 30)
     assert proc.returncode == 2
     assert "--http" in err.decode()
+
+
+@pytest.mark.parametrize("taken", [True, False])
+async def test_sim_refuses_a_web_address_it_cannot_serve(tmp_path: Path, taken: bool) -> None:
+    port = free_loopback_port()
+    with socket.socket() as holder:
+        if taken:
+            holder.bind(("127.0.0.1", port))
+            holder.listen()
+        web = f"127.0.0.1:{port}" if taken else f"127.0.0.1:{port}0000"
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "pvswarm", "sim", "--drones", "1", "--waypoints", "2",
+            "--out", str(tmp_path), "--web", web,
+            stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+        _, err = await asyncio.wait_for(proc.communicate(), 60)
+    assert proc.returncode == 2
+    assert ("cannot serve the live view" if taken else "port must be") in err.decode()
+    assert not (tmp_path / "fleet").exists()
