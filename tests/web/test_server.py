@@ -210,3 +210,14 @@ def test_a_malformed_address_is_refused(text: str) -> None:
 def test_the_url_carries_the_token_only_when_one_is_needed() -> None:
     assert Bind("::1", 8470).url() == "http://[::1]:8470/"
     assert Bind("0.0.0.0", 1).url("abc") == "http://0.0.0.0:1/?token=abc"
+
+
+async def test_a_tile_server_is_the_only_other_origin_the_page_may_use() -> None:
+    view = LiveView(LOOPBACK, tiles="https://{s}.tiles.example.org/{z}/{x}/{y}.png")
+    async with TestClient(TestServer(view.app, host="127.0.0.1")) as client:
+        config = await client.get("/api/config")
+        assert (await config.json())["tiles"] == "https://{s}.tiles.example.org/{z}/{x}/{y}.png"
+        policy = config.headers["Content-Security-Policy"]
+        assert "img-src 'self' data: https://*.tiles.example.org;" in policy
+        assert "connect-src 'self'" in policy and "script-src 'self'" in policy
+    view.feed.end()
