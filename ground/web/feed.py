@@ -190,9 +190,12 @@ class Feed:
         self._sent.gaps = layers.gaps
         fresh = part is not self._sent.part  # the mission state changed since the last tick
         self._sent.part = part
-        routes = part.routes if fresh and part.routes != self._sent.routes else None
-        if routes is not None:
-            self._sent.routes = routes
+        routes: dict[str, tuple[str, ...]] = {}
+        if fresh:
+            before = self._sent.routes
+            routes = {d: r for d, r in part.routes.items() if before.get(d) != r}
+            routes |= {d: () for d in before if d not in part.routes}  # nothing left to do
+            self._sent.routes = part.routes
         return UpdateDoc(
             generated_at=now, mission_id=heard.state.mission_id, ended=False,
             progress=part.progress, coverage=coverage_of(part),

@@ -198,9 +198,9 @@ class StateDoc(Doc, frozen=True, kw_only=True):
 class UpdateDoc(Doc, frozen=True, kw_only=True):
     """What changed since the previous update of the stream: `progress` and `coverage`
     whole; `drones`, `waypoints`, `passes`, `rejections` and `footprints` only the items that
-    are new or changed (by id); `routes` and `gaps` whole when changed, else null; `events`
-    only new ones; `tracks` each drone's points from `start` on (replacing what the client
-    holds from there)."""
+    are new or changed (by id); `routes` only the drones whose route changed; `gaps` whole
+    when changed, else null; `events` only new ones; `tracks` each drone's points from
+    `start` on (replacing what the client holds from there)."""
 
     schema: str = SCHEMA_ID
     generated_at: float
@@ -209,7 +209,7 @@ class UpdateDoc(Doc, frozen=True, kw_only=True):
     progress: ProgressDoc
     coverage: CoverageDoc
     drones: tuple[DroneDoc, ...]
-    routes: dict[str, tuple[str, ...]] | None
+    routes: dict[str, tuple[str, ...]]
     waypoints: tuple[WaypointDoc, ...]
     passes: tuple[PassDoc, ...]
     rejections: tuple[RejectionDoc, ...]

@@ -62,7 +62,7 @@ def test_a_page_gets_a_snapshot_then_only_what_changed() -> None:
     feed.tick()
     [(_, quiet)] = events(queue)
     assert quiet.waypoints == () and quiet.events == () and quiet.tracks == {}
-    assert quiet.drones == () and quiet.routes is None and quiet.gaps is None
+    assert quiet.drones == () and quiet.routes == {} and quiet.gaps is None
 
     picture.status(status("1", mission.mission_id, lat=37.4420), "1", clock.now)
     picture.facts(merged(state, inspected(mission, "w0", "1")), state, clock.now)
@@ -71,14 +71,19 @@ def test_a_page_gets_a_snapshot_then_only_what_changed() -> None:
     assert [(w.id, w.state) for w in update.waypoints] == [("w0", "inspected")]
     assert update.progress.inspected == 1
     assert [d.id for d in update.drones] == ["1"]  # drone 2 said nothing new
-    assert update.routes == {"1": ("w1",), "2": ("w2",)}
+    assert update.routes == {"1": ("w1",)}  # drone 2's is as it was
     assert update.tracks["1"].start == 0 and len(update.tracks["1"].points) == 1
 
     picture.status(status("1", mission.mission_id, lat=37.4430), "1", clock.now)
     feed.tick()
     [(_, moved)] = events(queue)
     assert moved.tracks["1"].start == 1 and moved.tracks["1"].points == ((-5.9876, 37.443),)
-    assert moved.waypoints == () and moved.routes is None
+    assert moved.waypoints == () and moved.routes == {}
+
+    picture.facts(merged(state, inspected(mission, "w2", "2")), state, clock.now)
+    feed.tick()
+    [(_, emptied)] = events(queue)
+    assert emptied.routes == {"2": ()}  # nothing left for drone 2
 
 
 def test_a_new_mission_sends_everyone_a_snapshot() -> None:

@@ -531,7 +531,7 @@ function applyUpdate(doc) {
   for (const f of doc.footprints) { S.footprints.set(f.capture_id, f); drawFootprint(f); }
   if (doc.gaps !== null) { S.gaps = doc.gaps; drawGaps(); }
   S.progress = doc.progress; S.coverage = doc.coverage; S.generatedAt = doc.generated_at;
-  if (doc.routes !== null) S.routes = new Map(Object.entries(doc.routes));
+  for (const [id, route] of Object.entries(doc.routes)) S.routes.set(id, route);
   drawTracks(applyTracks(doc.tracks));
   applyDrones(doc.drones);
   addEvents(doc.events);
