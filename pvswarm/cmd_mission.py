@@ -52,6 +52,8 @@ def add_parser(subparsers: Any) -> None:
                        help="a map tile URL template ({z}/{x}/{y}) where a network has one")
     watch.add_argument("--require-token", action="store_true",
                        help="ask for the access token on loopback too")
+    watch.add_argument("--plan", type=Path, default=None, metavar="PLAN",
+                       help="a coverage plan file (pvswarm plan): draw its tables and passes")
     common(watch)
     watch.set_defaults(handler=run_watch)
 
@@ -186,28 +188,38 @@ async def _status(link: Any, wait_s: float, once: bool, as_json: bool) -> int:
 
 
 def run_watch(args: argparse.Namespace) -> int:
-    from ground.web import parse_bind
+    from agent.config import MissionSettings
+    from ground.web import LiveView, parse_bind
+    from ground.web.plant import PlantSource, plan_layers, points_only
 
     try:
         bind = parse_bind(args.http)
     except ValueError as exc:
         _fail(f"--http {exc}")
-    return asyncio.run(_watch(_operator(args), bind, args.tiles, args.require_token))
+    plant: PlantSource = points_only
+    if args.plan is not None:
+        from survey.files import FileProblem, read_plan
+
+        try:
+            plant = plan_layers(read_plan(args.plan))
+        except FileProblem as exc:
+            _fail(str(exc))
+    link = _operator(args)
+    view = LiveView(bind, fleet_id=link.fleet_id, max_attempts=MissionSettings().max_attempts,
+                    tiles=args.tiles, require_token=args.require_token, plant=plant)
+    return asyncio.run(_watch(link, view))
 
 
-async def _watch(link: Any, bind: Any, tiles: str | None, require_token: bool) -> int:
+async def _watch(link: Any, view: Any) -> int:
     """Join as a listening operator (it sends no mission command) and serve the page until
     interrupted."""
-    from agent.config import MissionSettings
     from ground.operator_link import OperatorLink
-    from ground.web import LiveView
 
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
-    view = LiveView(bind, fleet_id=link.fleet_id, max_attempts=MissionSettings().max_attempts,
-                    tiles=tiles, require_token=require_token)
+    bind = view.bind
     async with OperatorLink(link, serve=False) as op:
         try:
             url = await view.start()

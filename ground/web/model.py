@@ -149,7 +149,7 @@ class FleetPicture:
 
     def mission_part(self, state: MissionState) -> MissionPart:
         if self._part is None:
-            self._part = _mission_part(state, self.max_attempts, self.plant(state))
+            self._part = _mission_part(state, self.max_attempts, self.plant)
         return self._part
 
     def drones(self, heard: Heard, now: float) -> tuple[DroneDoc, ...]:
@@ -224,9 +224,10 @@ def coverage_of(part: MissionPart) -> CoverageDoc:
                        fraction=round(part.progress.inspected / total, 4) if total else 0.0)
 
 
-def _mission_part(state: MissionState, max_attempts: int, layers: PlantLayers) -> MissionPart:
+def _mission_part(state: MissionState, max_attempts: int, plant: PlantSource) -> MissionPart:
     spec = state.spec
     statuses = state.statuses(max_attempts)
+    layers = plant(state, {s.waypoint_id: s for s in statuses})
     counts = {s: 0 for s in WaypointState}
     waypoints = []
     for status in statuses:
@@ -241,7 +242,8 @@ def _mission_part(state: MissionState, max_attempts: int, layers: PlantLayers) -
     routes = {d: tuple(r) for d, r in state.routes(max_attempts, statuses).items()}
     inspected, failed = counts[WaypointState.INSPECTED], counts[WaypointState.FAILED]
     progress = ProgressDoc(
-        unit="pass" if layers.passes else "waypoint", total=len(statuses),
+        unit="pass" if any(p.id in state.waypoints for p in layers.passes) else "waypoint",
+        total=len(statuses),
         inspected=inspected, failed=failed, assigned=counts[WaypointState.ASSIGNED],
         unassigned=counts[WaypointState.UNASSIGNED], done=inspected + failed,
         rejected_captures=sum(s.rejections for s in statuses),

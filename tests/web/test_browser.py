@@ -26,6 +26,11 @@ import pytest
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
 
+from survey.camera import camera_preset
+from survey.files import write_plan
+from survey.planner import PlanSettings, plan_coverage
+from survey.plant import plant_from_geojson
+from survey.synth import fixed_tilt_plant
 from tests.support import ProcessGroup, free_port
 
 pytestmark = pytest.mark.slow
@@ -157,7 +162,7 @@ def test_the_page_shows_a_simulated_mission_with_a_loss(
     assert page["rejections"] == summary["captures_rejected"]
 
 
-def test_the_page_keeps_its_token_and_reconnects_to_a_restarted_watch(
+def test_the_page_draws_a_plan_keeps_its_token_and_reconnects_to_a_restarted_watch(
         procs: ProcessGroup, browser: webdriver.Chrome, tmp_path: Path) -> None:
     (tmp_path / "fleet.key").write_text("0123456789abcdef0123456789abcdef")
     (tmp_path / "fleet.key").chmod(0o600)
@@ -165,6 +170,9 @@ def test_the_page_keeps_its_token_and_reconnects_to_a_restarted_watch(
     config.write_text('fleet_id = "plant"\nfleet_secret_file = "fleet.key"\n[swarmlink]\n'
                       f'connect = ["tcp/127.0.0.1:{free_port()}"]\n')  # no drone answers
     port = free_port()
+    plan = plan_coverage(plant_from_geojson(fixed_tilt_plant()), camera_preset("thermal-640"),
+                         PlanSettings(gsd_m=0.03))
+    write_plan(tmp_path / "plan.geojson", plan)
 
     def watch(*extra: str) -> tuple[subprocess.Popen[bytes], str]:
         proc = procs.pvswarm("--log-format", "json", "mission", "watch", "--config",
@@ -179,11 +187,16 @@ def test_the_page_keeps_its_token_and_reconnects_to_a_restarted_watch(
             assert time.monotonic() < deadline, f"the page never showed {want}"
             time.sleep(POLL_S)
 
-    first, url = watch("--require-token")
+    first, url = watch("--require-token", "--plan", str(tmp_path / "plan.geojson"))
     assert "?token=" in url
     browser.get(url)
     link_state("live", 15)
     assert "token" not in browser.current_url  # kept in a cookie, not in the address bar
+    drawn = browser.execute_script(
+        "return [document.querySelectorAll('#layer-tables [data-table-id]').length,"
+        " document.querySelectorAll('#layer-passes [data-pass-id]').length]")
+    assert drawn == [len(plan.targets), len(plan.passes)]
+    keep_screenshot(browser, tmp_path, "live-view-plan.png")
     procs.kill(first)
     link_state("reconnecting", 10)
     watch()

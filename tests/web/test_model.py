@@ -5,13 +5,17 @@ from __future__ import annotations
 
 import msgspec
 
-from agent.kb.facts import AssignmentFact, DroneFact, Facts
+from agent.kb.facts import AssignmentFact, DroneFact, Facts, MissionSpec, Waypoint
 from agent.kb.state import MissionState
 from agent.messages import RejectThumbnail
 from ground.web.model import MAX_TRACK_POINTS, SILENT_AFTER_S, FleetPicture, Heard
-from ground.web.plant import PlantLayers
+from ground.web.plant import PlantLayers, plan_layers
 from ground.web.schema import CoverageDoc, FootprintDoc, GapDoc, StateDoc, TableDoc
 from ground.web.timeline import SPLIT_AFTER_S
+from survey.camera import camera_preset
+from survey.planner import PlanSettings, plan_coverage
+from survey.plant import plant_from_geojson
+from survey.synth import fixed_tilt_plant
 from swarmlink import MembershipEvent
 from tests.web.support import assignments, inspected, merged, rejected, roundtrip, spec, status
 
@@ -178,7 +182,7 @@ def test_a_coverage_plan_adds_tables_footprints_gaps_and_area_coverage() -> None
         coverage=CoverageDoc(kind="area", fraction=0.9, target_m2=100.0, uncovered_m2=10.0),
     )
     state = MissionState()
-    picture = FleetPicture("fleet", 3, plant=lambda _state: layers)
+    picture = FleetPicture("fleet", 3, plant=lambda _state, _statuses: layers)
     mission = spec()
     picture.facts(merged(state, Facts(mission.mission_id, spec=mission)), state, 1000.0)
     doc = picture.document(heard(state), 1000.0)
@@ -201,3 +205,26 @@ def test_all_routes_at_once_are_each_drones_route() -> None:
         state.merge(rejected(mission, "w5", "2", f"2-w5-{attempt}"))
     expected = {d: state.route_of(d, 3) for d in ("1", "2")}
     assert state.routes(3) == expected == {"1": ["w2", "w4"], "2": ["w3", "w1"]}
+
+
+def test_a_coverage_plan_file_draws_its_tables_and_passes_in_the_missions_state() -> None:
+    plan = plan_coverage(plant_from_geojson(fixed_tilt_plant()), camera_preset("thermal-640"),
+                         PlanSettings(gsd_m=0.03))
+    first, second = plan.passes[0], plan.passes[1]
+    state = MissionState()
+    mission = MissionSpec.create("fleet", "passes", 1000.0, 32.5, (
+        Waypoint(first.id, *reversed(plan.pass_ends_lonlat(first)[0])),))
+    picture = FleetPicture("fleet", 3, plant=plan_layers(plan))
+    picture.facts(merged(state, Facts(mission.mission_id, spec=mission)), state, 1000.0)
+    picture.facts(merged(state, assignments(mission, {"2": [first.id]})), state, 1001.0)
+    doc = picture.document(heard(state), 1002.0)
+    assert len(doc.plant.tables) == len(plan.targets)
+    assert {t.id for t in doc.plant.tables} == {t.id for t in plan.targets}
+    ring = doc.plant.tables[0].ring
+    assert ring[0] == ring[-1] and len(ring) >= 4
+    passes = {p.id: p for p in doc.plant.passes}
+    assert len(passes) == len(plan.passes)
+    assert (passes[first.id].state, passes[first.id].drone_id) == ("assigned", "2")
+    assert (passes[second.id].state, passes[second.id].drone_id) == ("unassigned", None)
+    assert passes[first.id].line == plan.pass_ends_lonlat(first)
+    assert doc.progress.unit == "pass"
