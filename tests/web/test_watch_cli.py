@@ -94,13 +94,18 @@ async def test_watch_serves_the_fleet_behind_its_token(tmp_path: Path) -> None:
     assert "mission.start" not in heard and "mission.abort" not in heard
 
 
-async def test_watch_refuses_a_malformed_address(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("args", "why"), [
+    (["--http", "::1:8470"], "--http"),
+    (["--plan", "no-such-plan.geojson"], "no-such-plan.geojson"),
+])
+async def test_watch_refuses_a_bad_address_or_plan(tmp_path: Path, args: list[str],
+                                                   why: str) -> None:
     proc = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "pvswarm", "mission", "watch", "--config", str(tmp_path / "x"),
-        "--http", "::1:8470", stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+        *args, cwd=tmp_path, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
     _, err = await asyncio.wait_for(proc.communicate(), 30)
     assert proc.returncode == 2
-    assert "--http" in err.decode()
+    assert why in err.decode()
 
 
 @pytest.mark.parametrize("taken", [True, False])
