@@ -99,6 +99,9 @@ def test_the_page_shows_a_simulated_mission_with_a_loss(
         assert sim.poll() is None and time.monotonic() < deadline, "the sim did not serve"
         time.sleep(POLL_S)
     browser.get(f"{base}/")
+    while browser.execute_script(PAGE_STATE)["link"] != "live":  # the first snapshot is in
+        assert time.monotonic() < deadline, "the page never went live"
+        time.sleep(POLL_S)
 
     api_positions: dict[str, set[tuple[float, float]]] = {}
     page_positions: dict[str, set[tuple[str, str]]] = {}
