@@ -25,7 +25,7 @@ import time
 import aiohttp
 import msgspec
 
-from agent.kb.facts import AssignmentFact, Facts, InspectionFact, MissionSpec, Waypoint
+from agent.kb.facts import AssignmentFact, Facts, InspectionFact, MissionSpec, Target
 from agent.logs import configure_logging
 from agent.messages import DroneStatus, FactsUpdate
 from agent.sync import split_facts
@@ -50,7 +50,7 @@ MODES = (("operator link alone (baseline)", 0), ("live view, no page", 0),
 
 
 def mission() -> MissionSpec:
-    waypoints = tuple(Waypoint(f"r{i}", ORIGIN[0] + 0.00007 * (i // 12),
+    waypoints = tuple(Target(f"r{i}", ORIGIN[0] + 0.00007 * (i // 12),
                                ORIGIN[1] + 0.0004 * (i % 12)) for i in range(WAYPOINTS))
     return MissionSpec.create(FLEET_ID, "bench plant", 1000.0, 20.0, waypoints)
 

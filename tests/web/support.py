@@ -14,14 +14,14 @@ from agent.kb.facts import (
     InspectionFact,
     MissionSpec,
     RejectionFact,
-    Waypoint,
+    Target,
 )
 from agent.kb.state import MissionState
 from agent.messages import DroneStatus
 
 ORIGIN = (37.4419, -5.9876)
 WAYPOINTS = tuple(
-    Waypoint(f"w{i}", ORIGIN[0] + 0.0001 * i, ORIGIN[1] + 0.0001 * (i % 2)) for i in range(6)
+    Target(f"w{i}", ORIGIN[0] + 0.0001 * i, ORIGIN[1] + 0.0001 * (i % 2)) for i in range(6)
 )
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import msgspec
 
-from agent.kb.facts import AssignmentFact, DroneFact, Facts, MissionSpec, Waypoint
+from agent.kb.facts import AssignmentFact, DroneFact, Facts, MissionSpec, Target
 from agent.kb.state import MissionState
 from agent.messages import RejectThumbnail
 from ground.web.model import MAX_TRACK_POINTS, SILENT_AFTER_S, FleetPicture, Heard
@@ -213,7 +213,7 @@ def test_a_coverage_plan_file_draws_its_tables_and_passes_in_the_missions_state(
     first, second = plan.passes[0], plan.passes[1]
     state = MissionState()
     mission = MissionSpec.create("fleet", "passes", 1000.0, 32.5, (
-        Waypoint(first.id, *reversed(plan.pass_ends_lonlat(first)[0])),))
+        Target(first.id, *reversed(plan.pass_ends_lonlat(first)[0])),))
     picture = FleetPicture("fleet", 3, plant=plan_layers(plan))
     picture.facts(merged(state, Facts(mission.mission_id, spec=mission)), state, 1000.0)
     picture.facts(merged(state, assignments(mission, {"2": [first.id]})), state, 1001.0)
