@@ -102,6 +102,15 @@ def add_glare(image: FloatImage, x: float, y: float, radius: float,
     return np.asarray(image + spot, dtype=np.float32)
 
 
+def luminance_noise(shape: tuple[int, ...], sigma: float,
+                    rng: np.random.Generator) -> FloatImage:
+    """Zero-mean uniform noise of standard deviation `sigma` over an H×W grid."""
+    noise = rng.random(shape[:2], dtype=np.float32)
+    noise -= np.float32(0.5)
+    noise *= np.float32(sigma * math.sqrt(12.0))
+    return noise
+
+
 def add_noise(image: FloatImage, sigma: float, rng: np.random.Generator) -> FloatImage:
     """Zero-mean sensor noise of standard deviation `sigma`.
 
@@ -110,19 +119,52 @@ def add_noise(image: FloatImage, sigma: float, rng: np.random.Generator) -> Floa
     """
     if sigma <= 0.0:
         return image
-    noise = rng.random(image.shape[:2], dtype=np.float32)
-    noise -= np.float32(0.5)
-    noise *= np.float32(sigma * math.sqrt(12.0))
+    noise = luminance_noise(image.shape, sigma, rng)
     if image.ndim == 3:
         noise = noise[:, :, None]
     return np.asarray(image + noise, dtype=np.float32)
 
 
-def srgb_encode(linear: FloatImage) -> NDArray[np.uint8]:
-    """Linear [0, 1] radiance to 8-bit display values (gamma 2.2), clipping out-of-range."""
-    clipped = np.clip(linear, 0.0, 1.0)
-    encoded = cv2.pow(clipped, 1.0 / 2.2)
-    return np.asarray(cv2.convertScaleAbs(encoded, alpha=255.0), dtype=np.uint8)
+_ENCODE_STEPS = 65535  # linear values are quantised to 16 bits before the gamma table
+_ENCODE_TABLE = np.asarray(np.clip(np.rint(
+    (np.arange(_ENCODE_STEPS + 1, dtype=np.float64) / _ENCODE_STEPS) ** (1.0 / 2.2) * 255.0),
+    0, 255), np.uint8)
+
+
+_ENCODE_BAND_ROWS = 64  # bands small enough that the temporaries stay in cache
+
+
+def srgb_encode(linear: FloatImage | list[FloatImage], gain: float = 1.0,
+                noise_sigma: float = 0.0, rng: np.random.Generator | None = None,
+                ) -> NDArray[np.uint8]:
+    """Linear radiance (H×W, H×W×3, or a list of H×W planes) times `gain`, plus luminance
+    noise of `noise_sigma` after the gain (the same in every channel, drawn from `rng` as
+    `luminance_noise` would over the whole frame), to 8-bit display values (gamma 2.2),
+    clipping out of [0, 1] as a sensor does. A 16-bit lookup table applied band by band:
+    several times faster than a power function over whole interleaved frames."""
+    if isinstance(linear, np.ndarray):
+        planes = list(cv2.split(linear)) if linear.ndim == 3 else [linear]
+    else:
+        planes = list(linear)
+    planes = [np.ascontiguousarray(p, np.float32) for p in planes]
+    height, width = planes[0].shape
+    if noise_sigma > 0.0 and rng is None:
+        raise ValueError("srgb_encode: noise needs a random generator")
+    outs = [np.empty((height, width), np.uint8) for _ in planes]
+    for top in range(0, height, _ENCODE_BAND_ROWS):
+        rows = slice(top, min(top + _ENCODE_BAND_ROWS, height))
+        noise = None
+        if noise_sigma > 0.0 and rng is not None:
+            # added before the gain at 1/gain: the same as after it
+            noise = luminance_noise((rows.stop - top, width), noise_sigma / gain, rng)
+        for plane, out in zip(planes, outs, strict=True):
+            band = plane[rows] if noise is None else cv2.add(plane[rows], noise)
+            index = np.asarray(cv2.multiply(band, _ENCODE_STEPS * gain, dtype=cv2.CV_16U),
+                               np.uint16)
+            np.take(_ENCODE_TABLE, index, out=out[rows], mode="clip")
+    if isinstance(linear, np.ndarray) and linear.ndim == 2:
+        return outs[0]
+    return np.asarray(cv2.merge(outs), np.uint8)
 
 
 def srgb_decode(frame: NDArray[np.uint8]) -> FloatImage:

@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -69,31 +70,51 @@ def _apply_optics(image: optics.FloatImage, sigma: float, d: Defects) -> optics.
     return optics.motion_blur(image, d.motion_px, d.motion_angle_deg)
 
 
+def expose_rgb(radiance: optics.FloatImage | list[optics.FloatImage], optics_sigma: float,
+               defects: Defects, rng: np.random.Generator) -> NDArray[np.uint8]:
+    """Linear RGB scene radiance (white paint ≈ 0.9; H×W×3, or a list of three H×W planes)
+    to an 8-bit capture: sun glare, the camera's point spread, defocus and motion,
+    auto-exposure (a random gain, shifted by `defects.exposure_ev`), sensor noise and
+    display encoding. Works plane by plane (OpenCV filters separate planes several times
+    faster than interleaved channels), in place: the planes given are consumed."""
+    planes = ([np.asarray(p, np.float32) for p in cv2.split(radiance)]
+              if isinstance(radiance, np.ndarray) else list(radiance))
+    height, width = planes[0].shape
+    for g in defects.glare:
+        spot = optics.glare_map(height, width, x=g.x, y=g.y, radius=g.radius,
+                                intensity=g.intensity)
+        for p in planes:
+            cv2.add(p, spot, dst=p)
+    planes = [_apply_optics(p, optics_sigma, defects) for p in planes]
+    gain = float(rng.uniform(0.9, 1.25)) * 2.0**defects.exposure_ev
+    sigma = NOMINAL_RGB_NOISE if defects.noise is None else defects.noise
+    return optics.srgb_encode(planes, gain=gain, noise_sigma=sigma, rng=rng)
+
+
 def render_rgb(scene: Scene, width: int, height: int, defects: Defects,
                rng: np.random.Generator) -> NDArray[np.uint8]:
     """An 8-bit RGB capture (R, G, B order) of `scene`."""
-    radiance = rgb_radiance(scene, width, height)
-    for g in defects.glare:
-        radiance = optics.add_glare(radiance, g.x, g.y, g.radius, g.intensity)
-    radiance = _apply_optics(radiance, scene.optics_sigma, defects)
-    gain = float(rng.uniform(0.9, 1.25)) * 2.0**defects.exposure_ev
-    radiance *= np.float32(gain)
-    sigma = NOMINAL_RGB_NOISE if defects.noise is None else defects.noise
-    radiance = optics.add_noise(radiance, sigma, rng)
-    return optics.srgb_encode(radiance)
+    return expose_rgb(rgb_radiance(scene, width, height), scene.optics_sigma, defects, rng)
 
 
-def render_thermal(scene: Scene, width: int, height: int, defects: Defects, *,
-                   rng: np.random.Generator, bits: int = 16) -> NDArray[np.uint8 | np.uint16]:
-    """A radiometric thermal capture: 16-bit raw counts, or an 8-bit auto-gain preview."""
-    if defects.lens_cap:
-        vignette = optics.glare_map(height, width, x=0.5, y=0.5, radius=0.4, intensity=0.3)
-        kelvin = np.float32(scene.ground_temp_c) + vignette
-    else:
-        kelvin = thermal_kelvin(scene, width, height, rng)
-        kelvin = _apply_optics(kelvin, scene.optics_sigma, defects)
-    counts_per_k = float(rng.uniform(15.0, 70.0))
-    counts = np.float32(rng.uniform(3000.0, 20000.0)) + kelvin * np.float32(counts_per_k)
+def lens_cap_kelvin(height: int, width: int, temp_c: float) -> optics.FloatImage:
+    """What a capped lens or a closed NUC shutter shows: the housing's temperature with a
+    faint vignette."""
+    vignette = optics.glare_map(height, width, x=0.5, y=0.5, radius=0.4, intensity=0.3)
+    return np.asarray(np.float32(temp_c) + vignette, np.float32)
+
+
+def expose_thermal(kelvin: optics.FloatImage, optics_sigma: float, defects: Defects,
+                   rng: np.random.Generator, *, counts_per_k: float, offset_counts: float,
+                   bits: int = 16) -> NDArray[np.uint8 | np.uint16]:
+    """Apparent temperature (°C) to a radiometric capture: the optics, defocus and motion
+    (skipped for a lens-cap frame, which has no scene), the core's linear response
+    (`offset_counts + counts_per_k` per °C), NETD noise and a column pattern, sensor
+    saturation, then 16-bit raw counts or an 8-bit auto-gain preview."""
+    if not defects.lens_cap:
+        kelvin = _apply_optics(kelvin, optics_sigma, defects)
+    width: int = kelvin.shape[1]
+    counts = np.float32(offset_counts) + kelvin * np.float32(counts_per_k)
     netd = NOMINAL_NETD_K if defects.noise is None else defects.noise
     counts = optics.add_noise(counts, netd * counts_per_k, rng)
     column_pattern = rng.normal(0.0, 0.3 * netd * counts_per_k, width).astype(np.float32)
@@ -108,6 +129,19 @@ def render_thermal(scene: Scene, width: int, height: int, defects: Defects, *,
     if bits != 16:
         raise ValueError(f"bits must be 8 or 16, got {bits}")
     return np.asarray(np.clip(np.rint(counts), 0, 65535), np.uint16)
+
+
+def render_thermal(scene: Scene, width: int, height: int, defects: Defects, *,
+                   rng: np.random.Generator, bits: int = 16) -> NDArray[np.uint8 | np.uint16]:
+    """A radiometric thermal capture: 16-bit raw counts, or an 8-bit auto-gain preview."""
+    if defects.lens_cap:
+        kelvin = lens_cap_kelvin(height, width, scene.ground_temp_c)
+    else:
+        kelvin = thermal_kelvin(scene, width, height, rng)
+    counts_per_k = float(rng.uniform(15.0, 70.0))
+    offset = float(rng.uniform(3000.0, 20000.0))
+    return expose_thermal(kelvin, scene.optics_sigma, defects, rng, counts_per_k=counts_per_k,
+                          offset_counts=offset, bits=bits)
 
 
 def render(kind: Kind, width: int = 640, height: int = 512, *, seed: int = 0,
