@@ -1,8 +1,9 @@
 """Labelled synthetic captures spanning defect strengths, for benchmarks, tests, calibration.
 
 Strengths are given in working-resolution pixels (see `quality.frames`) and scaled to
-each frame's size, so a label means the same at every resolution. Good frames carry the
-nuisances a real flight has (sensor noise, exposure spread, slight motion and focus
+each frame's size, so a label means the same at every resolution (a frame smaller than
+the working size is scored as it is: a working pixel is then one of its pixels). Good
+frames carry the nuisances a real flight has (sensor noise, exposure spread, slight motion and focus
 error, ground targets and white structures); bad frames carry one clear defect. Between
 the tolerable and the defective strength lies a guard band that is not generated: a
 capture there is a judgement call, not a label (`GUARD_BANDS` documents them).
@@ -48,7 +49,16 @@ class LabelledFrame:
     seed: int
 
 
-def _good_defects(kind: Kind, rng: np.random.Generator, px: float) -> Defects:
+def frame_px_per_working_px(width: int, height: int, working: int) -> float:
+    """How many frame pixels one working pixel spans: frames are reduced to the working
+    size, smaller ones scored as they are (`quality.frames`)."""
+    return max(1.0, max(width, height) / working)
+
+
+def good_defects(kind: Kind, rng: np.random.Generator, px: float) -> Defects:
+    """The nuisances of a good capture (`px` frame pixels per working pixel): slight motion
+    and focus error, sensor noise, an exposure spread, sometimes a small glint (RGB) or a
+    few saturated pixels (thermal)."""
     lo = GUARD_BANDS
     motion = float(rng.uniform(0.0, lo["motion_px"][0])) * px
     focus = float(rng.uniform(0.0, lo["defocus_px"][0])) * px
@@ -69,7 +79,7 @@ def _good_defects(kind: Kind, rng: np.random.Generator, px: float) -> Defects:
                    saturated=float(rng.uniform(0.0, lo["saturated"][0])))
 
 
-def _bad_defects(kind: Kind, defect: str, rng: np.random.Generator,
+def bad_defects(kind: Kind, defect: str, rng: np.random.Generator,
                  px: float) -> tuple[Defects, float]:
     """A defect of a random strength past its guard band (strength in GUARD_BANDS units)."""
     noise = float(rng.uniform(0.002, 0.012) if kind == "rgb" else rng.uniform(0.03, 0.15))
@@ -134,11 +144,11 @@ def labelled_frames(kind: Kind, count: int, seed: int = 0, good_fraction: float 
     working = RGB_WORKING_PX if kind == "rgb" else THERMAL_WORKING_PX
     for _ in range(count):
         width, height = sizes[int(rng.integers(0, len(sizes)))]
-        px = max(width, height) / working
+        px = frame_px_per_working_px(width, height, working)
         frame_seed = int(rng.integers(0, 2**31))
         bits = 8 if kind == "thermal" and rng.random() < 0.2 else 16
         if rng.random() < good_fraction:
-            d = _good_defects(kind, rng, px)
+            d = good_defects(kind, rng, px)
             frame = render(kind, width, height, seed=frame_seed, defects=d, bits=bits)
             yield LabelledFrame(frame, kind, True, "none", 0.0, frame_seed)
             continue
@@ -149,6 +159,6 @@ def labelled_frames(kind: Kind, count: int, seed: int = 0, good_fraction: float 
             frame = blur_part(base, s * px, float(rng.uniform(0.0, 180.0)),
                               float(rng.uniform(0.4, 0.6)))
         else:
-            d, s = _bad_defects(kind, defect, rng, px)
+            d, s = bad_defects(kind, defect, rng, px)
             frame = render(kind, width, height, seed=frame_seed, defects=d, bits=bits)
         yield LabelledFrame(frame, kind, False, defect, s, frame_seed)

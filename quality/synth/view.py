@@ -1,0 +1,417 @@
+"""What a camera at a given pose sees of a PV plant: `render_view`.
+
+The caller gives the 3×3 homography from ground ENU metres (east, north, 1) to pixels
+(u, v, 1), with (0, 0) at the top-left corner of the image and a pixel's centre at +0.5:
+the convention of `coverage.projection.ground_to_image(camera, pose)`, which is how the
+simulation gets it. Tables are polygons in the same ENU metres (the plant's tables near
+the frame; the rest are skipped cheaply). Nothing here knows about cameras or poses: a
+homography in, pixels out, deterministic for the same arguments.
+
+Drawing order: ground (texture as a function of world position, `quality.synth.ground`),
+the tables' cast shadows, the tables (module grid, cells, frames, inter-module gaps:
+`quality.synth.tables`), then the same capture pipeline as every synthetic frame
+(`quality.synth.render`: glare, optics, motion and defocus, exposure, noise, encoding),
+so the scorers see the same defects as on any other generated frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Literal
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from quality.synth import ground, tables
+from quality.synth.render import Defects, Kind, expose_rgb, expose_thermal, lens_cap_kelvin
+
+FloatArray = NDArray[np.float32]
+Matrix = NDArray[np.float64]
+Ground = Literal["grass", "gravel", "soil"]
+
+MAX_SIDE_PX = 10_000
+TABLE_CACHE = 8192  # fitted tables kept: a large plant's worth
+MIN_SIDE_PX = 16
+SHADOW_SUBPIXEL_BITS = 4
+# purposes of the per-table random draws (each its own stream)
+_TINT, _MODULE_TEMP, _CELL_TEMP, _HOT, _HOT_DELTA, _DIODE, _DIODE_PICK = range(7)
+
+@dataclass(frozen=True)
+class _GroundLook:
+    """Linear RGB colours of the ground's two materials (mix 1 and 0), the brightness
+    contrast of the fine (clumps, stones) and coarse (patches) texture bands, and the
+    thermal contrast of the texture in kelvin."""
+
+    first: tuple[float, float, float]
+    second: tuple[float, float, float]
+    fine: float
+    coarse: float
+    thermal_k: float
+
+
+_GROUNDS: dict[str, _GroundLook] = {
+    # green grass and dry patches: crisp clumps at every scale
+    "grass": _GroundLook((0.10, 0.14, 0.05), (0.22, 0.18, 0.12), 0.35, 0.35, 1.5),
+    # dark and light gravel: crisp stones, little large-scale variation
+    "gravel": _GroundLook((0.17, 0.165, 0.155), (0.26, 0.25, 0.235), 0.5, 0.2, 1.2),
+    # bare soil or sand (arid sites): faint grain, soft moisture and colour variation
+    "soil": _GroundLook((0.20, 0.16, 0.11), (0.28, 0.23, 0.16), 0.06, 0.3, 0.8),
+}
+_CELL = np.array([0.035, 0.05, 0.13], np.float32)
+_BACKSHEET, _FRAME, _UNDER_TABLE = 0.85, 0.75, 0.03
+
+
+@dataclass(frozen=True)
+class ViewScene:
+    """The plant's look, the same for every frame of a mission (the world).
+
+    `world_seed` fixes the ground texture and every table's random properties (cell tint,
+    module temperatures, which cells are hot). Sun: azimuth clockwise from north and
+    elevation, degrees; shadows fall away from it from `table_height_m`. Thermal: ground
+    and module temperatures (°C; modules run `module_delta_k` warmer, their frames
+    `frame_cooling_k` cooler than the cells: aluminium reflects the cold sky), the
+    radiometric core's linear response (raw counts = `offset_counts` + `counts_per_k`
+    per °C, as a 14-bit 640×512 core gives), and real anomalies: the fraction of cells
+    that are hot spots (4–25 K) and of modules with an active bypass diode (a third of
+    the module 2–6 K warmer). `optics_sigma` is the lens and sensor point spread in
+    pixels (None: 0.7 for RGB, 0.9 for thermal).
+    """
+
+    world_seed: int = 0
+    ground: Ground = "grass"
+    module: tables.ModuleSpec = field(default_factory=tables.ModuleSpec)
+    sun_azimuth_deg: float = 160.0
+    sun_elevation_deg: float = 55.0
+    table_height_m: float = 1.2
+    shadow_depth: float = 0.55
+    ground_temp_c: float = 28.0
+    module_delta_k: float = 12.0
+    frame_cooling_k: float = 4.0
+    counts_per_k: float = 40.0
+    offset_counts: float = 5800.0
+    hot_cell_fraction: float = 0.0
+    diode_fraction: float = 0.0
+    optics_sigma: float | None = None
+
+    def check(self) -> None:
+        if self.ground not in _GROUNDS:
+            raise ValueError(f"ground must be one of {', '.join(_GROUNDS)}, "
+                             f"got {self.ground!r}")
+        if not 0.0 < self.sun_elevation_deg <= 90.0:
+            raise ValueError(f"sun_elevation_deg must be in (0, 90], got "
+                             f"{self.sun_elevation_deg}")
+        for name in ("hot_cell_fraction", "diode_fraction", "shadow_depth"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {value}")
+        if self.counts_per_k <= 0:
+            raise ValueError(f"counts_per_k must be > 0, got {self.counts_per_k}")
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """A validated homography in OpenCV pixel centres, the ground the frame sees and its
+    finest ground sampling."""
+
+    image_from_world: Matrix
+    footprint: Matrix   # 4×2 ENU: the image's corners on the ground
+    gsd_min_m: float
+
+
+def _geometry(homography: NDArray[np.floating], width: int, height: int) -> _Geometry:
+    h = np.asarray(homography, np.float64)
+    if h.shape != (3, 3) or not np.all(np.isfinite(h)):
+        raise ValueError(f"homography must be a finite 3×3 matrix, got shape {h.shape}")
+    if abs(np.linalg.det(h)) < 1e-12 * max(float(np.abs(h).max()), 1e-300) ** 3:
+        raise ValueError("homography is singular: it does not map the ground to the image")
+    world_from_corner = np.asarray(np.linalg.inv(h), np.float64)
+    corners = np.array([[0.0, 0.0, 1.0], [width, 0.0, 1.0], [width, height, 1.0],
+                        [0.0, height, 1.0], [width / 2, height / 2, 1.0]])
+    rays = corners @ world_from_corner.T
+    # a ground point is in front of the camera when its projective weight keeps one sign
+    # over the frame; corners on the other side of the horizon flip it
+    weight = rays[:, 2] * np.sign(rays[4, 2])
+    if np.any(weight <= 1e-12 * np.abs(rays[:, 2]).max()):
+        raise ValueError("the frame sees the horizon: a corner of the image does not "
+                         "look at the ground")
+    ground_pts = rays[:, :2] / rays[:, 2:3]
+    depth = float(np.append(ground_pts[4], 1.0) @ h[2])  # z of the centre's ground point
+    if depth <= 0:
+        raise ValueError("the homography puts the ground behind the camera")
+    # metres per pixel at each corner, in the finest direction: the smaller singular value
+    # of the local Jacobian
+    gsd = []
+    for x, y in corners[:, :2]:
+        jac = _jacobian(world_from_corner, x, y)
+        gsd.append(float(np.linalg.svd(jac, compute_uv=False).min()))
+    shift = np.array([[1.0, 0.0, -0.5], [0.0, 1.0, -0.5], [0.0, 0.0, 1.0]])
+    return _Geometry(image_from_world=shift @ h, footprint=ground_pts[:4],
+                     gsd_min_m=min(gsd))
+
+
+def _jacobian(world_from_image: Matrix, x: float, y: float) -> Matrix:
+    """d(east, north)/d(u, v) of a homography at pixel (x, y)."""
+    p = world_from_image @ np.array([x, y, 1.0])
+    w = p[2]
+    rows = world_from_image[:2, :2] / w - np.outer(p[:2], world_from_image[2, :2]) / w**2
+    return np.asarray(rows, np.float64)
+
+
+def _clip_to_footprint(points: Matrix, footprint: Matrix) -> Matrix | None:
+    """The convex polygon `points` (ENU) cut to the frame's footprint, or None."""
+    centre = footprint.mean(axis=0)
+    area, inside = cv2.intersectConvexConvex((points - centre).astype(np.float32),
+                                             (footprint - centre).astype(np.float32))
+    if area <= 0.0 or inside is None:
+        return None
+    return np.asarray(inside.reshape(-1, 2) + centre, np.float64)
+
+
+def _project(image_from_world: Matrix, points: Matrix) -> Matrix:
+    mapped = np.column_stack([points, np.ones(len(points))]) @ image_from_world.T
+    return np.asarray(mapped[:, :2] / mapped[:, 2:3], np.float64)
+
+
+def _light_mask(geo: _Geometry, plant: Sequence[tables.Table], scene: ViewScene,
+                width: int, height: int) -> NDArray[np.uint8] | None:
+    """Direct sunlight reaching the ground, 255 = all of it, lower in the tables' cast
+    shadows (anti-aliased edges); None when no shadow falls in the frame."""
+    length = scene.table_height_m / math.tan(math.radians(scene.sun_elevation_deg))
+    if length <= 1e-3 or scene.shadow_depth <= 0.0:
+        return None
+    away = math.radians(scene.sun_azimuth_deg + 180.0)
+    offset = np.array([math.sin(away), math.cos(away)]) * length
+    shade = round(255.0 * (1.0 - scene.shadow_depth))
+    mask: NDArray[np.uint8] | None = None
+    scale = 1 << SHADOW_SUBPIXEL_BITS
+    for t in plant:
+        rect = np.array([[0.0, 0.0], [t.length_m, 0.0], [t.length_m, t.depth_m],
+                         [0.0, t.depth_m]])
+        world = np.column_stack([rect, np.ones(4)]) @ t.world_from_table.T
+        clipped = _clip_to_footprint(world[:, :2] + offset, geo.footprint)
+        if clipped is None:
+            continue
+        if mask is None:
+            mask = np.full((height, width), 255, np.uint8)
+        pixels = _project(geo.image_from_world, clipped)
+        cv2.fillPoly(mask, [np.rint(pixels * scale).astype(np.int32)], shade,
+                     lineType=cv2.LINE_AA, shift=SHADOW_SUBPIXEL_BITS)
+    return mask
+
+
+def _texel_m(geo: _Geometry, table: tables.Table,
+             window: tuple[float, float, float, float]) -> float:
+    """Texture sampling for a table window: its finest ground sampling in the frame
+    (never finer than needed to keep the texture within `MAX_TEXTURE_PX`)."""
+    u0, v0, u1, v1 = window
+    image_from_table = geo.image_from_world @ table.world_from_table
+    table_from_image = np.asarray(np.linalg.inv(image_from_table), np.float64)
+    finest = math.inf
+    for u, v in ((u0, v0), (u1, v0), (u1, v1), (u0, v1)):
+        p = image_from_table @ np.array([u, v, 1.0])
+        jac = _jacobian(table_from_image, p[0] / p[2], p[1] / p[2])
+        finest = min(finest, float(np.linalg.svd(jac, compute_uv=False).min()))
+    area = (u1 - u0) * (v1 - v0)
+    return max(finest, math.sqrt(area / tables.MAX_TEXTURE_PX), 1e-4)
+
+
+def _image_from_texel(geo: _Geometry, table: tables.Table, window: tuple[float, ...],
+                      texel_m: float) -> Matrix:
+    u0, v0 = window[0], window[1]
+    table_from_texel = np.array([[texel_m, 0.0, u0 + 0.5 * texel_m],
+                                 [0.0, texel_m, v0 + 0.5 * texel_m], [0.0, 0.0, 1.0]])
+    return np.asarray(geo.image_from_world @ table.world_from_table @ table_from_texel)
+
+
+def _rgb_table(table: tables.Table, tx: tables.TableTexels, scene: ViewScene,
+               ) -> tuple[list[FloatArray], list[list[float]]]:
+    """Layers (cells, grey) premultiplied by coverage, and their weight in each of R, G, B:
+    dark blue cells with a per-cell tint and the sky's reflection (a gentle gradient over
+    the table), white backsheet between cells, aluminium frames, shaded ground in the gaps."""
+    tint = tables.cell_values(table, scene.world_seed, _TINT, 1.0, 0.06)
+    rng = np.random.default_rng([scene.world_seed, table.ident, _TINT])
+    slope_u, slope_v = (float(v) for v in rng.uniform(-0.2, 0.2, 2))
+    nu, nv = tx.cols.size, tx.rows.size
+    sky_u = 1.0 + slope_u * np.linspace(-0.5, 0.5, nu, dtype=np.float32)
+    sky_v = 1.0 + slope_v * np.linspace(-0.5, 0.5, nv, dtype=np.float32)
+    cells = tx.per_cell(tint, tx.across.cell * sky_v, tx.along.cell * sky_u)
+    grey = tx.separable(whole=_UNDER_TABLE, module=_FRAME - _UNDER_TABLE,
+                        inner=_BACKSHEET - _FRAME, cell=-_BACKSHEET)
+    return [cells, grey], [[float(c), 1.0] for c in _CELL]
+
+
+def _cell_temperatures(table: tables.Table, scene: ViewScene) -> FloatArray:
+    """°C of every cell: module and cell spread, hot spots and active bypass diodes."""
+    cells = tables.cell_values(table, scene.world_seed, _CELL_TEMP, 0.0, 0.25)
+    modules = tables.cell_values(table, scene.world_seed, _MODULE_TEMP, 0.0, 0.8)
+    cells += tables.per_module(modules[::table.cells_across, ::table.cells_along], table)
+    if scene.hot_cell_fraction > 0.0:
+        rng = np.random.default_rng([scene.world_seed, table.ident, _HOT])
+        hot = rng.random(cells.shape) < scene.hot_cell_fraction
+        cells += hot * rng.uniform(4.0, 25.0, cells.shape).astype(np.float32)
+    if scene.diode_fraction > 0.0:
+        rng = np.random.default_rng([scene.world_seed, table.ident, _DIODE])
+        third = max(1, table.cells_along // 3)
+        for j in range(table.modules_across):
+            for i in range(table.modules_along):
+                if rng.random() >= scene.diode_fraction:
+                    continue
+                string = int(rng.integers(0, 3))
+                rows = slice(j * table.cells_across, (j + 1) * table.cells_across)
+                start = i * table.cells_along + min(string * third, table.cells_along - third)
+                cells[rows, start:start + third] += float(rng.uniform(2.0, 6.0))
+    return np.asarray(cells + np.float32(scene.ground_temp_c + scene.module_delta_k),
+                      np.float32)
+
+
+def _thermal_table(table: tables.Table, tx: tables.TableTexels, scene: ViewScene,
+                   ) -> FloatArray:
+    """°C premultiplied by coverage: cells (and the backsheet between them) at their
+    temperature, frames `frame_cooling_k` cooler, shaded ground in the gaps."""
+    cell_t = tx.per_cell(_cell_temperatures(table, scene), tx.across.module, tx.along.module)
+    under = scene.ground_temp_c - 4.0
+    cool = scene.frame_cooling_k
+    cell_t += tx.separable(whole=under, module=-cool - under, inner=cool)
+    return cell_t
+
+
+@lru_cache(maxsize=TABLE_CACHE)
+def _table(raw: bytes, rows: int, spec: tables.ModuleSpec) -> tables.Table:
+    return tables.table_from_polygon(np.frombuffer(raw, np.float64).reshape(rows, 2), spec)
+
+
+def _tables_near(tables_enu: Sequence[NDArray[np.floating]], spec: tables.ModuleSpec,
+                 footprint: Matrix) -> list[tables.Table]:
+    """The tables whose bounding box meets the footprint's. Fitted tables are cached by
+    their polygon, so a mission's frames fit each table once; ValueError names the index
+    of a bad polygon."""
+    lo, hi = footprint.min(axis=0), footprint.max(axis=0)
+    near = []
+    for index, polygon in enumerate(tables_enu):
+        try:
+            points = np.ascontiguousarray(polygon, np.float64)
+            if points.ndim != 2 or points.shape[1] != 2 or points.shape[0] < 3:
+                raise ValueError(f"a table polygon must be N×2 ENU metres with N >= 3, "
+                                 f"got shape {points.shape}")
+            table = _table(points.tobytes(), points.shape[0], spec)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"table {index}: {exc}") from None
+        e0, n0, e1, n1 = table.bounds
+        if e1 >= lo[0] and e0 <= hi[0] and n1 >= lo[1] and n0 <= hi[1]:
+            near.append(table)
+    return near
+
+
+def _validate(size: tuple[int, int], kind: str) -> tuple[int, int]:
+    if kind not in ("rgb", "thermal"):
+        raise ValueError(f"kind must be 'rgb' or 'thermal', got {kind!r}")
+    if (len(size) != 2 or any(isinstance(v, bool) or not isinstance(v, int | np.integer)
+                              for v in size)):
+        raise ValueError(f"size must be (width, height) in whole pixels, got {size!r}")
+    width, height = int(size[0]), int(size[1])
+    if not (MIN_SIDE_PX <= width <= MAX_SIDE_PX and MIN_SIDE_PX <= height <= MAX_SIDE_PX):
+        raise ValueError(f"frame size {width}x{height} out of range "
+                         f"{MIN_SIDE_PX}..{MAX_SIDE_PX}")
+    return width, height
+
+
+def render_view(homography: NDArray[np.floating], size: tuple[int, int],
+                tables_enu: Sequence[NDArray[np.floating]], kind: Kind,
+                defects: Defects | None = None, *, seed: int = 0,
+                scene: ViewScene | None = None, bits: int = 16,
+                ) -> NDArray[np.uint8 | np.uint16]:
+    """The frame a camera sees of a plant: RGB H×W×3 uint8, or thermal H×W uint16 raw
+    counts (`bits=8`: an 8-bit auto-gain preview).
+
+    `homography`: ground ENU (east, north, 1) → pixels, corner-origin pixel coordinates
+    (`coverage.projection.ground_to_image`). `size`: (width, height). `tables_enu`: table
+    polygons, each N×2 ENU metres. `defects`: capture defects (default none). `seed`: the
+    frame's own randomness (sensor noise, auto-exposure); the plant's look is `scene`'s.
+    ValueError for a bad homography (singular, or the frame sees the horizon), size,
+    kind, polygon, defects or scene.
+    """
+    width, height = _validate(size, kind)
+    defects = defects or Defects()
+    defects.check(kind)
+    scene = scene or ViewScene()
+    scene.check()
+    geo = _geometry(homography, width, height)
+    plant = _tables_near(tables_enu, scene.module, geo.footprint)
+    rng = np.random.default_rng(seed)
+    if kind == "thermal":
+        sigma = 0.9 if scene.optics_sigma is None else scene.optics_sigma
+        if defects.lens_cap:
+            kelvin = lens_cap_kelvin(height, width, scene.ground_temp_c)
+        else:
+            kelvin = _thermal_canvas(geo, plant, scene, width, height)
+        return expose_thermal(kelvin, sigma, defects, rng, counts_per_k=scene.counts_per_k,
+                              offset_counts=scene.offset_counts, bits=bits)
+    sigma = 0.7 if scene.optics_sigma is None else scene.optics_sigma
+    return expose_rgb(_rgb_canvas(geo, plant, scene, width, height), sigma, defects, rng)
+
+
+def _visible(geo: _Geometry, plant: Sequence[tables.Table], spec: tables.ModuleSpec,
+             ) -> list[tuple[tables.Table, tables.TableTexels, Matrix]]:
+    """Each table the frame sees, with its window's texels and texel→pixel map."""
+    seen = []
+    for t in plant:
+        window = tables.window_in_table(t, geo.footprint)
+        if window is None:
+            continue
+        texel = _texel_m(geo, t, window)
+        seen.append((t, tables.texels(t, spec, window, texel),
+                     _image_from_texel(geo, t, window, texel)))
+    return seen
+
+
+def _rgb_canvas(geo: _Geometry, plant: Sequence[tables.Table], scene: ViewScene,
+                width: int, height: int) -> list[FloatArray]:
+    """Linear RGB radiance of the view before the optics, as three planes (worked in place:
+    every fresh full-size array costs its page faults)."""
+    look = _GROUNDS[scene.ground]
+    g = ground.sample_ground(geo.image_from_world, width, height, geo.gsd_min_m,
+                             world_seed=scene.world_seed, fine_weight=look.fine,
+                             coarse_weight=look.coarse)
+    lit = g.texture
+    lit += np.float32(1.0)
+    light = _light_mask(geo, plant, scene, width, height)
+    if light is not None:
+        cv2.multiply(lit, light, dst=lit, scale=1.0 / 255.0, dtype=cv2.CV_32F)
+    second = g.mix  # becomes the lit share of the second material
+    np.subtract(np.float32(1.0), second, out=second)
+    cv2.multiply(second, lit, dst=second)
+    first_colour, second_colour = look.first, look.second
+    planes = [np.empty((height, width), np.float32) for _ in range(2)] + [lit]
+    for c in range(3):  # lit last: it is overwritten by the last plane
+        cv2.addWeighted(lit, first_colour[c], second, second_colour[c] - first_colour[c], 0.0,
+                        dst=planes[c])
+    for t, tx, image_from_texel in _visible(geo, plant, scene.module):
+        layers, colours = _rgb_table(t, tx, scene)
+        tables.paste(planes, layers, colours, tx.separable(whole=1.0), image_from_texel)
+    return planes
+
+
+def _thermal_canvas(geo: _Geometry, plant: Sequence[tables.Table], scene: ViewScene,
+                    width: int, height: int) -> FloatArray:
+    """Apparent temperature (°C) of the view, before the optics: ground a few kelvin
+    around `ground_temp_c` (dry soil warmer than grass), cooler in the tables' shadows."""
+    look = _GROUNDS[scene.ground]
+    g = ground.sample_ground(geo.image_from_world, width, height, geo.gsd_min_m,
+                             world_seed=scene.world_seed, fine_weight=look.thermal_k,
+                             coarse_weight=look.thermal_k)
+    kelvin = g.texture
+    kelvin += np.float32(scene.ground_temp_c + 2.0)
+    cv2.scaleAdd(g.mix, -4.0, kelvin, dst=kelvin)  # dry soil (mix 0) 4 K warmer than grass
+    light = _light_mask(geo, plant, scene, width, height)
+    if light is not None:
+        # 255 − light is 255·shadow_depth in full shade: 6·shadow_depth K cooler there
+        shaded = np.subtract(np.float32(255.0), light, dtype=np.float32)
+        cv2.scaleAdd(shaded, -6.0 / 255.0, kelvin, dst=kelvin)
+    for t, tx, image_from_texel in _visible(geo, plant, scene.module):
+        tables.paste([kelvin], [_thermal_table(t, tx, scene)], [[1.0]],
+                     tx.separable(whole=1.0), image_from_texel)
+    return kelvin
