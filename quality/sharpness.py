@@ -13,8 +13,22 @@ directional: motion along x removes x-detail and leaves y-edges sharp, and edges
 run along the motion are smooth in that direction, so they cannot fake sharpness (with
 isotropic derivatives they did). The frame is cut into tiles (4 across the short
 side); a tile scores its worse direction, and the frame scores the 25th percentile of
-the tiles that hold structure (coarse-scale energy ≥ 5 % of the strongest tile's, in
-either direction), so a frame blurred over a quarter or more of its area is caught.
+the tiles that hold structure (coarse-scale energy, in either direction, at least 10 % of
+the strongest tile's in colour frames, 5 % in thermal ones), so a frame blurred over a
+quarter or more of its area is caught.
+
+Why 10 % for colour (it was 5 %): a tile with little structure next to the frame's modules
+is judged by whatever little it holds, and on bare soil, a track's edge or a gravel path
+that is soft by nature (ramps over several pixels: a moisture gradient, grass encroaching
+on a path). Such tiles read as blurred, and when they are a quarter of the voting tiles
+the frame was rejected as "partial blur": 3.0 % of clean 640×512 generated RGB frames at
+5 %, 0.8 % at 10 % (the smear of a half-frame that holds only bare ground is then no longer
+seen: a smear over the modules still is). Thermal stays at 5 %: its ground is nearly
+isothermal against modules 5–20 K warmer, so its weak tiles hold faint texture and noise,
+not soft edges, and they carry the blur of frames the modules fill only partly (at 10 %,
+8 px of vertical motion on the real Quad-Cropper frame scores 0.445 instead of 0.35, at
+the 0.45 limit; false rejects on rendered thermal views stay at 0–0.2 % either way).
+`python -m bench bench_quality` prints the false rejects and recall before and after.
 
 Evidence (`python -m bench bench_quality`: 200 generated frames per kind, good ones with
 ≤ 2 px motion and ≤ 1 px defocus against ≥ 6 px motion, ≥ 3 px defocus or half the
@@ -57,7 +71,9 @@ FINE_SIGMA = 1.0
 COARSE_SIGMA = 2.0
 TILES_SHORT_SIDE = 4
 TILE_QUANTILE = 0.25
-MIN_TILE_ENERGY = 0.05
+MIN_TILE_ENERGY_RGB = 0.10
+MIN_TILE_ENERGY_THERMAL = 0.05
+FORMER_MIN_TILE_ENERGY = 0.05  # RGB before the soft-ground fix (benchmarks compare both)
 
 _EXTRA = float(np.sqrt(COARSE_SIGMA**2 - FINE_SIGMA**2))
 _EXTRA_KERNEL = cv2.getGaussianKernel(9, _EXTRA).astype(np.float32)  # ±2.3 sigma
@@ -145,8 +161,11 @@ def tile_grid(height: int, width: int) -> tuple[int, int]:
     return max(1, round(TILES_SHORT_SIDE * height / width)), TILES_SHORT_SIDE
 
 
-def measure(grey: Grey, smoothed: Grey | None = None) -> Sharpness:
-    """Sharpness of a working-resolution luminance image (see the module docstring)."""
+def measure(grey: Grey, smoothed: Grey | None = None,
+            min_tile_energy: float = MIN_TILE_ENERGY_RGB) -> Sharpness:
+    """Sharpness of a working-resolution luminance image (see the module docstring);
+    `min_tile_energy` is the structure a tile needs, relative to the strongest tile, to
+    vote."""
     fine = smooth(grey) if smoothed is None else smoothed
     rows, cols = tile_grid(*grey.shape)
     coarse = buffer("coarse", grey.shape)
@@ -161,7 +180,7 @@ def measure(grey: Grey, smoothed: Grey | None = None) -> Sharpness:
     # A tile holds structure if either direction does. Both directions then count, even
     # a weak one: blur along x empties the x-derivatives, and that must lower the score,
     # not disqualify the evidence.
-    valid = e2.max(axis=0) >= MIN_TILE_ENERGY * strongest
+    valid = e2.max(axis=0) >= min_tile_energy * strongest
     ratio = np.sqrt(e2 / np.maximum(e1, np.float32(1e-30)))
     scores = np.maximum((1.0 - ratio) / _IDEAL_EDGE, 0.0)[:, valid]
     tiles = scores.min(axis=0)

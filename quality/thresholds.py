@@ -109,8 +109,11 @@ class RgbThresholds(_Thresholds):
 
     #: sharpness (1 = ideal step edges): below it a frame is blurred. On the real RGB
     #: frame (1.27 as captured) 4 px of motion at 1000 px still passes (1.00), 6 px
-    #: (0.71) and 3 px of defocus (0.51) fail.
-    min_sharpness: float = 0.85
+    #: (0.71) and 3 px of defocus (0.51) fail. Raised from 0.85 when tiles with little
+    #: structure stopped voting (`quality.sharpness`): fewer tiles vote, so blur past
+    #: the guard band scores a little higher; 0.875 keeps recall on generated and
+    #: rendered sets at about 0.95 with false rejects at or under 1 % on 640×512 frames.
+    min_sharpness: float = 0.875
     #: fraction of the frame covered by sun glare (bright blobs with a bloom)
     max_glare_area: float = 0.002
     #: fraction covered by the single largest glare blob

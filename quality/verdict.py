@@ -35,7 +35,7 @@ def rgb_scores(w: Working) -> tuple[dict[str, float], sharpness.Sharpness]:
 def thermal_scores(w: Working) -> tuple[dict[str, float], sharpness.Sharpness]:
     assert w.raw is not None
     smoothed = sharpness.smooth(w.grey)
-    blur = sharpness.measure(w.grey, smoothed)
+    blur = sharpness.measure(w.grey, smoothed, sharpness.MIN_TILE_ENERGY_THERMAL)
     signal = exposure.thermal_exposure(w.raw, w.grey, smoothed)
     scores = {
         "sharpness": blur.score,
@@ -47,7 +47,7 @@ def thermal_scores(w: Working) -> tuple[dict[str, float], sharpness.Sharpness]:
 
 
 def _blur_reason(blur: sharpness.Sharpness, limit: float) -> str:
-    return f"{blur.kind_of_blur(limit)}: sharpness {blur.score:.2f} < {limit:.2f}"
+    return f"{blur.kind_of_blur(limit)}: sharpness {blur.score:.2f} < {limit:.3g}"
 
 
 def _reason(key: str, value: float, limit: float, kind: Kind) -> str:
