@@ -84,9 +84,9 @@ def tile(world_seed: int, level: int, channel: int) -> NDArray[np.uint8]:
         octave = level + j
         rng = np.random.default_rng([world_seed, channel, octave])
         lattice = rng.random((LATTICE, LATTICE), dtype=np.float32) - np.float32(0.5)
-        up = _periodic_upsample(lattice, 2**j)
-        reps = TILE_PX // up.shape[0]
-        total += OCTAVE_WEIGHT * np.tanh(CRISPNESS * np.tile(up, (reps, reps)))
+        crisp = np.tanh(CRISPNESS * _periodic_upsample(lattice, 2**j)) * np.float32(OCTAVE_WEIGHT)
+        reps = TILE_PX // crisp.shape[0]
+        total += np.tile(crisp, (reps, reps)) if reps > 1 else crisp
     stored = np.clip(np.rint(total * _LEVELS_PER_UNIT + _ZERO), 0, 255)
     return np.asarray(stored, np.uint8)
 

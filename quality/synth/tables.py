@@ -171,6 +171,15 @@ class TableTexels:
     rows: NDArray[np.intp]
     cols: NDArray[np.intp]
     keep: FloatArray | None
+    u: FloatArray  # table metres at the centre of each texel column
+    v: FloatArray  # and row
+    texel_m: float
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        """Table coordinates of the first texel's corner."""
+        half = 0.5 * self.texel_m
+        return float(self.u[0]) - half, float(self.v[0]) - half
 
     def separable(self, *, whole: float = 0.0, module: float = 0.0, inner: float = 0.0,
                   cell: float = 0.0) -> FloatArray:
@@ -201,8 +210,11 @@ class TableTexels:
 
 def texels(table: Table, spec: ModuleSpec, window: tuple[float, float, float, float],
            texel_m: float) -> TableTexels:
-    """The texels of `window` (u0, v0, u1, v1 in table metres) at `texel_m` metres each."""
-    u0, v0, u1, v1 = window
+    """The texels of `window` (u0, v0, u1, v1 in table metres) at `texel_m` metres each.
+    Texels sit on a grid anchored at the table's origin, so two frames that see the same
+    part of a table sample its texture at the same places."""
+    u0, v0 = (math.floor(w / texel_m) * texel_m for w in window[:2])
+    u1, v1 = window[2:]
     nu, nv = max(1, math.ceil((u1 - u0) / texel_m)), max(1, math.ceil((v1 - v0) / texel_m))
     px = axis_profile(nu, _axis(table.modules_along, table.cells_along, table.length_m,
                                 spec, texel_m=texel_m, start_m=u0))
@@ -215,7 +227,10 @@ def texels(table: Table, spec: ModuleSpec, window: tuple[float, float, float, fl
     rows = np.clip(py.cell_index, 0, table.modules_across * table.cells_across - 1)
     cols = np.clip(px.cell_index, 0, table.modules_along * table.cells_along - 1)
     return TableTexels(along=px, across=py, rows=rows.astype(np.intp),
-                       cols=cols.astype(np.intp), keep=keep)
+                       cols=cols.astype(np.intp), keep=keep,
+                       u=np.asarray(u0 + (np.arange(nu) + 0.5) * texel_m, np.float32),
+                       v=np.asarray(v0 + (np.arange(nv) + 0.5) * texel_m, np.float32),
+                       texel_m=texel_m)
 
 
 def window_in_table(table: Table, footprint: NDArray[np.float64],

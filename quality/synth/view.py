@@ -34,7 +34,7 @@ Matrix = NDArray[np.float64]
 Ground = Literal["grass", "gravel", "soil"]
 
 MAX_SIDE_PX = 10_000
-TABLE_CACHE = 8192  # fitted tables kept: a large plant's worth
+PLANT_CACHE = 16  # fitted plants kept (a mission has one)
 MIN_SIDE_PX = 16
 SHADOW_SUBPIXEL_BITS = 4
 # purposes of the per-table random draws (each its own stream)
@@ -58,8 +58,8 @@ _GROUNDS: dict[str, _GroundLook] = {
     "grass": _GroundLook((0.10, 0.14, 0.05), (0.22, 0.18, 0.12), 0.35, 0.35, 1.5),
     # dark and light gravel: crisp stones, little large-scale variation
     "gravel": _GroundLook((0.17, 0.165, 0.155), (0.26, 0.25, 0.235), 0.5, 0.2, 1.2),
-    # bare soil or sand (arid sites): faint grain, soft moisture and colour variation
-    "soil": _GroundLook((0.20, 0.16, 0.11), (0.28, 0.23, 0.16), 0.06, 0.3, 0.8),
+    # bare soil or sand (arid sites): pebbles and grain, soft moisture and colour variation
+    "soil": _GroundLook((0.20, 0.16, 0.11), (0.28, 0.23, 0.16), 0.15, 0.25, 0.8),
 }
 _CELL = np.array([0.035, 0.05, 0.13], np.float32)
 _BACKSHEET, _FRAME, _UNDER_TABLE = 0.85, 0.75, 0.03
@@ -126,7 +126,8 @@ def _geometry(homography: NDArray[np.floating], width: int, height: int) -> _Geo
     h = np.asarray(homography, np.float64)
     if h.shape != (3, 3) or not np.all(np.isfinite(h)):
         raise ValueError(f"homography must be a finite 3×3 matrix, got shape {h.shape}")
-    if abs(np.linalg.det(h)) < 1e-12 * max(float(np.abs(h).max()), 1e-300) ** 3:
+    scale = float(np.abs(h).max())
+    if scale == 0.0 or abs(float(np.linalg.det(h))) <= 1e-12 * scale**3:
         raise ValueError("homography is singular: it does not map the ground to the image")
     world_from_corner = np.asarray(np.linalg.inv(h), np.float64)
     corners = np.array([[0.0, 0.0, 1.0], [width, 0.0, 1.0], [width, height, 1.0],
@@ -219,9 +220,9 @@ def _texel_m(geo: _Geometry, table: tables.Table,
     return max(finest, math.sqrt(area / tables.MAX_TEXTURE_PX), 1e-4)
 
 
-def _image_from_texel(geo: _Geometry, table: tables.Table, window: tuple[float, ...],
-                      texel_m: float) -> Matrix:
-    u0, v0 = window[0], window[1]
+def _image_from_texel(geo: _Geometry, table: tables.Table, tx: tables.TableTexels,
+                      ) -> Matrix:
+    (u0, v0), texel_m = tx.origin, tx.texel_m
     table_from_texel = np.array([[texel_m, 0.0, u0 + 0.5 * texel_m],
                                  [0.0, texel_m, v0 + 0.5 * texel_m], [0.0, 0.0, 1.0]])
     return np.asarray(geo.image_from_world @ table.world_from_table @ table_from_texel)
@@ -235,9 +236,8 @@ def _rgb_table(table: tables.Table, tx: tables.TableTexels, scene: ViewScene,
     tint = tables.cell_values(table, scene.world_seed, _TINT, 1.0, 0.06)
     rng = np.random.default_rng([scene.world_seed, table.ident, _TINT])
     slope_u, slope_v = (float(v) for v in rng.uniform(-0.2, 0.2, 2))
-    nu, nv = tx.cols.size, tx.rows.size
-    sky_u = 1.0 + slope_u * np.linspace(-0.5, 0.5, nu, dtype=np.float32)
-    sky_v = 1.0 + slope_v * np.linspace(-0.5, 0.5, nv, dtype=np.float32)
+    sky_u = 1.0 + slope_u * (tx.u / np.float32(table.length_m) - np.float32(0.5))
+    sky_v = 1.0 + slope_v * (tx.v / np.float32(table.depth_m) - np.float32(0.5))
     cells = tx.per_cell(tint, tx.across.cell * sky_v, tx.along.cell * sky_u)
     grey = tx.separable(whole=_UNDER_TABLE, module=_FRAME - _UNDER_TABLE,
                         inner=_BACKSHEET - _FRAME, cell=-_BACKSHEET)
@@ -279,31 +279,47 @@ def _thermal_table(table: tables.Table, tx: tables.TableTexels, scene: ViewScene
     return cell_t
 
 
-@lru_cache(maxsize=TABLE_CACHE)
-def _table(raw: bytes, rows: int, spec: tables.ModuleSpec) -> tables.Table:
-    return tables.table_from_polygon(np.frombuffer(raw, np.float64).reshape(rows, 2), spec)
+@lru_cache(maxsize=PLANT_CACHE)
+def _plant(raw: bytes, rows: tuple[int, ...], spec: tables.ModuleSpec,
+           ) -> tuple[tuple[tables.Table, ...], NDArray[np.float64]]:
+    """The fitted tables of a plant (given as its polygons' bytes and vertex counts) and
+    their bounding boxes (N×4: east and north minimum, maximum)."""
+    points = np.frombuffer(raw, np.float64).reshape(-1, 2)
+    fitted = []
+    start = 0
+    for index, count in enumerate(rows):
+        try:
+            fitted.append(tables.table_from_polygon(points[start:start + count], spec))
+        except ValueError as exc:
+            raise ValueError(f"table {index}: {exc}") from None
+        start += count
+    bounds = np.array([t.bounds for t in fitted], np.float64).reshape(-1, 4)
+    return tuple(fitted), bounds
 
 
 def _tables_near(tables_enu: Sequence[NDArray[np.floating]], spec: tables.ModuleSpec,
                  footprint: Matrix) -> list[tables.Table]:
-    """The tables whose bounding box meets the footprint's. Fitted tables are cached by
-    their polygon, so a mission's frames fit each table once; ValueError names the index
-    of a bad polygon."""
-    lo, hi = footprint.min(axis=0), footprint.max(axis=0)
-    near = []
+    """The tables whose bounding box meets the footprint's. A plant's fitted tables are
+    cached by its polygons, so a mission's frames fit each table once; ValueError names
+    the index of a bad polygon."""
+    polygons = []
     for index, polygon in enumerate(tables_enu):
         try:
             points = np.ascontiguousarray(polygon, np.float64)
-            if points.ndim != 2 or points.shape[1] != 2 or points.shape[0] < 3:
-                raise ValueError(f"a table polygon must be N×2 ENU metres with N >= 3, "
-                                 f"got shape {points.shape}")
-            table = _table(points.tobytes(), points.shape[0], spec)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"table {index}: {exc}") from None
-        e0, n0, e1, n1 = table.bounds
-        if e1 >= lo[0] and e0 <= hi[0] and n1 >= lo[1] and n0 <= hi[1]:
-            near.append(table)
-    return near
+        if points.ndim != 2 or points.shape[1] != 2 or points.shape[0] < 3:
+            raise ValueError(f"table {index}: a table polygon must be N×2 ENU metres with "
+                             f"N >= 3, got shape {points.shape}")
+        polygons.append(points)
+    if not polygons:
+        return []
+    fitted, bounds = _plant(b"".join(p.tobytes() for p in polygons),
+                            tuple(len(p) for p in polygons), spec)
+    lo, hi = footprint.min(axis=0), footprint.max(axis=0)
+    near = ((bounds[:, 2] >= lo[0]) & (bounds[:, 0] <= hi[0])
+            & (bounds[:, 3] >= lo[1]) & (bounds[:, 1] <= hi[1]))
+    return [fitted[i] for i in np.flatnonzero(near)]
 
 
 def _validate(size: tuple[int, int], kind: str) -> tuple[int, int]:
@@ -362,9 +378,8 @@ def _visible(geo: _Geometry, plant: Sequence[tables.Table], spec: tables.ModuleS
         window = tables.window_in_table(t, geo.footprint)
         if window is None:
             continue
-        texel = _texel_m(geo, t, window)
-        seen.append((t, tables.texels(t, spec, window, texel),
-                     _image_from_texel(geo, t, window, texel)))
+        tx = tables.texels(t, spec, window, _texel_m(geo, t, window))
+        seen.append((t, tx, _image_from_texel(geo, t, tx)))
     return seen
 
 

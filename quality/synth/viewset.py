@@ -82,16 +82,18 @@ def random_pose(plant: Plant, rng: np.random.Generator,
 
 def labelled_views(kind: Kind, count: int, project: Project, size: tuple[int, int], *,
                    altitudes_m: tuple[float, float], seed: int = 0,
-                   good_fraction: float = 0.5) -> Iterator[LabelledFrame]:
-    """`count` labelled views of `kind` and `size` (width, height), the same for the same
-    arguments. `project` maps a pose to its homography (see the module docstring)."""
+                   good_fraction: float = 0.5, plants: int = WORLDS,
+                   ) -> Iterator[LabelledFrame]:
+    """`count` labelled views of `kind` and `size` (width, height) over `plants` generated
+    plants, the same for the same arguments. `project` maps a pose to its homography (see
+    the module docstring)."""
     rng = np.random.default_rng([seed, 2 if kind == "rgb" else 3])
-    worlds = [(random_plant(rng), random_view_scene(kind, rng)) for _ in range(WORLDS)]
+    worlds = [(random_plant(rng), random_view_scene(kind, rng)) for _ in range(plants)]
     defects = RGB_DEFECTS if kind == "rgb" else THERMAL_DEFECTS
     working = RGB_WORKING_PX if kind == "rgb" else THERMAL_WORKING_PX
     px = frame_px_per_working_px(*size, working)
     for _ in range(count):
-        plant, scene = worlds[int(rng.integers(0, WORLDS))]
+        plant, scene = worlds[int(rng.integers(0, len(worlds)))]
         frame_scene = replace(scene, optics_sigma=random_view_scene(kind, rng).optics_sigma)
         homography = project(**random_pose(plant, rng, altitudes_m))
         frame_seed = int(rng.integers(0, 2**31))
