@@ -2,12 +2,17 @@
 
 * speed: ms per frame of `quality.assess` for 640×512 16-bit thermal (goal ≤ 2 ms) and
   4000×3000 RGB (goal ≤ 30 ms), against the variance of the Laplacian at full
-  resolution measured in the same run; and the synthetic renderer's ms per frame;
+  resolution measured in the same run; the synthetic renderers' ms per frame: the view
+  renderer (`render_view`, real table geometry through a camera's homography) against the
+  generic one (`render`) at the same sizes, up to a 5472×3648 RGB frame;
 * accuracy: precision and recall (positive = rejected) of the default thresholds on
   generated labelled sets (≥ 500 frames per kind) spanning defect strengths, with
-  recall per defect (goal: both ≥ 0.95);
+  recall per defect (goal: both ≥ 0.95); then false rejects and recall before -> after
+  the soft-ground fix (`bench.quality_sets`) on those sets, on 640×512 generated RGB
+  frames, and on views rendered from generated plants (goal: false rejects ≤ 1 % and
+  recall ≥ 0.95 on the rendered views);
 * real frames from data/pv-images must pass, and the same frames blurred or glared in
-  code at realistic strengths must fail;
+  code at realistic strengths must fail (verdicts before and after the fix);
 * evidence for the sharpness measure: AUC and best balanced accuracy of candidate
   measures on good vs blurred generated frames;
 * evidence for the working resolution: accuracy and time of the chosen measure when
@@ -31,14 +36,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 import quality
+from bench import quality_sets
+from coverage.camera import PRESETS
 from quality import frames, sharpness
 from quality.calibrate import evaluate
 from quality.io import read_frame
-from quality.synth import Defects, optics, render
-from quality.synth.dataset import labelled_frames
+from quality.synth import Defects, optics, plants, render, render_view
+from quality.synth.dataset import LabelledFrame, labelled_frames
+from quality.synth.viewset import labelled_views
 
 QUICK = bool(os.environ.get("PVSWARM_BENCH_QUICK"))
 SET_SIZE = 60 if QUICK else 500
+VIEW_SET_SIZE = 100 if QUICK else 1000
 EVIDENCE_SIZE = 40 if QUICK else 200
 PV_IMAGES = Path(os.environ.get("PVSWARM_PV_IMAGES",
                                 Path(__file__).resolve().parents[1] / "data" / "pv-images"))
@@ -99,25 +108,64 @@ def speed() -> None:
         print(f"  assess {name:22s} median {ours:6.2f} ms, best {ours_best:6.2f} "
               f"(goal <= {goal:g} ms: {verdict});  baseline variance of Laplacian at full "
               f"resolution median {base:6.2f}, best {base_best:6.2f};  ratio {ours / base:4.2f}x")
-    for name, kind, size in (("thermal 640x512", "thermal", (640, 512)),
-                             ("rgb 1000x750", "rgb", (1000, 750)),
-                             ("rgb 800x600", "rgb", (800, 600))):
+    render_speed()
+
+
+def _thread_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Median wall and thread-CPU ms of `fn` (CPU time is what a loaded machine does not
+    inflate: OpenCV runs on this one thread)."""
+    fn()
+    wall, cpu = [], []
+    for _ in range(repeats):
+        w, c = time.perf_counter(), time.thread_time()
+        fn()
+        cpu.append(time.thread_time() - c)
+        wall.append(time.perf_counter() - w)
+    return statistics.median(wall) * 1e3, statistics.median(cpu) * 1e3
+
+
+def render_speed() -> None:
+    plant = plants.fixed_tilt(np.random.default_rng(3))
+    cases = (
+        ("thermal 640x512", quality_sets.CAMERAS["thermal"], 32.5, 30),
+        ("rgb 640x512", quality_sets.CAMERAS["rgb"], 32.5, 30),
+        ("rgb 5472x3648 at 1 cm/px", PRESETS["rgb-20mp"], 36.7, 3),
+        ("rgb 5472x3648 at 3 cm/px", PRESETS["rgb-20mp"], 110.0, 3),
+    )
+    print("  view renderer (render_view) over a ~2 ha fixed-tilt plant, wall / thread CPU; "
+          "baseline: the generic generator (render) at the same size")
+    for name, camera, altitude, repeats in cases:
+        project = quality_sets.projector(camera)
+        h = project(east_m=3.0, north_m=-2.0, up_m=altitude, heading_deg=92.0,
+                    pitch_deg=-87.0, roll_deg=0.5)
+        size = (camera.width_px, camera.height_px)
         seeds = itertools.count()
 
-        def one(k: str = kind, s: tuple[int, int] = size,
-                seeds: itertools.count[int] = seeds) -> object:
-            return render(k, *s, seed=next(seeds))  # type: ignore[arg-type]
+        def view(h: NDArray[np.float64] = h, size: tuple[int, int] = size,
+                 kind: str = camera.kind, seeds: itertools.count[int] = seeds) -> object:
+            return render_view(h, size, plant.tables, kind, seed=next(seeds))  # type: ignore[arg-type]
 
-        took = _ms(one, 10)
-        print(f"  synthetic render {name:16s} {took:7.2f} ms")
+        def generic(size: tuple[int, int] = size, kind: str = camera.kind,
+                    seeds: itertools.count[int] = seeds) -> object:
+            return render(kind, *size, seed=next(seeds))  # type: ignore[arg-type]
+
+        ours = _thread_ms(view, repeats)
+        base = _thread_ms(generic, max(1, repeats // 3)) if not QUICK or repeats > 3 else None
+        line = f"  render_view {name:25s} {ours[0]:8.1f} / {ours[1]:7.1f} ms"
+        if base is not None:
+            line += (f";  render {base[0]:8.1f} / {base[1]:7.1f} ms;  "
+                     f"ratio {ours[1] / base[1]:4.2f}x (CPU)")
+        print(line)
 
 
 def accuracy() -> None:
     print("\naccuracy of the default thresholds on generated labelled sets "
           "(positive = rejected; goal precision and recall >= 0.95)")
+    generic: dict[str, list[LabelledFrame]] = {}
     for kind in ("rgb", "thermal"):
         started = time.perf_counter()
         items = list(labelled_frames(kind, SET_SIZE, seed=2024))  # type: ignore[arg-type]
+        generic[kind] = items
         scores = [quality.scores_of(it.frame, it.kind) for it in items]
         c = evaluate(scores, [it.ok for it in items], quality.defaults(kind))
         good = sum(it.ok for it in items)
@@ -132,6 +180,23 @@ def accuracy() -> None:
             strengths = [it.strength for _, it in picked]
             print(f"      {defect:18s} recall {caught / len(picked):.3f} ({caught}/{len(picked)})"
                   f"  strengths {min(strengths):.3g}..{max(strengths):.3g}")
+    print("\nsoft-ground fix: false-reject rate (good frames) and recall (bad frames), "
+          "before -> after (goal on rendered views: <= 0.01 and >= 0.95)")
+    for kind in ("rgb", "thermal"):
+        judged, seconds = quality_sets.timed(generic[kind])
+        quality_sets.report(f"generated {kind}, sizes as above", judged, seconds)
+    judged, seconds = quality_sets.timed(labelled_frames("rgb", SET_SIZE, seed=2025,
+                                                         sizes=((640, 512),)))
+    quality_sets.report("generated rgb 640x512", judged, seconds)
+    for kind in ("rgb", "thermal"):
+        camera = quality_sets.CAMERAS[kind]
+        views = labelled_views(kind, VIEW_SET_SIZE, quality_sets.projector(camera),  # type: ignore[arg-type]
+                               (camera.width_px, camera.height_px),
+                               altitudes_m=quality_sets.ALTITUDES_M, seed=2026)
+        judged, seconds = quality_sets.timed(views)
+        quality_sets.report(f"rendered views {kind} 640x512 ({camera.name} optics, "
+                            f"{quality_sets.ALTITUDES_M[0]:g}-{quality_sets.ALTITUDES_M[1]:g} m)",
+                            judged, seconds)
 
 
 def _real_cases() -> list[tuple[str, NDArray[np.generic], str, bool]]:
@@ -189,13 +254,16 @@ def real_frames() -> None:
         print("  (not found; skipped)")
         return
     right = 0
-    for name, frame, kind, should_pass in cases:
+    judged = quality_sets.judge(LabelledFrame(frame, kind, should_pass, "", 0.0, 0)  # type: ignore[arg-type]
+                                for _, frame, kind, should_pass in cases)
+    for (name, frame, kind, should_pass), verdicts in zip(cases, judged, strict=True):
         report = quality.assess(frame, kind)  # type: ignore[arg-type]
         correct = report.ok == should_pass
         right += correct
         verdict = "pass" if report.ok else "fail"
+        before = "fail" if verdicts.before else "pass"
         why = "; ".join(report.reasons) or f"sharpness {report.scores['sharpness']:.2f}"
-        print(f"  {'ok ' if correct else 'BAD'} {name:40s} {verdict} (must "
+        print(f"  {'ok ' if correct else 'BAD'} {name:40s} {verdict} (before: {before}; must "
               f"{'pass' if should_pass else 'fail'})  {why}")
     print(f"  {right}/{len(cases)} verdicts as required")
 
@@ -250,6 +318,11 @@ CANDIDATES: dict[str, Callable[[Grey], float]] = {
 }
 
 
+def _thermal_chosen(g: Grey) -> float:
+    """The chosen measure as the verdict runs it on thermal frames (their own tile floor)."""
+    return sharpness.measure(g, min_tile_energy=sharpness.MIN_TILE_ENERGY_THERMAL).score
+
+
 def _auc_and_accuracy(good: list[float], bad: list[float]) -> tuple[float, float]:
     g, b = np.asarray(good), np.asarray(bad)
     auc = float(np.mean(g[:, None] > b[None, :]) + 0.5 * np.mean(g[:, None] == b[None, :]))
@@ -271,7 +344,8 @@ def measure_evidence() -> None:
     for name, fn in CANDIDATES.items():
         cells = []
         for kind in ("rgb", "thermal"):
-            scored = [(fn(g), ok) for g, ok in sets[kind]]
+            measure = _thermal_chosen if kind == "thermal" and "chosen" in name else fn
+            scored = [(measure(g), ok) for g, ok in sets[kind]]
             auc, acc = _auc_and_accuracy([s for s, ok in scored if ok],
                                          [s for s, ok in scored if not ok])
             cells.append(f"{auc:.3f}/{acc:.3f}")
