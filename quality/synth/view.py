@@ -18,99 +18,25 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
-from typing import Literal
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from quality.synth import ground, tables
+from quality.synth.looks import GROUNDS, ViewScene, rgb_table, thermal_table
 from quality.synth.render import Defects, Kind, expose_rgb, expose_thermal, lens_cap_kelvin
 
 FloatArray = NDArray[np.float32]
 Matrix = NDArray[np.float64]
-Ground = Literal["grass", "gravel", "soil"]
 
 MAX_SIDE_PX = 10_000
 PLANT_CACHE = 16  # fitted plants kept (a mission has one)
 MIN_SIDE_PX = 16
 SHADOW_SUBPIXEL_BITS = 4
-# purposes of the per-table random draws (each its own stream)
-_TINT, _MODULE_TEMP, _CELL_TEMP, _HOT, _HOT_DELTA, _DIODE, _DIODE_PICK = range(7)
-
-@dataclass(frozen=True)
-class _GroundLook:
-    """Linear RGB colours of the ground's two materials (mix 1 and 0), the brightness
-    contrast of the fine (clumps, stones) and coarse (patches) texture bands, and the
-    thermal contrast of the texture in kelvin."""
-
-    first: tuple[float, float, float]
-    second: tuple[float, float, float]
-    fine: float
-    coarse: float
-    thermal_k: float
-
-
-_GROUNDS: dict[str, _GroundLook] = {
-    # green grass and dry patches: crisp clumps at every scale
-    "grass": _GroundLook((0.10, 0.14, 0.05), (0.22, 0.18, 0.12), 0.35, 0.35, 1.5),
-    # dark and light gravel: crisp stones, little large-scale variation
-    "gravel": _GroundLook((0.17, 0.165, 0.155), (0.26, 0.25, 0.235), 0.5, 0.2, 1.2),
-    # bare soil or sand (arid sites): pebbles and grain, soft moisture and colour variation
-    "soil": _GroundLook((0.20, 0.16, 0.11), (0.28, 0.23, 0.16), 0.15, 0.25, 0.8),
-}
-_CELL = np.array([0.035, 0.05, 0.13], np.float32)
-_BACKSHEET, _FRAME, _UNDER_TABLE = 0.85, 0.75, 0.03
-
-
-@dataclass(frozen=True)
-class ViewScene:
-    """The plant's look, the same for every frame of a mission (the world).
-
-    `world_seed` fixes the ground texture and every table's random properties (cell tint,
-    module temperatures, which cells are hot). Sun: azimuth clockwise from north and
-    elevation, degrees; shadows fall away from it from `table_height_m`. Thermal: ground
-    and module temperatures (°C; modules run `module_delta_k` warmer, their frames
-    `frame_cooling_k` cooler than the cells: aluminium reflects the cold sky), the
-    radiometric core's linear response (raw counts = `offset_counts` + `counts_per_k`
-    per °C, as a 14-bit 640×512 core gives), and real anomalies: the fraction of cells
-    that are hot spots (4–25 K) and of modules with an active bypass diode (a third of
-    the module 2–6 K warmer). `optics_sigma` is the lens and sensor point spread in
-    pixels (None: 0.7 for RGB, 0.9 for thermal).
-    """
-
-    world_seed: int = 0
-    ground: Ground = "grass"
-    module: tables.ModuleSpec = field(default_factory=tables.ModuleSpec)
-    sun_azimuth_deg: float = 160.0
-    sun_elevation_deg: float = 55.0
-    table_height_m: float = 1.2
-    shadow_depth: float = 0.55
-    ground_temp_c: float = 28.0
-    module_delta_k: float = 12.0
-    frame_cooling_k: float = 4.0
-    counts_per_k: float = 40.0
-    offset_counts: float = 5800.0
-    hot_cell_fraction: float = 0.0
-    diode_fraction: float = 0.0
-    optics_sigma: float | None = None
-
-    def check(self) -> None:
-        if self.ground not in _GROUNDS:
-            raise ValueError(f"ground must be one of {', '.join(_GROUNDS)}, "
-                             f"got {self.ground!r}")
-        if not 0.0 < self.sun_elevation_deg <= 90.0:
-            raise ValueError(f"sun_elevation_deg must be in (0, 90], got "
-                             f"{self.sun_elevation_deg}")
-        for name in ("hot_cell_fraction", "diode_fraction", "shadow_depth"):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {value}")
-        if self.counts_per_k <= 0:
-            raise ValueError(f"counts_per_k must be > 0, got {self.counts_per_k}")
-
+__all__ = ["ViewScene", "render_view"]
 
 @dataclass(frozen=True)
 class _Geometry:
@@ -228,57 +154,6 @@ def _image_from_texel(geo: _Geometry, table: tables.Table, tx: tables.TableTexel
     return np.asarray(geo.image_from_world @ table.world_from_table @ table_from_texel)
 
 
-def _rgb_table(table: tables.Table, tx: tables.TableTexels, scene: ViewScene,
-               ) -> tuple[list[FloatArray], list[list[float]]]:
-    """Layers (cells, grey) premultiplied by coverage, and their weight in each of R, G, B:
-    dark blue cells with a per-cell tint and the sky's reflection (a gentle gradient over
-    the table), white backsheet between cells, aluminium frames, shaded ground in the gaps."""
-    tint = tables.cell_values(table, scene.world_seed, _TINT, 1.0, 0.06)
-    rng = np.random.default_rng([scene.world_seed, table.ident, _TINT])
-    slope_u, slope_v = (float(v) for v in rng.uniform(-0.2, 0.2, 2))
-    sky_u = 1.0 + slope_u * (tx.u / np.float32(table.length_m) - np.float32(0.5))
-    sky_v = 1.0 + slope_v * (tx.v / np.float32(table.depth_m) - np.float32(0.5))
-    cells = tx.per_cell(tint, tx.across.cell * sky_v, tx.along.cell * sky_u)
-    grey = tx.separable(whole=_UNDER_TABLE, module=_FRAME - _UNDER_TABLE,
-                        inner=_BACKSHEET - _FRAME, cell=-_BACKSHEET)
-    return [cells, grey], [[float(c), 1.0] for c in _CELL]
-
-
-def _cell_temperatures(table: tables.Table, scene: ViewScene) -> FloatArray:
-    """°C of every cell: module and cell spread, hot spots and active bypass diodes."""
-    cells = tables.cell_values(table, scene.world_seed, _CELL_TEMP, 0.0, 0.25)
-    modules = tables.cell_values(table, scene.world_seed, _MODULE_TEMP, 0.0, 0.8)
-    cells += tables.per_module(modules[::table.cells_across, ::table.cells_along], table)
-    if scene.hot_cell_fraction > 0.0:
-        rng = np.random.default_rng([scene.world_seed, table.ident, _HOT])
-        hot = rng.random(cells.shape) < scene.hot_cell_fraction
-        cells += hot * rng.uniform(4.0, 25.0, cells.shape).astype(np.float32)
-    if scene.diode_fraction > 0.0:
-        rng = np.random.default_rng([scene.world_seed, table.ident, _DIODE])
-        third = max(1, table.cells_along // 3)
-        for j in range(table.modules_across):
-            for i in range(table.modules_along):
-                if rng.random() >= scene.diode_fraction:
-                    continue
-                string = int(rng.integers(0, 3))
-                rows = slice(j * table.cells_across, (j + 1) * table.cells_across)
-                start = i * table.cells_along + min(string * third, table.cells_along - third)
-                cells[rows, start:start + third] += float(rng.uniform(2.0, 6.0))
-    return np.asarray(cells + np.float32(scene.ground_temp_c + scene.module_delta_k),
-                      np.float32)
-
-
-def _thermal_table(table: tables.Table, tx: tables.TableTexels, scene: ViewScene,
-                   ) -> FloatArray:
-    """°C premultiplied by coverage: cells (and the backsheet between them) at their
-    temperature, frames `frame_cooling_k` cooler, shaded ground in the gaps."""
-    cell_t = tx.per_cell(_cell_temperatures(table, scene), tx.across.module, tx.along.module)
-    under = scene.ground_temp_c - 4.0
-    cool = scene.frame_cooling_k
-    cell_t += tx.separable(whole=under, module=-cool - under, inner=cool)
-    return cell_t
-
-
 @lru_cache(maxsize=PLANT_CACHE)
 def _plant(raw: bytes, rows: tuple[int, ...], spec: tables.ModuleSpec,
            ) -> tuple[tuple[tables.Table, ...], NDArray[np.float64]]:
@@ -387,7 +262,7 @@ def _rgb_canvas(geo: _Geometry, plant: Sequence[tables.Table], scene: ViewScene,
                 width: int, height: int) -> list[FloatArray]:
     """Linear RGB radiance of the view before the optics, as three planes (worked in place:
     every fresh full-size array costs its page faults)."""
-    look = _GROUNDS[scene.ground]
+    look = GROUNDS[scene.ground]
     g = ground.sample_ground(geo.image_from_world, width, height, geo.gsd_min_m,
                              world_seed=scene.world_seed, fine_weight=look.fine,
                              coarse_weight=look.coarse)
@@ -405,7 +280,7 @@ def _rgb_canvas(geo: _Geometry, plant: Sequence[tables.Table], scene: ViewScene,
         cv2.addWeighted(lit, first_colour[c], second, second_colour[c] - first_colour[c], 0.0,
                         dst=planes[c])
     for t, tx, image_from_texel in _visible(geo, plant, scene.module):
-        layers, colours = _rgb_table(t, tx, scene)
+        layers, colours = rgb_table(t, tx, scene)
         tables.paste(planes, layers, colours, tx.separable(whole=1.0), image_from_texel)
     return planes
 
@@ -414,7 +289,7 @@ def _thermal_canvas(geo: _Geometry, plant: Sequence[tables.Table], scene: ViewSc
                     width: int, height: int) -> FloatArray:
     """Apparent temperature (°C) of the view, before the optics: ground a few kelvin
     around `ground_temp_c` (dry soil warmer than grass), cooler in the tables' shadows."""
-    look = _GROUNDS[scene.ground]
+    look = GROUNDS[scene.ground]
     g = ground.sample_ground(geo.image_from_world, width, height, geo.gsd_min_m,
                              world_seed=scene.world_seed, fine_weight=look.thermal_k,
                              coarse_weight=look.thermal_k)
@@ -427,6 +302,6 @@ def _thermal_canvas(geo: _Geometry, plant: Sequence[tables.Table], scene: ViewSc
         shaded = np.subtract(np.float32(255.0), light, dtype=np.float32)
         cv2.scaleAdd(shaded, -6.0 / 255.0, kelvin, dst=kelvin)
     for t, tx, image_from_texel in _visible(geo, plant, scene.module):
-        tables.paste([kelvin], [_thermal_table(t, tx, scene)], [[1.0]],
+        tables.paste([kelvin], [thermal_table(t, tx, scene)], [[1.0]],
                      tx.separable(whole=1.0), image_from_texel)
     return kelvin
