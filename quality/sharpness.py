@@ -28,7 +28,10 @@ isothermal against modules 5–20 K warmer, so its weak tiles hold faint texture
 not soft edges, and they carry the blur of frames the modules fill only partly (at 10 %,
 8 px of vertical motion on the real Quad-Cropper frame scores 0.445 instead of 0.35, at
 the 0.45 limit; false rejects on rendered thermal views stay at 0–0.2 % either way).
-`python -m bench bench_quality` prints the false rejects and recall before and after.
+The price is in the row of the table above: the half-smeared frames whose smear covers
+only weak tiles now pass. `python -m bench bench_quality` prints the false rejects and
+recall before and after, per defect, on generated frames, on views rendered from
+generated plants and on the real frames.
 
 Evidence (`python -m bench bench_quality`: 200 generated frames per kind, good ones with
 ≤ 2 px motion and ≤ 1 px defocus against ≥ 6 px motion, ≥ 3 px defocus or half the
@@ -41,7 +44,8 @@ frame smeared by ≥ 8 px; AUC / best balanced accuracy):
     high-frequency energy fraction            0.951 / 0.901  0.851 / 0.786
     energy ratio, isotropic, whole frame      0.867 / 0.816  0.873 / 0.863
     energy ratio, isotropic, tiles            0.957 / 0.903  0.940 / 0.903
-    energy ratio, directional, tiles (this)   0.984 / 0.951  0.989 / 0.958
+    energy ratio, directional, tiles (this)   0.965 / 0.942  0.989 / 0.958
+    (with the former 5 % tile floor in RGB)   0.984 / 0.951
 
 Absolute measures (Laplacian, Tenengrad, HF energy) follow scene texture and noise more
 than blur; whole-frame scores miss half-smeared frames. Also tried and dropped: peak-

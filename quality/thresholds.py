@@ -9,9 +9,11 @@ The defaults were chosen by `quality.calibrate.propose` on generated labelled se
 (`quality.synth.dataset`, defect strengths past the guard bands), rounded, and checked
 against the real frames in `data/pv-images/`: all pass, and the same frames blurred
 (8 px of motion, 3–4 px of defocus) or glared in code all fail. On 500 fresh generated
-frames per kind they give precision/recall 0.96/0.96 (RGB) and 0.98/0.97 (thermal);
-`python -m bench bench_quality` prints the current figures. See each field's comment
-for what a value means.
+frames per kind they give precision/recall 0.97/0.96 (RGB) and 0.98/0.97 (thermal). On
+1000 views of generated plants rendered through 640×512 cameras (`quality.synth.viewset`)
+they reject 0.8 % of the clean RGB frames and 0.2 % of the thermal ones, and catch 96 %
+and 94 % of the degraded ones; `python -m bench bench_quality` prints the current figures.
+See each field's comment for what a value means.
 """
 
 from __future__ import annotations
