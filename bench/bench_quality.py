@@ -37,13 +37,13 @@ from numpy.typing import NDArray
 
 import quality
 from bench import quality_sets
-from coverage.camera import PRESETS
 from quality import frames, sharpness
 from quality.calibrate import evaluate
 from quality.io import read_frame
 from quality.synth import Defects, optics, plants, render, render_view
 from quality.synth.dataset import LabelledFrame, labelled_frames
 from quality.synth.viewset import labelled_views
+from survey.camera import PRESETS
 
 QUICK = bool(os.environ.get("PVSWARM_BENCH_QUICK"))
 SET_SIZE = 60 if QUICK else 500

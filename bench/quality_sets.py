@@ -4,8 +4,8 @@ tile's structure no longer vote, and `min_sharpness` went from 0.85 to 0.875; th
 unchanged), in the same run.
 
 Rendered sets are views of generated plants (`quality.synth.viewset`) through the
-cameras of `coverage.camera`; their homographies come from
-`coverage.projection.ground_to_image`, as the simulation's will.
+cameras of `survey.camera`; their homographies come from
+`survey.projection.ground_to_image`, as the simulation's will.
 """
 
 from __future__ import annotations
@@ -18,11 +18,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 import quality
-from coverage.camera import PRESETS, CameraModel
-from coverage.projection import Pose, ground_to_image
 from quality import frames, sharpness
 from quality.synth.dataset import LabelledFrame
 from quality.synth.viewset import Project
+from survey.camera import PRESETS, CameraModel
+from survey.projection import Pose, ground_to_image
 
 #: the defaults before the fix
 FORMER_MIN_SHARPNESS = {"rgb": 0.85, "thermal": 0.45}
@@ -33,7 +33,7 @@ ALTITUDES_M = (25.0, 50.0)  # 2.3-4.6 cm/px with these optics
 
 
 def projector(camera: CameraModel) -> Project:
-    """Pose keywords (those of `coverage.projection.Pose`) to the camera's homography."""
+    """Pose keywords (those of `survey.projection.Pose`) to the camera's homography."""
     def project(**pose: float) -> NDArray[np.float64]:
         return ground_to_image(camera, Pose(**pose))
     return project

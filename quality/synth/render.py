@@ -85,7 +85,11 @@ def expose_rgb(radiance: optics.FloatImage | list[optics.FloatImage], optics_sig
                                 intensity=g.intensity)
         for p in planes:
             cv2.add(p, spot, dst=p)
-    planes = [_apply_optics(p, optics_sigma, defects) for p in planes]
+    for p in planes:  # the lens's own point spread, in place (a fresh frame-sized array
+        # costs its page faults: a tenth of a second per plane at 20 MP)
+        if optics_sigma > 0.0:
+            cv2.GaussianBlur(p, (0, 0), optics_sigma, dst=p, borderType=cv2.BORDER_REFLECT)
+    planes = [_apply_optics(p, 0.0, defects) for p in planes]
     gain = float(rng.uniform(0.9, 1.25)) * 2.0**defects.exposure_ev
     sigma = NOMINAL_RGB_NOISE if defects.noise is None else defects.noise
     return optics.srgb_encode(planes, gain=gain, noise_sigma=sigma, rng=rng)

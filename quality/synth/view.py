@@ -2,7 +2,7 @@
 
 The caller gives the 3×3 homography from ground ENU metres (east, north, 1) to pixels
 (u, v, 1), with (0, 0) at the top-left corner of the image and a pixel's centre at +0.5:
-the convention of `coverage.projection.ground_to_image(camera, pose)`, which is how the
+the convention of `survey.projection.ground_to_image(camera, pose)`, which is how the
 simulation gets it. Tables are polygons in the same ENU metres (the plant's tables near
 the frame; the rest are skipped cheaply). Nothing here knows about cameras or poses: a
 homography in, pixels out, deterministic for the same arguments.
@@ -219,7 +219,7 @@ def render_view(homography: NDArray[np.floating], size: tuple[int, int],
     counts (`bits=8`: an 8-bit auto-gain preview).
 
     `homography`: ground ENU (east, north, 1) → pixels, corner-origin pixel coordinates
-    (`coverage.projection.ground_to_image`). `size`: (width, height). `tables_enu`: table
+    (`survey.projection.ground_to_image`). `size`: (width, height). `tables_enu`: table
     polygons, each N×2 ENU metres. `defects`: capture defects (default none). `seed`: the
     frame's own randomness (sensor noise, auto-exposure); the plant's look is `scene`'s.
     ValueError for a bad homography (singular, or the frame sees the horizon), size,

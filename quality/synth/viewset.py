@@ -5,7 +5,7 @@ flight has: over the plant, heading along the rows (sometimes across), a few deg
 nadir, at an altitude drawn from `altitudes_m`. The caller turns a pose into the
 homography, so this module needs no camera model: `project(east_m=, north_m=, up_m=,
 heading_deg=, pitch_deg=, roll_deg=)` returns the 3×3 ground-to-image matrix (for example
-`coverage.projection.ground_to_image(camera, Pose(**pose))`).
+`survey.projection.ground_to_image(camera, Pose(**pose))`).
 
 Good frames carry a flight's nuisances and bad frames one clear defect, drawn exactly as
 the generic labelled set draws them (`quality.synth.dataset`: the same guard bands, the
@@ -66,7 +66,7 @@ def random_view_scene(kind: Kind, rng: np.random.Generator) -> ViewScene:
 
 def random_pose(plant: Plant, rng: np.random.Generator,
                 altitudes_m: tuple[float, float]) -> dict[str, float]:
-    """A survey pose over `plant` (keyword arguments of `coverage.projection.Pose`)."""
+    """A survey pose over `plant` (keyword arguments of `survey.projection.Pose`)."""
     extent = max(float(np.abs(np.concatenate(plant.tables)).max()), 1.0)
     heading = plant.row_heading_deg + (90.0 if rng.random() < ACROSS_ROWS else 0.0)
     heading += float(rng.choice([0.0, 180.0])) + float(rng.uniform(-3.0, 3.0))

@@ -1,7 +1,7 @@
 """The view renderer: tables where the homography puts them, the same ground in every frame,
 radiometric thermal counts, real anomalies, and clear errors for bad input.
 
-Homographies come from `coverage.projection.ground_to_image`, as the simulation's do.
+Homographies come from `survey.projection.ground_to_image`, as the simulation's do.
 """
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from coverage.camera import PRESETS, CameraModel
-from coverage.projection import Pose, ground_to_image
 from quality.synth import Defects, ViewScene, render_view
 from quality.synth.tables import ModuleSpec, table_from_polygon
+from survey.camera import PRESETS, CameraModel
+from survey.projection import Pose, ground_to_image
 
 THERMAL = PRESETS["thermal-640"]
 RGB_640 = CameraModel("rgb-640", "rgb", 640, 512, 12.0, 13.0, 1.0)  # thermal's optics
