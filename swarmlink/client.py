@@ -40,7 +40,7 @@ class SwarmLinkClient:
     @property
     def peers(self) -> frozenset[str]:
         """Drone peers reachable now, not including this node; operators are never peers."""
-        return self._core.table.peers
+        return self._core.peers
 
     def register(
         self, msg_type: type[M], callback: Callable[[M, str], Awaitable[None] | None]

@@ -9,10 +9,13 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal
 
+from swarmlink.heartbeat import MAX_LEASE_MS, MIN_LEASE_MS
+
 Role = Literal["drone", "operator"]
 
 _ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.\-]{0,63}")
 MIN_SECRET_BYTES = 16
+DEFAULT_MAX_PAYLOAD = 64 * 1024
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -22,11 +25,12 @@ class SwarmLinkConfig:
     `drone_id` and `fleet_id` become Zenoh key chunks, so they are restricted to
     letters, digits, `_`, `.` and `-`. `fleet_secret` authenticates every
     message (HMAC-SHA256) and must be at least 16 bytes. `lease_ms` is the Zenoh
-    link lease this node announces: peers declare it lost that long after it
-    falls silent. `staleness_s` bounds how old (or how far in the future, by
-    the receiver's clock) a message's send time may be; it is the replay window
-    for receivers that have never seen the sender. `incarnation` overrides the
-    default (wall-clock microseconds at start), e.g. with a persisted counter.
+    link lease this node announces and the one its heartbeats announce (it beats
+    four times per lease): peers declare it lost at most the lease plus one
+    heartbeat interval after it falls silent. `staleness_s` bounds how old (or
+    how far in the future, by the receiver's clock) a message's send time may
+    be. `incarnation` overrides the default (wall-clock microseconds at start),
+    e.g. with a persisted counter; it must differ at every start.
     `express` sends each frame at once instead of letting Zenoh batch; batching
     measured as fast for lone messages and twice the throughput in bursts.
     """
@@ -41,7 +45,7 @@ class SwarmLinkConfig:
     multicast_interface: str | None = None
     zenoh_config: Path | None = None
     lease_ms: int = 1000
-    max_payload: int = 64 * 1024
+    max_payload: int = DEFAULT_MAX_PAYLOAD
     staleness_s: float = 30.0
     incarnation: int | None = None
     express: bool = False
@@ -65,8 +69,10 @@ class SwarmLinkConfig:
             object.__setattr__(self, name, tuple(value))
         if self.zenoh_config is not None:
             object.__setattr__(self, "zenoh_config", Path(self.zenoh_config))
-        if not isinstance(self.lease_ms, int) or not 100 <= self.lease_ms <= 600_000:
-            raise ValueError(f"lease_ms {self.lease_ms!r} must be an int in 100..600000")
+        if not isinstance(self.lease_ms, int) or not MIN_LEASE_MS <= self.lease_ms <= MAX_LEASE_MS:
+            raise ValueError(
+                f"lease_ms {self.lease_ms!r} must be an int in {MIN_LEASE_MS}..{MAX_LEASE_MS}"
+            )
         if not isinstance(self.max_payload, int) or not 1 <= self.max_payload <= 16 * 2**20:
             raise ValueError(f"max_payload {self.max_payload!r} must be in 1..16 MiB")
         if not isinstance(self.staleness_s, int | float) or not (

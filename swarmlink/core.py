@@ -1,11 +1,29 @@
-"""What every node does whatever moves its frames: seal, admit, decode, dispatch, track peers.
+"""What every node does whatever moves its frames: seal, screen, deliver, beat, track peers.
 
-A transport (Zenoh or in-process) gives the core a `transmit(frame)` function
-and feeds it, on the event loop, the frames and liveliness changes it sees.
+A transport (Zenoh or in-process) gives the core a `transmit(frame)` function and a `wake()`
+function (call `poll` soon), feeds it the frames and liveliness changes it sees, and calls
+`poll(now)` again at the time each `poll` returns.
+An incoming frame goes through two steps: `screen_locked` (authenticity, fleet, sender,
+freshness, heartbeat verification; safe on a transport thread, under `lock`) and `deliver`
+(membership events, decoding, dispatch; on the event loop). The Zenoh transport screens as
+frames arrive, so a flood of forged or replayed frames never takes a place in its inbox.
+
+Which messages are fresh: the replay guard takes each (incarnation, number) of a sender once.
+A receiver that just started knows no sender, so it also asks of a sender whose incarnation it
+has not verified (see `membership`) that the message was sent after the receiver started, by
+the sender's clock: a recording made before is refused (`unverified`). Once verified, the
+sender's heartbeat has raised the guard's floor to its last message number, so a recording of
+anything it sent before is a `duplicate`. A sender whose clock lags is heard from its
+verifying heartbeat on, within a round trip of meeting.
 """
 
 from __future__ import annotations
 
+import collections
+import dataclasses
+import functools
+import math
+import threading
 import time
 from collections.abc import Awaitable, Callable, Collection
 from typing import Any, Literal
@@ -15,17 +33,38 @@ import msgspec
 from swarmlink.config import SwarmLinkConfig
 from swarmlink.dispatch import Callback, Lanes
 from swarmlink.envelope import FORMAT, DropReason, Envelope, FrameCodec, Rejected
-from swarmlink.membership import MembershipEvent, MembershipTable, Token, parse_token
+from swarmlink.heartbeat import Heartbeat, interval_ms
+from swarmlink.membership import Membership, MembershipEvent, Token, parse_token
 from swarmlink.messages import Message, MessageRegistry, UnknownMessageType, type_key
 from swarmlink.metrics import UNKNOWN_TYPE, RateLimitedLog, SwarmLinkMetrics, default_logger
 from swarmlink.replay import ReplayGuard
 
 MembershipCallback = Callable[[MembershipEvent], Awaitable[None] | None]
 _State = Literal["new", "running", "halted", "stopped"]
+_BEATS = "heartbeats"  # the replay-guard stream of a sender's heartbeats
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class Admitted:
+    """A frame that passed screening: authentic, of this fleet, fresh; `arrival` is monotonic.
+
+    `skipped`: frames of the sender that never arrived before it; `news`: its incarnation was
+    not known here (answer with a heartbeat); `beat`: the heartbeat it carries, if one.
+    """
+
+    envelope: Envelope
+    arrival: float
+    skipped: int
+    news: bool
+    beat: Heartbeat | None
 
 
 class NodeCore:
-    """Transport-independent state of one node; every method runs on the node's event loop."""
+    """Transport-independent state of one node.
+
+    Every method runs on the node's event loop except `screen_locked`, `defer_drop` and
+    `check_token`, which a transport thread may call (the first two holding `lock`).
+    """
 
     def __init__(
         self,
@@ -33,25 +72,43 @@ class NodeCore:
         transmit: Callable[[bytes], None],
         *,
         clock: Callable[[], float] = time.time,
+        monotonic: Callable[[], float] = time.monotonic,
+        transmit_beat: Callable[[bytes], None] | None = None,
+        wake: Callable[[], None] = lambda: None,
     ) -> None:
+        """`transmit_beat` carries periodic heartbeats (default: `transmit`)."""
         self.config = config
         self.self_id = config.drone_id
         self.incarnation = (
             config.incarnation if config.incarnation is not None else time.time_ns() // 1000
         )
+        self.lock = threading.Lock()
         self.registry = MessageRegistry()
         self.codec = FrameCodec(config.fleet_secret, config.max_payload)
-        self.table = MembershipTable(self.self_id)
-        self.metrics = SwarmLinkMetrics(lambda: self.table.peers)
+        self.interval_s = interval_ms(config.lease_ms) / 1000
+        self.membership = Membership(
+            self.self_id, self.incarnation, forget_s=config.staleness_s, nudge_s=self.interval_s
+        )
+        self.metrics = SwarmLinkMetrics(lambda: self.membership.peers)
         self.log = default_logger(drone_id=self.self_id, fleet_id=config.fleet_id)
         self._limited = RateLimitedLog(self.log)
         self._guard = ReplayGuard(config.staleness_s)
         self._lanes = Lanes(self._callback_failed)
         self._handlers: dict[tuple[str, int], tuple[Callback, ...]] = {}
         self._membership_handlers: tuple[Callback, ...] = ()
+        self._beat_decoder = msgspec.msgpack.Decoder(Heartbeat)
         self._transmit = transmit
+        self._transmit_beat = transmit_beat or transmit
         self._clock = clock
+        self._monotonic = monotonic
         self._seq = 0
+        self._beat_seq = 0
+        self._next_beat = -math.inf
+        self.started_at = math.inf  # wall clock, set by start()
+        self._beat_wanted = False
+        self._wake = wake
+        self._deferred: collections.Counter[tuple[str, DropReason]] = collections.Counter()
+        self._deferred_detail: dict[DropReason, str] = {}
         self.state: _State = "new"
 
     # -- behaviour side -------------------------------------------------------------------
@@ -59,6 +116,8 @@ class NodeCore:
     def register(self, msg_type: type[Message], callback: Callback) -> None:
         if not callable(callback):
             raise TypeError("callback must be callable")
+        if type_key(msg_type)[0] == Heartbeat.TYPE:
+            raise TypeError(f"{Heartbeat.TYPE} is SwarmLink's own message type")
         self.registry.add(msg_type)
         key = type_key(msg_type)
         self._handlers[key] = (*self._handlers.get(key, ()), callback)
@@ -83,6 +142,8 @@ class NodeCore:
         if to == ():
             return
         self.registry.validate(msg)
+        if self._beat_wanted:
+            self._beat(periodic=False)  # what this node heard of is named before it speaks
         payload = self.registry.encode(msg)
         if len(payload) > self.config.max_payload:
             raise ValueError(
@@ -90,13 +151,18 @@ class NodeCore:
                 f"{self.config.max_payload}"
             )
         self._seq += 1
-        envelope = Envelope(
-            FORMAT, self.config.fleet_id, self.self_id, self.incarnation, self._seq,
-            self._clock(), to, name, version, payload,
-        )
-        frame = self.codec.seal(envelope)
+        frame = self._seal(name, version, payload, to, self._seq)
         self.metrics.of(name).sent += 1
         self._transmit(frame)
+
+    def _seal(
+        self, name: str, version: int, payload: bytes, to: tuple[str, ...] | None, seq: int
+    ) -> bytes:
+        envelope = Envelope(
+            FORMAT, self.config.fleet_id, self.self_id, self.incarnation, seq, self._clock(),
+            to, name, version, payload,
+        )
+        return self.codec.seal(envelope)
 
     def _destinations(self, peers: Collection[str] | None) -> tuple[str, ...] | None:
         if peers is None:
@@ -110,9 +176,58 @@ class NodeCore:
         ids.discard(self.self_id)
         return tuple(sorted(ids))
 
+    # -- heartbeats and time ----------------------------------------------------------------
+
+    def _want_beat(self) -> None:
+        """Beat soon, and in any case before the next message: many reasons make one beat."""
+        if not self._beat_wanted:
+            self._beat_wanted = True
+            self._wake()
+
+    def _beat(self, *, periodic: bool) -> None:
+        """Send a heartbeat naming every node this one has heard of (trimmed to max_payload)."""
+        self._beat_wanted = False
+        with self.lock:
+            heard = self.membership.heard(self._monotonic())
+        lease_ms = self.config.lease_ms
+        while True:
+            beat = Heartbeat(member=self.config.is_drone, seq=self._seq, lease_ms=lease_ms,
+                             interval_ms=interval_ms(lease_ms), heard=heard)
+            payload = self.registry.encode(beat)
+            if len(payload) <= self.config.max_payload or not heard:
+                break
+            heard = dict(list(heard.items())[: len(heard) // 2])
+        self._beat_seq += 1
+        frame = self._seal(Heartbeat.TYPE, Heartbeat.VERSION, payload, None, self._beat_seq)
+        self.metrics.heartbeats.sent += 1
+        self.metrics.heartbeats.bytes_sent += len(frame)
+        (self._transmit_beat if periodic else self._transmit)(frame)
+
+    def poll(self, now: float, *, stalled_s: float = 0.0) -> float:
+        """Beat if due, lose peers whose evidence ran out; returns when to be polled next.
+
+        `stalled_s`: how long the transport itself could deliver nothing (in-process, where
+        the network is the event loop); that time does not count against the peers.
+        """
+        if self.state != "running":
+            return math.inf
+        if stalled_s > 0:
+            with self.lock:
+                self.membership.postpone(stalled_s)
+        if self._beat_wanted:
+            self._beat(periodic=False)
+        elif now >= self._next_beat:
+            self._beat(periodic=True)
+            self._next_beat = now + self.interval_s
+        with self.lock:
+            events = self.membership.expire(now)
+            next_expiry = self.membership.next_expiry()
+        self._emit(events)
+        return min(self._next_beat, next_expiry)
+
     # -- transport side -------------------------------------------------------------------
 
-    @property
+    @functools.cached_property
     def own_token(self) -> Token | None:
         """The liveliness token this node declares; operators declare none."""
         if not self.config.is_drone:
@@ -123,6 +238,7 @@ class NodeCore:
     def start(self) -> None:
         if self.state != "new":
             raise RuntimeError("a swarmlink node can be started once")
+        self.started_at = self._clock()
         self.state = "running"
 
     def halt(self) -> None:
@@ -140,43 +256,106 @@ class NodeCore:
 
     @property
     def busy(self) -> bool:
-        return self._lanes.busy
+        """An async callback is running or a heartbeat is about to be sent."""
+        return self._lanes.busy or self._beat_wanted
+
+    @property
+    def peers(self) -> frozenset[str]:
+        with self.lock:
+            return self.membership.peers
 
     def receive_frame(self, frame: bytes, key_sender: str | None = None) -> None:
-        """Admit one frame from the transport; anything wrong is counted and logged, not raised."""
+        """Screen and deliver one frame; anything wrong is counted and logged, not raised."""
         if self.state != "running":
             return
         try:
-            self._admit(frame, key_sender)
+            with self.lock:
+                admitted = self.screen_locked(frame, key_sender)
+        except Rejected as rejected:
+            self._drop(rejected)
+            return
+        except Exception as exc:  # a bug here must cost one frame, never the node
+            self._drop(Rejected(DropReason.INTERNAL, repr(exc)))
+            return
+        self.deliver(admitted)
+
+    def screen_locked(self, frame: bytes, key_sender: str | None) -> Admitted:
+        """Authenticate and check one frame's freshness (caller holds `lock`); raises Rejected."""
+        envelope = self.codec.open(frame)
+        name, sender, incarnation = envelope.type, envelope.sender, envelope.incarnation
+        if envelope.fleet != self.config.fleet_id:
+            raise Rejected(DropReason.WRONG_FLEET, envelope.fleet, name)
+        if key_sender is not None and key_sender != sender:
+            raise Rejected(DropReason.SENDER_MISMATCH, f"{key_sender} != {sender}", name)
+        if sender == self.self_id:
+            raise Rejected(DropReason.OWN_ID, "another node uses this drone id", name)
+        beat = self._decode_beat(envelope) if name == Heartbeat.TYPE else None
+        membership = self.membership
+        if (beat is None and not membership.is_verified(sender, incarnation)
+                and envelope.sent_at < self.started_at):
+            raise Rejected(DropReason.UNVERIFIED, f"{sender} incarnation {incarnation}: sent "
+                           "before this node started, by a sender not yet verified", name)
+        now = self._clock()
+        try:
+            skipped = self._guard.admit(
+                (sender, _BEATS) if beat is not None else sender, incarnation, envelope.seq,
+                envelope.sent_at, now,
+            )
+        except Rejected as rejected:
+            rejected.type_name = name
+            raise
+        arrival = self._monotonic()
+        news = membership.heard_of(sender, incarnation, arrival)
+        if beat is not None:
+            skipped = 0
+            if membership.verify(sender, incarnation, beat):
+                skipped = self._guard.raise_floor(sender, incarnation, beat.seq, now)
+        membership.touch(sender, incarnation, arrival)
+        return Admitted(envelope, arrival, skipped, news, beat)
+
+    def defer_drop(self, rejected: Rejected) -> None:
+        """Count a frame refused on a transport thread (caller holds `lock`); see flush_drops."""
+        self._deferred[(rejected.type_name, rejected.reason)] += 1
+        self._deferred_detail[rejected.reason] = rejected.detail
+
+    def flush_drops(self) -> None:
+        """Count and log, on the loop, what transport threads refused since the last flush."""
+        with self.lock:
+            deferred, self._deferred = self._deferred, collections.Counter()
+            details, self._deferred_detail = self._deferred_detail, {}
+        for (type_name, reason), count in deferred.items():
+            self._drop(Rejected(reason, details.get(reason, ""), type_name), count)
+
+    def deliver(self, admitted: Admitted) -> None:
+        """Verify, decode and dispatch a screened frame; anything wrong is counted and logged."""
+        if self.state != "running":
+            return
+        try:
+            self._deliver(admitted)
         except Rejected as rejected:
             self._drop(rejected)
         except Exception as exc:  # a bug here must cost one frame, never the node
             self._drop(Rejected(DropReason.INTERNAL, repr(exc)))
 
-    def _admit(self, frame: bytes, key_sender: str | None) -> None:
-        envelope = self.codec.open(frame)
-        name = envelope.type
-        if envelope.fleet != self.config.fleet_id:
-            raise Rejected(DropReason.WRONG_FLEET, envelope.fleet, name)
-        if key_sender is not None and key_sender != envelope.sender:
-            raise Rejected(DropReason.SENDER_MISMATCH, f"{key_sender} != {envelope.sender}", name)
-        if envelope.sender == self.self_id:
-            raise Rejected(DropReason.OWN_ID, "another node uses this drone id", name)
-        now = self._clock()
-        try:
-            skipped = self._guard.admit(
-                envelope.sender, envelope.incarnation, envelope.seq, envelope.sent_at, now
-            )
-        except Rejected as rejected:
-            rejected.type_name = name
-            raise
-        self.metrics.last_seen[envelope.sender] = now
-        if skipped:
-            self.metrics.gaps[envelope.sender] += skipped
+    def _deliver(self, admitted: Admitted) -> None:
+        envelope, sender, name = admitted.envelope, admitted.envelope.sender, admitted.envelope.type
+        with self.lock:
+            events = self.membership.evidence(sender, envelope.incarnation, admitted.arrival)
+        if admitted.news or (events and events[-1].kind == "joined"):
+            # Named before anything else this node sends once it heard of it; and a peer that
+            # (re)joins here hears back at once: both ends see each other within a round trip.
+            self._want_beat()
+        self.metrics.last_seen[sender] = self._clock()
+        self._emit(events)
+        if admitted.skipped:
+            self.metrics.gaps[sender] += admitted.skipped
             self._limited.warning(
-                f"gap:{envelope.sender}", "swarmlink.gap", peer=envelope.sender,
-                missing=skipped, seq=envelope.seq,
+                f"gap:{sender}", "swarmlink.gap", peer=sender, missing=admitted.skipped,
+                seq=envelope.seq,
             )
+        if admitted.beat is not None:
+            self.metrics.heartbeats.delivered += 1
+            return
         if envelope.to is not None and self.self_id not in envelope.to:
             self.metrics.not_addressed += 1
             return
@@ -193,7 +372,16 @@ class NodeCore:
                 UnknownMessageType) as exc:
             raise Rejected(DropReason.INVALID, str(exc), name) from None
         self.metrics.of(name).delivered += 1
-        self._lanes.submit(envelope.sender, handlers, (msg, envelope.sender))
+        self._lanes.submit(sender, handlers, (msg, sender))
+
+    def _decode_beat(self, envelope: Envelope) -> Heartbeat:
+        if envelope.version != Heartbeat.VERSION:
+            raise Rejected(DropReason.BAD_VERSION, f"heartbeat v{envelope.version}",
+                           envelope.type)
+        try:
+            return self._beat_decoder.decode(envelope.payload)
+        except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+            raise Rejected(DropReason.INVALID, str(exc), envelope.type) from None
 
     def dropped_unread(self, count: int) -> None:
         """`count` frames the transport had to drop before reading them (its inbox was full)."""
@@ -201,7 +389,7 @@ class NodeCore:
 
     def _drop(self, rejected: Rejected, count: int = 1) -> None:
         type_name = rejected.type_name
-        known = self.registry.knows_name(type_name)
+        known = self.registry.knows_name(type_name) or type_name == Heartbeat.TYPE
         counters = self.metrics.of(type_name if known else UNKNOWN_TYPE)
         counters.dropped[rejected.reason.value] += count
         self._limited.warning(
@@ -209,14 +397,30 @@ class NodeCore:
             reason=rejected.reason.value, type=type_name[:128], detail=rejected.detail[:200],
         )
 
-    def token_changed(self, alive: bool, key: str) -> None:
-        """A liveliness token under the fleet's prefix appeared (alive) or disappeared."""
-        if self.state != "running":
-            return
+    def check_token(self, key: str) -> Token | None:
+        """The token a liveliness key names if its tag is right (thread-safe), else None."""
         token = parse_token(self.config, key)
         if token is None or not self.codec.token_ok(token.drone_id, token.incarnation, token.tag):
-            self.metrics.bad_tokens += 1
-            self._limited.warning("token", "swarmlink.bad_token", key=key[:200])
+            return None
+        return token
+
+    def bad_tokens(self, count: int, key: str) -> None:
+        self.metrics.bad_tokens += count
+        self._limited.warning("token", "swarmlink.bad_token", key=key[:200])
+
+    def token_changed(self, alive: bool, key: str) -> None:
+        """A liveliness key under the fleet's prefix appeared (alive) or disappeared."""
+        if self.state != "running":
+            return
+        token = self.check_token(key)
+        if token is None:
+            self.bad_tokens(1, key)
+            return
+        self.token_event(alive, token)
+
+    def token_event(self, alive: bool, token: Token) -> None:
+        """A checked token appeared or disappeared: a hint, see `membership`."""
+        if self.state != "running":
             return
         if token.drone_id == self.self_id:
             if token.incarnation != self.incarnation and alive:
@@ -224,16 +428,24 @@ class NodeCore:
                     "own_id", "swarmlink.duplicate_drone_id", incarnation=token.incarnation
                 )
             return
-        if alive:
-            self.metrics.last_seen[token.drone_id] = self._clock()
-            events = self.table.appeared(token.drone_id, token.incarnation)
-        else:
-            events = self.table.disappeared(token.drone_id, token.incarnation)
+        with self.lock:
+            if alive:
+                answer = self.membership.token_appeared(
+                    token.drone_id, token.incarnation, self._monotonic()
+                )
+                events = []
+            else:
+                answer = False
+                events = self.membership.token_gone(token.drone_id, token.incarnation)
+        if answer:
+            self._want_beat()
         self._emit(events)
 
     def links_lost(self) -> None:
         """This node lost every link at once (its own session or process stalled)."""
-        self._emit(self.table.clear())
+        with self.lock:
+            events = self.membership.clear()
+        self._emit(events)
 
     def _emit(self, events: list[MembershipEvent]) -> None:
         for event in events:
@@ -251,6 +463,7 @@ class NodeCore:
 
     def stats(self) -> dict[str, Any]:
         """Metrics snapshot plus queue figures."""
+        self.flush_drops()
         snapshot = self.metrics.snapshot()
         snapshot["callback_backlog"] = self._lanes.backlog()
         snapshot["incarnation"] = self.incarnation

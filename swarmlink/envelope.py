@@ -54,6 +54,7 @@ class DropReason(enum.StrEnum):
     UNKNOWN_TYPE = "unknown_type"
     BAD_VERSION = "bad_version"
     INVALID = "invalid"
+    UNVERIFIED = "unverified"  # its sender's incarnation has not proven it is alive now
     INTERNAL = "internal_error"
     OVERLOAD = "overload"  # arrived faster than the node could read; dropped unread
 
@@ -123,7 +124,11 @@ class FrameCodec:
         return envelope
 
     def token_tag(self, drone_id: str, incarnation: int) -> str:
-        """A hex tag proving a liveliness token was declared by a holder of the fleet secret."""
+        """A hex tag showing a liveliness token was made by a holder of the fleet secret.
+
+        It is the same for the whole incarnation, so anyone who sees the token can copy it:
+        a token is a hint, and membership rests on heartbeats (see `membership`).
+        """
         text = f"{drone_id}/{incarnation}".encode()
         return hmac.digest(self._token_key, text, hashlib.sha256)[:16].hex()
 

@@ -8,7 +8,10 @@ modelled as TCP does it under Zenoh: a lost frame is retransmitted after
 a peer that stops cleanly is lost at once, a killed one after `kill_detect_s`,
 a frozen or partitioned one after its own lease. Frames that cannot reach
 their receiver (partition, frozen or killed node) are dropped, which the
-receiver later sees as a sequence gap.
+receiver later sees as a sequence gap. Nodes beat as over Zenoh (membership
+needs their heartbeats); a frozen node does nothing until thawed. Periodic
+heartbeats take the base delay only (no jitter or loss, so they leave the
+random model of the other frames alone) and `settle` does not wait for them.
 """
 
 from __future__ import annotations
@@ -33,11 +36,14 @@ class InProcNode(BaseNode):
     """A node attached to an InProcNetwork; same interface as SwarmLinkNode."""
 
     def __init__(self, network: InProcNetwork, config: SwarmLinkConfig) -> None:
-        super().__init__(NodeCore(config, self._transmit, clock=network.clock))
+        super().__init__(NodeCore(config, self._transmit, clock=network.clock,
+                                  transmit_beat=self._transmit_beat, wake=self._wake))
         self._network = network
         self.gone: _Gone | None = None
         self.frozen_at: float | None = None
         self.attached = False
+        self._poll_handle: asyncio.Handle | None = None
+        self._poll_due = float("inf")
 
     @property
     def core(self) -> NodeCore:
@@ -46,13 +52,42 @@ class InProcNode(BaseNode):
     def _transmit(self, frame: bytes) -> None:
         self._network._route(self, frame)
 
+    def _transmit_beat(self, frame: bytes) -> None:
+        self._network._route(self, frame, background=True)
+
+    def _wake(self) -> None:
+        if self._poll_handle is not None:
+            self._poll_handle.cancel()
+        loop = asyncio.get_running_loop()
+        self._poll_due = loop.time()
+        self._poll_handle = loop.call_soon(self.poll)
+
+    def poll(self) -> None:
+        """Let the core beat and expire peers, then re-arm for its next deadline."""
+        if self._poll_handle is not None:
+            self._poll_handle.cancel()
+        self._poll_handle = None
+        if not self.attached or self.frozen_at is not None:
+            return  # a frozen node is polled again when it is thawed
+        loop = asyncio.get_running_loop()
+        now = loop.time()
+        late = now - self._poll_due  # the loop was busy: no frame moved meanwhile either
+        stalled = late if late > self._core.interval_s else 0.0
+        wake = self._core.poll(now, stalled_s=stalled)
+        self._poll_due = wake
+        if wake != float("inf"):
+            self._poll_handle = loop.call_at(wake, self.poll)
+
     async def start(self) -> None:
         self._core.start()
         self._network._attach(self)
+        self.poll()
 
     async def stop(self) -> None:
         if self.attached:
             self._network._detach(self, "stopped")
+        if self._poll_handle is not None:
+            self._poll_handle.cancel()
         await self._core.close()
 
 
@@ -60,7 +95,7 @@ class _Link:
     __slots__ = ("last_due", "queue", "timer")
 
     def __init__(self) -> None:
-        self.queue: collections.deque[tuple[float, bytes]] = collections.deque()
+        self.queue: collections.deque[tuple[float, bytes, bool]] = collections.deque()
         self.timer: asyncio.TimerHandle | None = None
         self.last_due = 0.0
 
@@ -164,6 +199,7 @@ class InProcNetwork:
                 self._told = {pair for pair in self._told if pair[0] is not node}
                 node.core.links_lost()
             node.frozen_at = None
+            node.poll()
         self._resync()
 
     def inject(self, drone_id: str, frame: bytes, *, key_sender: str | None = None) -> None:
@@ -182,9 +218,10 @@ class InProcNetwork:
         quiet_rounds = 0
         while quiet_rounds < 3:
             busy = (
-                any(link.queue for link in self._links.values())
+                any(not background for link in self._links.values()
+                    for _, _, background in link.queue)
                 or bool(self._pending)
-                or any(node.core.busy for node in self._nodes)
+                or any(node.core.busy for node in self._nodes if node.frozen_at is None)
             )
             quiet_rounds = 0 if busy else quiet_rounds + 1
             if busy and loop.time() > deadline:
@@ -237,7 +274,7 @@ class InProcNetwork:
 
     # -- frames -----------------------------------------------------------------------------
 
-    def _route(self, src: InProcNode, frame: bytes) -> None:
+    def _route(self, src: InProcNode, frame: bytes, background: bool = False) -> None:
         for tap in self._taps:
             tap(src.self_id, frame)
         loop = self._loop()
@@ -250,9 +287,9 @@ class InProcNetwork:
                     self.stats["dropped"] += 1
                 continue
             delay = self._delay_s
-            if self._jitter_s:
+            if self._jitter_s and not background:
                 delay += self._rng.uniform(0.0, self._jitter_s)
-            if self._loss and self._rng.random() < self._loss:
+            if self._loss and not background and self._rng.random() < self._loss:
                 delay += self._retransmit_s
                 self.stats["retransmitted"] += 1
             link = self._links.get((src, dst))
@@ -260,7 +297,7 @@ class InProcNetwork:
                 link = self._links[(src, dst)] = _Link()
             due = max(now + delay, link.last_due)
             link.last_due = due
-            link.queue.append((due, frame))
+            link.queue.append((due, frame, background))
             self.stats["routed"] += 1
             if link.timer is None:
                 link.timer = loop.call_at(due, self._deliver, src, dst)
@@ -273,7 +310,7 @@ class InProcNetwork:
         loop = self._loop()
         now = loop.time()
         while link.queue and link.queue[0][0] <= now:
-            _, frame = link.queue.popleft()
+            _, frame, _ = link.queue.popleft()
             if self._reachable(src, dst):
                 self.stats["delivered"] += 1
                 dst.core.receive_frame(frame, src.self_id)

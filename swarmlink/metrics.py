@@ -22,16 +22,28 @@ class TypeCounters:
     dropped: Counter[str] = dataclasses.field(default_factory=Counter)
 
 
+@dataclasses.dataclass
+class HeartbeatCounters:
+    """Heartbeats sent (frames and bytes) and delivered; kept apart from the message types."""
+
+    sent: int = 0
+    bytes_sent: int = 0
+    delivered: int = 0
+
+
 class SwarmLinkMetrics:
     """Live counters of one node; `snapshot()` gives a JSON-ready copy for status and logs.
 
     Frames rejected before their type is authenticated (bad tag, oversize,
-    malformed) are counted under the type name "?".
+    malformed) are counted under the type name "?". Heartbeats count in `heartbeats`,
+    not in `sent()`/`delivered()`; refused ones count in `dropped()` like any frame.
+    Transport threads add to these counters too, so readers copy before iterating.
     """
 
     def __init__(self, peers: Callable[[], frozenset[str]]) -> None:
         self._peers = peers
         self.by_type: dict[str, TypeCounters] = {}
+        self.heartbeats = HeartbeatCounters()
         self.last_seen: dict[str, float] = {}
         self.gaps: Counter[str] = Counter()
         self.not_addressed = 0
@@ -60,14 +72,14 @@ class SwarmLinkMetrics:
         """Frames dropped for `reason` (all reasons when None), of one type or all."""
         return self._total(
             type_name,
-            lambda c: sum(c.dropped.values()) if reason is None else c.dropped[reason],
+            lambda c: sum(list(c.dropped.values())) if reason is None else c.dropped[reason],
         )
 
     def _total(self, type_name: str | None, pick: Callable[[TypeCounters], int]) -> int:
         if type_name is not None:
             counters = self.by_type.get(type_name)
             return 0 if counters is None else pick(counters)
-        return sum(pick(c) for c in self.by_type.values())
+        return sum(pick(c) for c in list(self.by_type.values()))
 
     def snapshot(self) -> dict[str, Any]:
         return {
@@ -75,8 +87,9 @@ class SwarmLinkMetrics:
             "last_seen": dict(self.last_seen),
             "types": {
                 name: {"sent": c.sent, "delivered": c.delivered, "dropped": dict(c.dropped)}
-                for name, c in sorted(self.by_type.items())
+                for name, c in sorted(list(self.by_type.items()))
             },
+            "heartbeats": dataclasses.asdict(self.heartbeats),
             "gaps": dict(self.gaps),
             "not_addressed": self.not_addressed,
             "callback_errors": self.callback_errors,

@@ -32,7 +32,7 @@ class BaseNode(abc.ABC):
     @property
     def peers(self) -> frozenset[str]:
         """Drone peers reachable now (not this node, never an operator)."""
-        return self._core.table.peers
+        return self._core.peers
 
     @property
     def metrics(self) -> SwarmLinkMetrics:

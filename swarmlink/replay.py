@@ -20,15 +20,23 @@ Why incarnation + sequence + send-time window:
   before is already stale, and a sender whose clock went backwards across a
   restart (smaller incarnation) is accepted again after that silence instead
   of being muted for ever.
+* That gap is closed one layer up (`core`, `membership`): a receiver takes from a
+  sender it has not yet verified only frames sent after the receiver started,
+  and a sender's verifying heartbeat carries the number of its last message, to
+  which the receiver raises that sender's floor (`raise_floor`). A recording
+  played to a restarted receiver is therefore refused, whether the sender is
+  dead (`unverified`) or alive (`duplicate`).
 Sequence numbers above the expected one are accepted and the gap is counted:
 with reliable Zenoh links it only happens when frames were lost in a
-partition or before this receiver subscribed.
+partition or before this receiver subscribed. A sender numbers its heartbeats
+apart from its messages; each numbering is checked here as its own stream.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Hashable
 
 from swarmlink.envelope import DropReason, Rejected
 
@@ -45,9 +53,11 @@ class ReplayGuard:
 
     def __init__(self, staleness_s: float) -> None:
         self.staleness_s = staleness_s
-        self._senders: dict[str, _SenderState] = {}
+        self._senders: dict[Hashable, _SenderState] = {}
 
-    def admit(self, sender: str, incarnation: int, seq: int, sent_at: float, now: float) -> int:
+    def admit(
+        self, sender: Hashable, incarnation: int, seq: int, sent_at: float, now: float
+    ) -> int:
         """Accept the frame and return how many frames were skipped before it, or raise Rejected."""
         if not math.isfinite(sent_at) or abs(now - sent_at) > self.staleness_s:
             raise Rejected(DropReason.STALE, f"sent {now - sent_at:.1f} s ago")
@@ -68,7 +78,23 @@ class ReplayGuard:
         state.newest_sent_at = max(state.newest_sent_at, sent_at)
         return skipped
 
-    def position(self, sender: str) -> tuple[int, int] | None:
-        """(incarnation, last accepted seq) for `sender`, None if unknown."""
+    def raise_floor(self, sender: Hashable, incarnation: int, seq: int, now: float) -> int:
+        """Refuse from now on `sender`'s frames up to `seq` (it says it sent those already).
+
+        Returns how many frames of that incarnation this raises the floor past, i.e. were
+        sent to this receiver and never arrived (0 on first contact or a new incarnation).
+        """
+        state = self._senders.get(sender)
+        if state is None or incarnation > state.incarnation:
+            self._senders[sender] = _SenderState(incarnation, seq, now)
+            return 0
+        if incarnation < state.incarnation or seq <= state.last_seq:
+            return 0
+        skipped = seq - state.last_seq
+        state.last_seq = seq
+        return skipped
+
+    def position(self, sender: Hashable) -> tuple[int, int] | None:
+        """(incarnation, last accepted seq) for `sender`'s stream, None if unknown."""
         state = self._senders.get(sender)
         return None if state is None else (state.incarnation, state.last_seq)

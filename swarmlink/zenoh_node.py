@@ -10,25 +10,27 @@ Wiring, and why:
   rather than dropping. A blocking put must not stall the event loop, so
   frames go, in order, through a sender thread; only a lone frame that cannot
   wait behind anything is put directly (see `sender`).
-* Zenoh runs callbacks on its own threads. They only copy the bytes into an
-  inbox; the inbox is drained on the event loop (woken with
-  `call_soon_threadsafe`, in bounded batches so a burst cannot starve other
-  work), where all checking and every behaviour callback happen. The inbox holds
-  at most `INBOX_LIMIT_BYTES`: frames beyond it (a flood, or a loop stalled for
-  long) are dropped unread and counted as `overload`, so no sender, authentic or
-  not, can make a node run out of memory. Liveliness changes are always kept.
-* Liveliness: a drone declares one token (see `membership`) and watches the
-  fleet's tokens with history, so a late joiner sees who is there. The link
-  lease is set from `lease_ms`: a frozen node is seen lost after the lease it
-  announces itself.
+* Zenoh runs callbacks on its own threads. There each frame is *screened* at
+  once (tag, fleet, sender, freshness: `NodeCore.screen_locked`), so forged,
+  stale and replayed frames are counted and dropped without ever being queued,
+  however fast they come and even while the event loop is busy. What passes
+  goes into a fair inbox, one queue per sender (`inbox`), drained on the event
+  loop (woken with `call_soon_threadsafe`, in bounded batches so a burst cannot
+  starve other work), where frames are verified, decoded and handed to the
+  behaviours. The inbox holds at most `INBOX_LIMIT_BYTES`, one sender at most a
+  quarter of it: frames beyond (an authentic sender faster than the loop reads)
+  are dropped unread and counted as `overload`, and they cost that sender only.
+* Membership: the node beats (see `heartbeat`, `membership`) on a timer on the
+  loop; it declares one liveliness token and watches the fleet's tokens with
+  history, as hints (a late joiner answers every drone at once) and as the
+  fast loss signal. The link lease is set from `lease_ms`: a frozen node is
+  seen lost after the lease it announces itself.
 """
 
 from __future__ import annotations
 
 import asyncio
-import collections
 import contextlib
-import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -36,8 +38,10 @@ from typing import Any
 import zenoh
 
 from swarmlink.config import SwarmLinkConfig
-from swarmlink.core import NodeCore
-from swarmlink.membership import fleet_prefix, token_key, token_selector
+from swarmlink.core import Admitted, NodeCore
+from swarmlink.envelope import DropReason, Rejected
+from swarmlink.inbox import FairInbox
+from swarmlink.membership import Token, fleet_prefix, token_key, token_selector
 from swarmlink.node import BaseNode
 from swarmlink.sender import FrameSender
 from swarmlink.zenoh_config import build_zenoh_config, prepare_runtime
@@ -46,7 +50,7 @@ _DRAIN_BATCH = 256
 INBOX_LIMIT_BYTES = 64 * 2**20
 _ITEM_OVERHEAD = 128  # what an inbox entry costs beyond its frame's bytes, roughly
 _FLUSH_TIMEOUT_S = 2.0
-_Item = tuple[str, bytes | bool, str]
+_Item = Admitted | tuple[bool, Token]
 
 
 class SwarmLinkNode(BaseNode):
@@ -60,7 +64,7 @@ class SwarmLinkNode(BaseNode):
         direct_send: bool = True,
     ) -> None:
         """`direct_send=False` sends every frame through the sender thread (for measurements)."""
-        super().__init__(NodeCore(config, self._transmit, clock=clock))
+        super().__init__(NodeCore(config, self._transmit, clock=clock, wake=self._wake))
         self._direct_send = direct_send
         self._prefix = fleet_prefix(config)
         self._msg_head = f"{self._prefix}/msg/"
@@ -68,12 +72,13 @@ class SwarmLinkNode(BaseNode):
         self._session: Any = None
         self._entities: list[Any] = []
         self._sender: FrameSender | None = None
-        self._inbox: collections.deque[_Item] = collections.deque()
-        self._lock = threading.Lock()
-        self._inbox_bytes = 0
+        self._lock = self._core.lock  # screening and queueing are one step
+        self._inbox: FairInbox[_Item] = FairInbox(INBOX_LIMIT_BYTES)
         self._overflowed = 0
+        self._bad_tokens: tuple[int, str] = (0, "")
         self._drain_scheduled = False
         self._accepting = False
+        self._poll_handle: asyncio.Handle | None = None
 
     @property
     def send_queue_depth(self) -> int:
@@ -137,17 +142,38 @@ class SwarmLinkNode(BaseNode):
             self._entities.append(
                 session.liveliness().declare_token(token_key(self.config, token))
             )
+        self._poll()
+
+    def _wake(self) -> None:
+        """The core wants `poll` soon (on the loop: the core runs there)."""
+        if self._loop is None:
+            return
+        if self._poll_handle is not None:
+            self._poll_handle.cancel()
+        self._poll_handle = self._loop.call_soon(self._poll)
+
+    def _poll(self) -> None:
+        """Beat and expire peers as the core asks; re-armed for the core's next deadline."""
+        self._poll_handle = None
+        if not self.running or self._loop is None:
+            return
+        now = time.monotonic()
+        wake = self._core.poll(now)
+        if wake != float("inf"):
+            self._poll_handle = self._loop.call_later(max(0.0, wake - now), self._poll)
 
     async def stop(self) -> None:
         """Flush queued frames, withdraw the token, close the session, cancel callbacks."""
         await self._core.close()
+        if self._poll_handle is not None:
+            self._poll_handle.cancel()
+            self._poll_handle = None
         if self._sender is not None:
             await asyncio.to_thread(self._sender.close, _FLUSH_TIMEOUT_S)
             self._sender = None
         with self._lock:
             self._accepting = False
             self._inbox.clear()
-            self._inbox_bytes = 0
         entities, self._entities = self._entities, []
         session, self._session = self._session, None
         if session is not None:
@@ -186,53 +212,63 @@ class SwarmLinkNode(BaseNode):
     # -- Zenoh threads ----------------------------------------------------------------------
 
     def _on_sample(self, sample: Any) -> None:
-        self._hand_over(("frame", sample.payload.to_bytes(), str(sample.key_expr)))
-
-    def _on_token(self, sample: Any) -> None:
-        alive = sample.kind == zenoh.SampleKind.PUT
-        self._hand_over(("token", alive, str(sample.key_expr)))
-
-    def _hand_over(self, item: _Item) -> None:
-        cost = _cost(item)
+        frame = sample.payload.to_bytes()
+        key = str(sample.key_expr)
+        head = self._msg_head
+        sender = key[len(head):] if key.startswith(head) else ""
+        core = self._core
         with self._lock:
             if not self._accepting:
                 return
-            if item[0] == "frame" and self._inbox_bytes + cost > INBOX_LIMIT_BYTES:
-                self._overflowed += 1
+            try:
+                admitted = core.screen_locked(frame, sender)
+            except Rejected as rejected:
+                core.defer_drop(rejected)
+            except Exception as exc:  # a bug here must cost one frame, never the node
+                core.defer_drop(Rejected(DropReason.INTERNAL, repr(exc)))
             else:
-                self._inbox.append(item)
-                self._inbox_bytes += cost
-            if self._drain_scheduled:
+                if not self._inbox.put(sender, admitted, len(frame) + _ITEM_OVERHEAD):
+                    self._overflowed += 1
+            self._schedule_drain_locked()
+
+    def _on_token(self, sample: Any) -> None:
+        alive = sample.kind == zenoh.SampleKind.PUT
+        key = str(sample.key_expr)
+        token = self._core.check_token(key)
+        with self._lock:
+            if not self._accepting:
                 return
+            if token is None:
+                self._bad_tokens = (self._bad_tokens[0] + 1, key)
+            elif not self._inbox.put(token.drone_id, (alive, token), _ITEM_OVERHEAD):
+                self._overflowed += 1
+            self._schedule_drain_locked()
+
+    def _schedule_drain_locked(self) -> None:
+        if not self._drain_scheduled:
             self._drain_scheduled = True
-        self._call_on_loop(self._drain)
+            self._call_on_loop(self._drain)
 
     # -- event loop -------------------------------------------------------------------------
 
     def _drain(self) -> None:
         with self._lock:
-            count = min(len(self._inbox), _DRAIN_BATCH)
-            batch = [self._inbox.popleft() for _ in range(count)]
-            self._inbox_bytes -= sum(_cost(item) for item in batch)
+            batch = self._inbox.take(_DRAIN_BATCH)
             overflowed, self._overflowed = self._overflowed, 0
-            more = bool(self._inbox)
+            (bad_tokens, bad_key), self._bad_tokens = self._bad_tokens, (0, "")
+            more = len(self._inbox) > 0
             if not more:
                 self._drain_scheduled = False
         core = self._core
+        core.flush_drops()
         if overflowed:
             core.dropped_unread(overflowed)
-        head = self._msg_head
-        for kind, value, key in batch:
-            if kind == "frame":
-                assert isinstance(value, bytes)
-                sender = key[len(head):] if key.startswith(head) else ""
-                core.receive_frame(value, sender)
+        if bad_tokens:
+            core.bad_tokens(bad_tokens, bad_key)
+        for item in batch:
+            if isinstance(item, Admitted):
+                core.deliver(item)
             else:
-                core.token_changed(bool(value), key)
+                core.token_event(*item)
         if more and self._loop is not None:
             self._loop.call_soon(self._drain)
-
-
-def _cost(item: _Item) -> int:
-    value = item[1]
-    return _ITEM_OVERHEAD + (len(value) if isinstance(value, bytes) else 0)

@@ -318,6 +318,12 @@ class ZenohFleet(Fleet):
         counts: dict[str, int] = await self.replayer.request({"cmd": "replay"})
         return sum(counts.values())
 
+    async def copy_tokens(self) -> list[str]:
+        """Make the capturing rogue declare a copy of every liveliness token it sees."""
+        assert self.replayer is not None
+        copies: dict[str, int] = await self.replayer.request({"cmd": "copy_tokens"})
+        return sorted(copies)
+
     async def close(self) -> None:
         """Ask every live child to stop (thawing frozen ones); ProcessGroup kills stragglers."""
         children = [*self.children.values(), *([self.replayer] if self.replayer else [])]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import random
 import time
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ from hypothesis import strategies as st
 from swarmlink import SwarmLinkConfig
 from swarmlink.core import NodeCore
 from swarmlink.envelope import FORMAT, Envelope
+from swarmlink.heartbeat import Heartbeat
 from tests.support import ProcessGroup, free_port
 from tests.swarmlink.fleet import SECRET, ZenohFleet
 from tests.swarmlink.msgs import Bid, Burst, Note
@@ -149,3 +151,83 @@ async def test_fuzzed_frames_over_zenoh_never_crash_a_node_process(
         await fleet.until("d1", lambda s: s["notes"] == [["d2", "still alive"]])
     finally:
         await fleet.close()
+
+
+SEEDED_FRAMES = 5000
+SEEDED_TOKENS = 2000
+
+
+def _sealed(core: NodeCore, sender: str, seq: int, type_name: str, payload: bytes, *,
+            to: tuple[str, ...] | None = None, incarnation: int = 7) -> bytes:
+    return core.codec.seal(Envelope(FORMAT, "testfleet", sender, incarnation, seq, time.time(),
+                                    to, type_name, 1, payload))
+
+
+def _mutated(rng: random.Random, frame: bytes) -> bytes:
+    out = bytearray(frame)
+    for _ in range(rng.randint(1, 3)):
+        at = rng.randrange(len(out) + 1)
+        roll = rng.random()
+        if roll < 0.5 and at < len(out):
+            out[at] ^= 1 << rng.randrange(8)
+        elif roll < 0.7:
+            del out[at:]
+        else:
+            out[at:at] = rng.randbytes(rng.randint(1, 12))
+    return bytes(out)
+
+
+def _beat_payload(rng: random.Random) -> bytes:
+    heard: object = {"rx": 1} if rng.random() < 0.5 else {
+        rng.choice(["rx", "d1", "", "x" * 80]): rng.choice([1, -1, 2**64 - 1, "1", None])
+        for _ in range(rng.randint(0, 3))}
+    fields = [rng.choice([True, False, 1, None]), rng.choice([0, 5, -1, 2**63]),
+              rng.choice([1000, 99, 600_001, "1000"]), rng.choice([250, 0, 1.5]), heard]
+    if rng.random() < 0.3:
+        fields = fields[: rng.randrange(len(fields))]
+    return msgspec.msgpack.encode(fields)
+
+
+def test_thousands_of_seeded_frames_heartbeats_and_tokens_never_crash_or_forge_a_peer() -> None:
+    """A seeded mutator over authentic frames (messages and heartbeats), re-sealed envelopes
+    with fuzzed heartbeat payloads, replays, and liveliness keys; nothing escapes as an
+    internal error and no one but the authentic, verified sender becomes a peer."""
+    rng = random.Random(16)
+    config = SwarmLinkConfig(drone_id="rx", fleet_id="testfleet", fleet_secret=SECRET.encode(),
+                             incarnation=1)
+    core = NodeCore(config, lambda _frame: None)
+    core.register(Note, lambda m, s: None)
+    core.start()
+    beat = msgspec.msgpack.encode(Heartbeat(member=True, seq=0, lease_ms=1000,
+                                            interval_ms=250, heard={"rx": 1}))
+    seeds = [_sealed(core, "d1", 1, Heartbeat.TYPE, beat),
+             _sealed(core, "d1", 1, "test.note", msgspec.msgpack.encode(Note(text="hi"))),
+             _sealed(core, "d2", 1, "test.note", b"\x81\xa4text\xa2hi", to=("rx",))]
+    seq = 1
+    for n in range(SEEDED_FRAMES):
+        roll = rng.random()
+        if roll < 0.4:
+            frame = _mutated(rng, rng.choice(seeds))
+        elif roll < 0.7:
+            seq += 1
+            frame = _sealed(core, rng.choice(["d1", "d3"]), seq, Heartbeat.TYPE,
+                            _beat_payload(rng), incarnation=rng.choice([7, 7, 8]))
+        elif roll < 0.85:
+            frame = rng.choice(seeds)  # a replay
+        else:
+            frame = rng.randbytes(rng.randint(0, 120))
+        core.receive_frame(frame, rng.choice(["d1", "d2", "d3", None]) if n % 7 else "")
+    tag = core.codec.token_tag("d9", 5)
+    for _ in range(SEEDED_TOKENS):
+        key = rng.choice([f"pvswarm/testfleet/alive/d9/5/{tag}",
+                          f"pvswarm/testfleet/alive/d1/7/{core.codec.token_tag('d1', 7)}",
+                          f"pvswarm/testfleet/alive/d4/{rng.randrange(10**20)}/{'ab' * 16}",
+                          "pvswarm/testfleet/alive/" + rng.randbytes(20).hex(),
+                          "pvswarm/testfleet/alive/" + "x/" * rng.randint(0, 5)])
+        core.token_changed(rng.random() < 0.5, key)
+    metrics = core.metrics
+    assert metrics.dropped("internal_error") == 0
+    assert metrics.delivered() + metrics.dropped() + metrics.not_addressed + (
+        metrics.heartbeats.delivered) == SEEDED_FRAMES
+    assert core.peers <= {"d1", "d3"}  # the two authentic senders (the fuzzer holds the key)
+    assert "d9" not in core.peers and "d4" not in core.peers  # tokens alone make no peer

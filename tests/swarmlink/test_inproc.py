@@ -69,7 +69,7 @@ async def test_partition_splits_membership_and_traffic_and_heal_restores_both(
     a.client().forward(Note, Note(text="after"))
     await net.settle()
     assert inbox["c"].texts() == [("a", "after")]
-    assert c.metrics.gaps == {}  # first contact: nothing is known to be missing
+    assert c.metrics.gaps == {"a": 1}  # a's heartbeats tell c that "during" never reached it
     a.client().forward(Note, Note(text="once more"))
     net.partition([{"a"}, {"b", "c", "d"}])
     a.client().forward(Note, Note(text="lost in the split"))
@@ -77,7 +77,7 @@ async def test_partition_splits_membership_and_traffic_and_heal_restores_both(
     a.client().forward(Note, Note(text="healed"))
     await net.settle()
     assert inbox["c"].texts()[-2:] == [("a", "once more"), ("a", "healed")]
-    assert c.metrics.gaps["a"] == 1
+    assert c.metrics.gaps["a"] == 2
 
 
 async def test_loss_and_jitter_keep_each_senders_order_but_interleave_senders(

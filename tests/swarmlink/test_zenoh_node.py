@@ -156,16 +156,12 @@ async def test_a_huge_raw_message_is_refused_and_the_node_carries_on(
     assert b.metrics.dropped("oversize") == 1
 
 
-async def test_a_flood_while_the_loop_is_busy_is_dropped_unread_beyond_the_inbox_limit(
-    pair: tuple[SwarmLinkNode, SwarmLinkNode], monkeypatch: pytest.MonkeyPatch,
+async def test_forged_frames_are_refused_as_they_arrive_even_while_the_loop_is_busy(
+    pair: tuple[SwarmLinkNode, SwarmLinkNode],
 ) -> None:
-    """No sender can make a node buffer without bound; the node keeps working after."""
+    """Screening happens on Zenoh's threads: a flood without the secret never fills the inbox."""
     import time
 
-    import swarmlink.zenoh_node
-
-    limit = 2**20
-    monkeypatch.setattr(swarmlink.zenoh_node, "INBOX_LIMIT_BYTES", limit)
     a, b = pair
     got = notes_delivered_to(b)
     async with a, b:
@@ -175,20 +171,48 @@ async def test_a_flood_while_the_loop_is_busy_is_dropped_unread_beyond_the_inbox
             frame = b"\1" * 4096
 
             def flood() -> None:
-                for _ in range(2000):  # 8 MiB, eight times the limit
-                    rogue.put("pvswarm/testfleet/msg/a", frame)
+                for _ in range(2000):
+                    rogue.put("pvswarm/testfleet/msg/a", frame,
+                              congestion_control=zenoh.CongestionControl.BLOCK)
 
             flooder = threading.Thread(target=flood)
             flooder.start()
             time.sleep(1.5)  # noqa: ASYNC251 - the loop is stuck in something slow, on purpose
             held = b.stats()["inbox"]
             await asyncio.to_thread(flooder.join, 30)
+            await until(lambda: b.metrics.dropped("bad_tag") == 2000, 60)
         finally:
             await asyncio.to_thread(rogue.close)
-        assert held * (4096 + 128) <= limit
-        await until(lambda: b.metrics.dropped("overload") > 0)
         a.client().forward(Note, Note(text="still here"))
         await until(lambda: got == ["still here"])
-    overload = b.metrics.dropped("overload")
-    read = b.metrics.dropped() - overload  # the frames let in were read and refused
-    assert overload + read == 2000 and read >= 1
+    assert held <= 2  # only the peers' own frames, never the flood
+    assert b.metrics.dropped("overload") == 0
+
+
+async def test_an_authentic_burst_beyond_its_share_of_the_inbox_costs_only_its_sender(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A sender faster than the loop reads loses its own newest frames, counted as overload;
+    another sender's frames, arriving meanwhile, all get their turn."""
+    import time
+
+    import swarmlink.zenoh_node
+
+    monkeypatch.setattr(swarmlink.zenoh_node, "INBOX_LIMIT_BYTES", 2**20)
+    port_rx, port_a, port_c = free_port(), free_port(), free_port()
+    rx = make_node("rx", port_rx, [])
+    a, c = make_node("a", port_a, [port_rx]), make_node("c", port_c, [port_rx])
+    got: dict[str, list[int]] = {"a": [], "c": []}
+    rx.client().register(Burst, lambda m, s: got[s].append(m.index))
+    async with rx, a, c:
+        await until(lambda: rx.peers == {"a", "c"} and "rx" in a.peers and "rx" in c.peers)
+        for i in range(5000):
+            a.client().forward(Burst, Burst(index=i, total=5000), ["rx"])
+        for i in range(50):
+            c.client().forward(Burst, Burst(index=i, total=50), ["rx"])
+        time.sleep(1.5)  # noqa: ASYNC251 - the receiving loop is busy while both bursts arrive
+        await until(lambda: len(got["a"]) + rx.metrics.dropped("overload") >= 5000, 30)
+        await until(lambda: len(got["c"]) == 50)
+        assert got["c"] == list(range(50))
+        assert got["a"] == sorted(got["a"]) and len(got["a"]) < 5000
+        assert rx.metrics.dropped("overload") == 5000 - len(got["a"])
