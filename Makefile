@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 DEMO_OUT ?= demo-out
 PYTEST_ARGS ?= -n 2 --dist loadfile
-PACKAGES := agent swarmlink auction quality mavlink_sim survey ground fleetsim auctionlab pvswarm deploy
+PACKAGES := agent swarmlink auction quality mavlink_sim survey ground bounded fleetsim auctionlab pvswarm deploy
 
 .PHONY: demo test bench lint venv clean
 
