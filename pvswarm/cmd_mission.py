@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 PEER_SETTLE_S = 1.0
+EX_CONFIG = 78  # a config that cannot be used, as the agent's own exit status
 CONFIG_SEARCH = (Path("~/.config/pvswarm/operator.toml"), Path("/etc/pvswarm/operator.toml"),
                  Path("/etc/pvswarm/agent.toml"))
 
@@ -75,7 +76,7 @@ def _operator(args: argparse.Namespace) -> Any:
     try:
         return load_operator_config(path, args.fleet).swarmlink_config()
     except (ConfigError, ValueError) as exc:
-        _fail(str(exc))
+        _fail(str(exc), EX_CONFIG)
 
 
 def _fail(message: str, code: int = 2) -> NoReturn:
@@ -85,7 +86,7 @@ def _fail(message: str, code: int = 2) -> NoReturn:
 
 def run_start(args: argparse.Namespace) -> int:
     from agent.kb.facts import MissionSpec
-    from ground.plan_file import PlanError, read_plan
+    from ground.plan_file import PlanError, check_sendable, read_plan
 
     try:
         waypoints = tuple(read_plan(args.plan))
@@ -96,6 +97,10 @@ def run_start(args: argparse.Namespace) -> int:
     link = _operator(args)
     spec = MissionSpec.create(link.fleet_id, args.name or args.plan.name, time.time(),
                               args.altitude, waypoints)
+    try:
+        check_sendable(spec, link.max_payload)
+    except PlanError as exc:
+        _fail(f"{args.plan}: {exc}; nothing was sent")
     return asyncio.run(_start(link, spec, args.wait))
 
 

@@ -71,10 +71,12 @@ def add_parser(subparsers: Any) -> None:
 
 
 def _options(args: argparse.Namespace) -> Any:
+    from agent.kb.facts import MissionSpec
     from fleetsim.fleet import AgentSettings
     from fleetsim.runner import SimOptions
-    from ground.plan_file import PlanError, read_plan
+    from ground.plan_file import PlanError, check_sendable, read_plan
     from ground.pv_layout import pv_plant_layout
+    from swarmlink.config import DEFAULT_MAX_PAYLOAD
 
     if args.drones < 1:
         raise ValueError("--drones must be at least 1")
@@ -95,6 +97,11 @@ def _options(args: argparse.Namespace) -> Any:
     if not points:
         raise ValueError("the mission has no waypoints")
     waypoints = tuple(points)
+    try:
+        check_sendable(MissionSpec.create("sim", "check", 0.0, args.altitude, waypoints),
+                       DEFAULT_MAX_PAYLOAD)
+    except PlanError as exc:
+        raise ValueError(f"{args.plan or 'the generated plant'}: {exc}") from None
     out = (args.out or Path(tempfile.mkdtemp(prefix="pvswarm-sim-"))).resolve()
     return SimOptions(
         drones=args.drones, waypoints=waypoints, out=out, speedup=args.speedup,
