@@ -1,16 +1,31 @@
-"""The agent's TOML configuration, validated on load with errors that name the bad key."""
+"""The agent's TOML configuration, validated on load with errors that name the bad key.
+
+Config files are read through `bounded` (`CONFIG_LIMITS`: size, UTF-8, nesting, number
+length) before TOML parses them; then every value is checked (types and ranges, finite
+numbers, paths without NUL bytes, folders that must exist, both `[quality.*]` tables), so a
+mistake is one line naming the file and the key, and `pvswarm agent` exits 78 on it.
+"""
 
 from __future__ import annotations
 
 import os
 import re
 import stat
-import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import msgspec
 
+from bounded import (
+    InputError,
+    Limits,
+    clip,
+    decode_text,
+    find_non_finite,
+    one_line,
+    parse_toml,
+    read_bytes,
+)
 from swarmlink.config import MIN_SECRET_BYTES, Role, SwarmLinkConfig
 
 DroneId = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,31}$")]
@@ -19,6 +34,10 @@ PositiveFloat = Annotated[float, msgspec.Meta(gt=0.0)]
 
 AUTOPILOT_URL = re.compile(r"^(udpin|udpout|tcpin|tcpout)://[^\s:]+:\d{1,5}$|^serial://[^\s:]+(:\d+)?$")
 ZENOH_ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
+CONFIG_LIMITS = Limits(max_bytes=2**20, max_depth=8, max_containers=10_000,
+                       max_values=100_000, max_number_chars=40)
+MAX_SECRET_FILE_BYTES = 4096
+SECRET_LIMITS = Limits(max_bytes=MAX_SECRET_FILE_BYTES)
 
 
 class ConfigError(ValueError):
@@ -102,11 +121,16 @@ class AgentConfig(_Table):
 
 
 def read_secret_file(path: Path, *, key: str) -> bytes:
+    """The secret's bytes: a small regular file, not readable by everyone, of >= 16 bytes."""
+    if "\0" in str(path):
+        raise ConfigError(f"{key}: {clip(str(path))} holds a NUL byte")
     try:
         info = path.stat()
-        data = path.read_bytes().strip()
+        data = read_bytes(path, SECRET_LIMITS).strip()
     except OSError as exc:
         raise ConfigError(f"{key}: cannot read {path}: {exc.strerror}") from None
+    except InputError as exc:
+        raise ConfigError(f"{key}: {path}: {exc}") from None
     if info.st_mode & stat.S_IROTH:
         raise ConfigError(f"{key}: {path} is readable by everyone; chmod 600 it")
     if len(data) < 16:
@@ -117,6 +141,36 @@ def read_secret_file(path: Path, *, key: str) -> bytes:
 def _key_of(error: msgspec.ValidationError) -> str:
     """msgspec says `at $.flight.altitude_m`; operators know it as `flight.altitude_m`."""
     return str(error).replace(" - at `$.", " - at `").replace("`$`", "`(top level)`")
+
+
+def _no_nul(paths: dict[str, Any]) -> None:
+    for key, value in paths.items():
+        if isinstance(value, str) and "\0" in value:
+            raise ConfigError(f"{key}: {clip(value)} holds a NUL byte")
+
+
+def _check_paths(cfg: AgentConfig) -> None:
+    """data_dir can be a folder; a `dir` camera's folder exists."""
+    folder = Path(cfg.data_dir)
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise ConfigError(f"data_dir: {clip(str(existing))} is a file, not a folder")
+    if cfg.camera.source == "dir" and not Path(cfg.camera.path).is_dir():
+        raise ConfigError(f"camera.path: {clip(cfg.camera.path)} is not a folder "
+                          "(camera.source = 'dir' takes images from an existing folder)")
+
+
+def _check_quality(cfg: AgentConfig) -> None:
+    """Both kinds' tables are checked, whatever the camera: the config is one document."""
+    import quality
+
+    for kind, table in cfg.quality.items():
+        if kind not in ("rgb", "thermal"):
+            continue
+        try:
+            quality.from_mapping(kind, table)
+        except ValueError as exc:
+            raise ConfigError(one_line(str(exc))) from None
 
 
 def _check_semantics(cfg: AgentConfig) -> None:
@@ -146,15 +200,29 @@ def _check_semantics(cfg: AgentConfig) -> None:
                           f"{', '.join(sorted(PLUGINS))} (or leave it empty: auction.objective)")
     unknown_kinds = set(cfg.quality) - {"rgb", "thermal"}
     if unknown_kinds:
-        raise ConfigError(f"quality: unknown table(s) {sorted(unknown_kinds)}; use rgb or thermal")
+        raise ConfigError(f"quality: unknown table(s) {clip(sorted(unknown_kinds))}; "
+                          "use rgb or thermal")
+    _check_quality(cfg)
+    _check_paths(cfg)
+
+
+def _finite(data: dict[str, Any]) -> None:
+    key = find_non_finite(data)
+    if key is not None:
+        raise ConfigError(f"{clip(key)[1:-1]}: not a finite number (inf and nan are not values "
+                          "a setting may take)")
 
 
 def parse_config(data: dict[str, Any], *, base_dir: Path | None = None) -> AgentConfig:
     """Validate a decoded TOML document; relative paths are taken from `base_dir`."""
+    _finite(data)
     try:
         cfg = msgspec.convert(data, AgentConfig)
     except msgspec.ValidationError as exc:
-        raise ConfigError(_key_of(exc)) from None
+        raise ConfigError(one_line(_key_of(exc))) from None
+    _no_nul({"fleet_secret_file": cfg.fleet_secret_file, "data_dir": cfg.data_dir,
+             "camera.path": cfg.camera.path,
+             "swarmlink.zenoh_config": cfg.swarmlink.get("zenoh_config")})
     if not cfg.data_dir:
         state_dir = os.environ.get("STATE_DIRECTORY", "").split(":")[0]
         if not state_dir:
@@ -178,17 +246,26 @@ def parse_config(data: dict[str, Any], *, base_dir: Path | None = None) -> Agent
     return cfg
 
 
-def load_config(path: Path) -> AgentConfig:
-    """Read and validate an agent TOML file."""
+def read_toml(path: Path, content: bytes | None = None) -> dict[str, Any]:
+    """A config file's TOML document within CONFIG_LIMITS (`content`: its bytes if already
+    read); ConfigError names the file."""
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read config {path}: {exc.strerror}") from None
+        if content is None:
+            content = read_bytes(path, CONFIG_LIMITS)
+        elif len(content) > CONFIG_LIMITS.max_bytes:
+            raise InputError(f"{len(content)} bytes, over the limit of {CONFIG_LIMITS.max_bytes}")
+        return parse_toml(decode_text(content), CONFIG_LIMITS)
+    except InputError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def load_config(path: Path, content: bytes | None = None) -> AgentConfig:
+    """Read and validate an agent TOML file (`content`: its bytes, if already read)."""
+    data = read_toml(path, content)
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return parse_config(data, base_dir=path.parent)
+        return parse_config(data, base_dir=path.parent)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
 
 
 class OperatorConfig(msgspec.Struct, kw_only=True):
@@ -213,25 +290,26 @@ class OperatorConfig(msgspec.Struct, kw_only=True):
         )
 
 
-def load_operator_config(path: Path, fleet_id: str | None = None) -> OperatorConfig:
+def load_operator_config(path: Path, fleet_id: str | None = None,
+                         content: bytes | None = None) -> OperatorConfig:
     """Read an operator (or agent) TOML file; `fleet_id` overrides the file's."""
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"cannot read config {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, content)
     if fleet_id is not None:
         data["fleet_id"] = fleet_id
     try:
+        _finite(data)
         cfg = msgspec.convert(data, OperatorConfig)
+        _no_nul({"fleet_secret_file": cfg.fleet_secret_file,
+                 "swarmlink.zenoh_config": cfg.swarmlink.get("zenoh_config")})
     except msgspec.ValidationError as exc:
-        raise ConfigError(f"{path}: {_key_of(exc)}") from None
+        raise ConfigError(f"{path}: {one_line(_key_of(exc))}") from None
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
     secret = cfg.fleet_secret_file
     if secret and not os.path.isabs(secret):
         cfg = msgspec.structs.replace(cfg, fleet_secret_file=str((path.parent / secret).resolve()))
     try:
         cfg.swarmlink_config()
     except ValueError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+        raise ConfigError(f"{path}: {one_line(str(exc))}") from None
     return cfg

@@ -86,9 +86,98 @@ def test_data_dir_defaults_to_systemd_state_directory(
     assert load_config(write(tmp_path, text)).data_dir == "/var/lib/pvswarm"
 
 
-def test_quality_thresholds_are_checked_when_the_agent_starts(tmp_path: Path) -> None:
-    from agent.runtime import Agent
+@pytest.mark.parametrize("kind", ["rgb", "thermal"])
+def test_quality_thresholds_of_either_kind_are_checked_whatever_the_camera(
+    tmp_path: Path, kind: str
+) -> None:
+    with pytest.raises(ConfigError, match=rf"quality\.{kind}\.min_sharpnes"):
+        load_config(write(tmp_path, MINIMAL + f"[quality.{kind}]\nmin_sharpnes = 0.5\n"))
 
-    cfg = load_config(write(tmp_path, MINIMAL + "[quality.rgb]\nmin_sharpnes = 0.5\n"))
-    with pytest.raises(ConfigError, match=r"quality\.rgb\.min_sharpnes"):
-        Agent(cfg)
+
+# ---- hostile and broken files: one line naming the file and the key, exit 78 -------------
+
+LINE_MAX = 600  # the path plus one bounded message
+
+
+def refused(path: Path, *, operator: bool = False) -> str:
+    from agent.config import load_operator_config
+
+    with pytest.raises(ConfigError) as caught:
+        if operator:
+            load_operator_config(path).swarmlink_config()
+        else:
+            load_config(path)
+    message = str(caught.value)
+    assert str(path) in message and "\n" not in message and len(message) < LINE_MAX
+    return message
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("drone_id = 'é'".encode("latin-1"), "line 1: not UTF-8 text"),
+    ("x = " + "[" * 500 + "]" * 500, "nested more than 8 levels deep"),
+    ("x = " + "{a = " * 500 + "1" + "}" * 500, "nested more than 8 levels deep"),
+    (MINIMAL + "[autopilot]\ncommand_retries = " + "9" * 5000, "a number of more than 40"),
+    (MINIMAL.replace('"fleet.key"', '"\\u0000"'), "fleet_secret_file: '\\x00' holds a NUL"),
+    (MINIMAL + "[autopilot]\nconnect_timeout_s = inf", "autopilot.connect_timeout_s: not a finite"),
+    (MINIMAL + "[flight]\naltitude_m = nan", "flight.altitude_m: not a finite number"),
+    (MINIMAL + '[camera]\nsource = "dir"\npath = "no-such-folder"', "camera.path: '/"),
+    (MINIMAL + "[mission]\nmax_attempts = 3\n" + "x" * 100 + " = 1", "unknown field"),
+    ("#" * (2**20 + 1), "over the limit of 1048576"),
+])
+def test_each_broken_config_is_one_line_naming_file_and_key(
+    tmp_path: Path, text: str | bytes, expected: str
+) -> None:
+    path = write(tmp_path, "")
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text)
+    assert expected in refused(path)
+
+
+def test_data_dir_naming_a_file_or_under_one_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "plain").write_text("not a folder")
+    for data_dir in ("plain", "plain/below"):
+        path = write(tmp_path, MINIMAL.replace('data_dir = "data"', f'data_dir = "{data_dir}"'))
+        assert "data_dir: " in refused(path) and "is a file, not a folder" in refused(path)
+
+
+def test_a_secret_that_is_no_small_regular_file_is_refused(tmp_path: Path) -> None:
+    cfg = load_config(write(tmp_path, MINIMAL.replace('"fleet.key"', '"/dev/zero"')))
+    with pytest.raises(ConfigError, match="fleet_secret_file: /dev/zero: not a regular file"):
+        cfg.read_fleet_secret()
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    (b"fleet_id = '\xff'", "not UTF-8 text"),
+    ("fleet_id = " + "[" * 500, "nested more than 8 levels deep"),
+    ('fleet_id = "f"\nfleet_secret_file = "\\u0000"', "holds a NUL byte"),
+    ('fleet_id = "f"\nfleet_secret_file = "s"\n[swarmlink]\nstaleness_s = -inf', "not a finite"),
+])
+def test_operator_configs_are_refused_the_same_way(
+    tmp_path: Path, text: str | bytes, expected: str
+) -> None:
+    path = tmp_path / "operator.toml"
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text)
+    assert expected in refused(path, operator=True)
+
+
+def test_the_agent_and_mission_commands_exit_78_on_a_broken_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import faulthandler
+
+    from pvswarm.main import main
+
+    monkeypatch.setattr(faulthandler, "enable", lambda: None)  # captured stderr has no fd
+    path = write(tmp_path, MINIMAL + "[autopilot]\nconnect_timeout_s = inf")
+    assert main(["agent", "--config", str(path)]) == 78
+    assert "autopilot.connect_timeout_s" in capsys.readouterr().err
+    path.write_bytes(b"\xff\xfe")
+    with pytest.raises(SystemExit) as exited:
+        main(["mission", "status", "--config", str(path), "--once"])
+    assert exited.value.code == 78
+    assert "not UTF-8 text" in capsys.readouterr().err
