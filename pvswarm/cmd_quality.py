@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -59,27 +58,34 @@ def _error(command: str, message: str) -> None:
 
 
 def _quiet_opencv() -> None:
-    """Our messages name the file and the problem; OpenCV's decoder chatter would only
-    repeat them less clearly."""
+    """Our messages name the file and the problem; OpenCV's chatter would only repeat them
+    less clearly (what its decoders say while reading a file is in that file's verdict)."""
     import cv2
 
     cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
 
 
+def _unusable() -> tuple[type[BaseException], ...]:
+    """What one file may raise without stopping a batch: its reason is reported instead."""
+    import cv2
+
+    from quality.io import ImageReadError
+
+    return (ImageReadError, ValueError, MemoryError, cv2.error)
+
+
 def _load_thresholds(path: str | None, kind: str) -> Thresholds:
     """Thresholds of `kind` from a TOML file's [quality.KIND] table, else the defaults."""
     import quality
+    from agent.config import read_toml
 
     if path is None:
         return quality.defaults(kind)
-    try:
-        with open(path, "rb") as f:
-            document = tomllib.load(f)
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML ({exc})") from None
-    table = document.get("quality", {}).get(kind, {})
+    document = read_toml(Path(path))  # ConfigError (a ValueError) names the file
+    tables = document.get("quality", {})
+    table = tables.get(kind, {}) if isinstance(tables, dict) else None
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: quality.{kind} must be a table")
     try:
         return quality.from_mapping(kind, table)
     except ValueError as exc:
@@ -96,7 +102,7 @@ def _summary(report: QualityReport) -> str:
 
 def _check(args: argparse.Namespace) -> int:
     import quality
-    from quality.io import ImageReadError, read_frame
+    from quality.io import read_frame
 
     _quiet_opencv()
     thresholds: dict[str, Thresholds] = {}
@@ -107,11 +113,12 @@ def _check(args: argparse.Namespace) -> int:
         _error("check", str(exc))
         return 2
     rejected = failed = 0
+    unusable = _unusable()
     for path in args.images:
         try:
             frame = read_frame(path, args.kind)
             report = quality.assess(frame.pixels, frame.kind, thresholds[frame.kind])
-        except (ImageReadError, ValueError) as exc:
+        except unusable as exc:
             failed += 1
             message = str(exc) if str(exc).startswith(str(path)) else f"{path}: {exc}"
             _error("check", message)
@@ -120,12 +127,15 @@ def _check(args: argparse.Namespace) -> int:
                                   "scores": {}, "reasons": []}), flush=True)
             continue
         rejected += not report.ok
+        said = f"  (decoder: {'; '.join(frame.warnings)})" if frame.warnings else ""
         if args.json:
-            print(json.dumps({"path": path, **report.to_dict()}), flush=True)
+            print(json.dumps({"path": path, **report.to_dict(),
+                              "warnings": list(frame.warnings)}), flush=True)
         elif report.ok:
-            print(f"ok      {report.kind:7s} {path}  {_summary(report)}", flush=True)
+            print(f"ok      {report.kind:7s} {path}  {_summary(report)}{said}", flush=True)
         else:
-            print(f"REJECT  {report.kind:7s} {path}  {'; '.join(report.reasons)}", flush=True)
+            print(f"REJECT  {report.kind:7s} {path}  {'; '.join(report.reasons)}{said}",
+                  flush=True)
     if not args.json and len(args.images) > 1:
         accepted = len(args.images) - rejected - failed
         print(f"{len(args.images)} images: {accepted} accepted, {rejected} rejected, "
@@ -137,11 +147,12 @@ def _scored(paths: Sequence[Path],
             kind: KindOrAuto) -> tuple[list[dict[str, float]], KindOrAuto, int]:
     """Scores of every readable image of `kind` ('auto': the first one's), and skips."""
     import quality
-    from quality.io import ImageReadError, read_frame
+    from quality.io import read_frame
 
     scores: list[dict[str, float]] = []
     skipped = 0
     chosen = kind
+    unusable = _unusable()
     for path in paths:
         try:
             frame: Frame = read_frame(path, chosen)
@@ -150,7 +161,7 @@ def _scored(paths: Sequence[Path],
             elif frame.kind != chosen:
                 raise ValueError(f"{path}: a {frame.kind} image among {chosen} ones")
             scores.append(quality.scores_of(frame.pixels, frame.kind))
-        except (ImageReadError, ValueError) as exc:
+        except unusable as exc:
             skipped += 1
             _error("calibrate", f"skipped {exc}")
     return scores, chosen, skipped

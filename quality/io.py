@@ -1,13 +1,19 @@
 """Reading capture files (JPEG, PNG, TIFF incl. 16-bit) into frames `assess` accepts.
 
 The only module of the package that touches the filesystem; used by the CLI and the
-agent's directory camera source. Every failure is an `ImageReadError` naming the file
-and saying what is wrong with it.
+agent's directory camera source. Every failure is an `ImageReadError` naming the file and
+saying what is wrong with it, in one line. A file is checked before a decoder sees it: at
+most MAX_FILE_BYTES, one of the three formats by its magic bytes, and a header announcing at
+most MAX_PIXELS pixels and MAX_FRAME_BYTES of decoded array (`headers`); OpenCV's own pixel
+limit is set to the same. What the decoder prints is caught (`codec_log`): a message of
+damaged data ("Corrupt JPEG data", a libpng error, ...) refuses the file, any other one is
+kept in `Frame.warnings`; nothing reaches stderr.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -16,11 +22,23 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from bounded import InputError, Limits, one_line, read_bytes
+from quality.codec_log import codec_messages
 from quality.frames import MAX_SIDE_PX, Kind
+from quality.headers import HeaderError, read_header
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff")
-MAX_FILE_BYTES = 512 * 1024 * 1024
+MAX_PIXELS = 50_000_000  # a 48 MP drone camera's frames fit
+MAX_FRAME_BYTES = 160 * 2**20  # such a frame in 8-bit colour: 144 MB
+MAX_FILE_BYTES = MAX_FRAME_BYTES
+FILE_LIMITS = Limits(max_bytes=MAX_FILE_BYTES)
 _JPEG_START, _JPEG_END = b"\xff\xd8", b"\xff\xd9"
+_DAMAGED = re.compile(
+    r"corrupt|premature end|crc error|not enough image data|too much image data|"
+    r"extra compressed data|truncat|invalid (code|distance|block|stored)|decompression error|"
+    r"libpng error|bad huffman|data segment", re.IGNORECASE)
+# OpenCV reads this once, at its first decode: set before any, it is the same bound.
+os.environ.setdefault("OPENCV_IO_MAX_IMAGE_PIXELS", str(MAX_PIXELS))
 
 
 class ImageReadError(ValueError):
@@ -29,37 +47,62 @@ class ImageReadError(ValueError):
 
 @dataclass(frozen=True)
 class Frame:
-    """A decoded capture ready for `quality.assess`."""
+    """A decoded capture ready for `quality.assess`; `warnings`: what the decoder said."""
 
     pixels: NDArray[np.uint8 | np.uint16]
     kind: Kind
     path: str
+    warnings: tuple[str, ...] = ()
 
 
-def _decode(path: Path) -> NDArray[np.generic]:
+def _refuse(name: str | Path, reason: str) -> ImageReadError:
+    return ImageReadError(one_line(f"{name}: {reason}"))
+
+
+def _check_header(name: str, data: bytes) -> None:
     try:
-        size = path.stat().st_size
-    except OSError as exc:
-        raise ImageReadError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if size == 0:
-        raise ImageReadError(f"{path}: empty file")
-    if size > MAX_FILE_BYTES:
-        raise ImageReadError(f"{path}: {size} bytes is too large for a capture")
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError as exc:
-        raise ImageReadError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    head = bytes(data[:2])
-    if head == _JPEG_START and bytes(data[-2:]) != _JPEG_END and _JPEG_END not in bytes(data[-64:]):
-        raise ImageReadError(f"{path}: truncated JPEG (no end-of-image marker)")
-    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+        header = read_header(data)
+    except HeaderError as exc:
+        raise _refuse(name, f"not a readable JPEG, PNG or TIFF image ({exc})") from None
+    size = f"{header.width}×{header.height}"
+    if header.width < 1 or header.height < 1:
+        raise _refuse(name, f"{header.format} header announces {size} pixels")
+    if max(header.width, header.height) > MAX_SIDE_PX or header.pixels > MAX_PIXELS:
+        raise _refuse(name, f"{header.format} header announces {size} pixels, over the "
+                            f"{MAX_PIXELS // 1_000_000} MP a capture may have")
+    if header.decoded_bytes > MAX_FRAME_BYTES:
+        raise _refuse(name, f"{header.format} header announces {size}×{header.channels} "
+                            f"samples of {header.bytes_per_sample} bytes "
+                            f"({header.decoded_bytes // 2**20} MiB decoded, over "
+                            f"{MAX_FRAME_BYTES // 2**20} MiB)")
+
+
+def _decode(name: str, data: bytes) -> tuple[NDArray[np.generic], tuple[str, ...]]:
+    if not data:
+        raise _refuse(name, "empty file")
+    if len(data) > MAX_FILE_BYTES:
+        raise _refuse(name, f"{len(data)} bytes, over the limit of {MAX_FILE_BYTES}")
+    _check_header(name, data)
+    if data[:2] == _JPEG_START and data[-2:] != _JPEG_END and _JPEG_END not in data[-64:]:
+        raise _refuse(name, "truncated JPEG (no end-of-image marker)")
+    with codec_messages() as messages:
+        try:
+            image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+        except (cv2.error, MemoryError) as exc:
+            image, failure = None, one_line(str(exc))[:120]
+        else:
+            failure = ""
+    damaged = [m for m in messages if _DAMAGED.search(m)]
+    if damaged:
+        raise _refuse(name, f"damaged image data (decoder: {'; '.join(damaged)})")
     if image is None or image.size == 0:
-        raise ImageReadError(f"{path}: not a readable JPEG, PNG or TIFF image "
-                             "(corrupt or unsupported format)")
+        said = "; ".join(messages) or failure
+        raise _refuse(name, "not a readable JPEG, PNG or TIFF image (corrupt or unsupported "
+                            "format" + (f": {said})" if said else ")"))
     pixels = np.asarray(image)
     if max(pixels.shape[:2]) > MAX_SIDE_PX:
-        raise ImageReadError(f"{path}: {pixels.shape[1]}×{pixels.shape[0]} is too large")
-    return pixels
+        raise _refuse(name, f"{pixels.shape[1]}×{pixels.shape[0]} is too large")
+    return pixels, tuple(messages)
 
 
 def _single_channel(pixels: NDArray[np.generic]) -> NDArray[np.generic] | None:
@@ -110,13 +153,24 @@ def read_frame(path: str | os.PathLike[str], kind: Kind | Literal["auto"] = "aut
     quality measures do not care about. Raises ImageReadError.
     """
     p = Path(path)
-    pixels = _decode(p)
+    try:
+        data = read_bytes(p, FILE_LIMITS)
+    except InputError as exc:
+        raise _refuse(p, str(exc)) from None
+    return decode_frame(data, kind, str(p))
+
+
+def decode_frame(data: bytes, kind: Kind | Literal["auto"] = "auto",
+                 name: str = "<image>") -> Frame:
+    """Decode a capture held in memory, with every check of `read_frame` (`name` in errors)."""
+    if kind not in ("auto", "rgb", "thermal"):
+        raise ValueError(f"kind must be 'rgb', 'thermal' or 'auto', got {kind!r}")
+    pixels, warnings = _decode(name, data)
+    p = Path(name)
     chosen: Kind = detect_kind(pixels) if kind == "auto" else kind
     if chosen == "rgb":
-        return Frame(_as_rgb(pixels, p), "rgb", str(p))
-    if chosen == "thermal":
-        return Frame(_as_thermal(pixels, p), "thermal", str(p))
-    raise ValueError(f"kind must be 'rgb', 'thermal' or 'auto', got {kind!r}")
+        return Frame(_as_rgb(pixels, p), "rgb", name, warnings)
+    return Frame(_as_thermal(pixels, p), "thermal", name, warnings)
 
 
 def image_files(directory: str | os.PathLike[str]) -> list[Path]:
