@@ -4,7 +4,9 @@
   and vs raw Zenoh with the same asyncio hand-over on both ends, for express on and off;
 * throughput: one sender's burst to one receiver, messages/s;
 * failure detection: SIGKILL and SIGSTOP (frozen) peers, median and max over >= 20 trials;
-* time from a node's start to seeing every peer.
+* time from a node's start to seeing every peer (the heartbeat handshake included);
+* hostile traffic (`bench/swarmlink_hostile.py`): what heartbeats cost, a copied liveliness
+  token, replays to a restarted receiver, floods.
 
 The peers are child processes of this module (`python -m bench.bench_swarmlink ROLE ...`).
 """
@@ -29,6 +31,7 @@ from typing import Any
 
 import zenoh
 
+from bench import swarmlink_hostile
 from fleetsim.ports import free_loopback_port as free_port
 from swarmlink import MembershipEvent, Message, SwarmLinkConfig, SwarmLinkNode
 
@@ -443,6 +446,7 @@ async def run_all() -> None:
         await bench_detection(group)
     with children() as group:
         await bench_full_view(group)
+    await swarmlink_hostile.run_all()
 
 
 def main() -> None:
