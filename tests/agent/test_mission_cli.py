@@ -94,4 +94,4 @@ async def test_a_bad_plan_sends_nothing(fleet: tuple[SimFleet, Path], tmp_path: 
 
 async def test_no_config_is_a_clear_error(tmp_path: Path) -> None:
     code, _, err = await pvswarm("mission", "status", "--config", str(tmp_path / "none.toml"))
-    assert code == 2 and "cannot read config" in err
+    assert code == 78 and "cannot read" in err  # EX_CONFIG, as the agent
