@@ -31,7 +31,6 @@ from typing import Any
 
 import zenoh
 
-from bench import swarmlink_hostile
 from fleetsim.ports import free_loopback_port as free_port
 from swarmlink import MembershipEvent, Message, SwarmLinkConfig, SwarmLinkNode
 
@@ -164,8 +163,8 @@ def resolve(future: asyncio.Future[Any], value: Any = None) -> None:
         future.set_result(value)
 
 
-def ready() -> None:
-    sys.stdout.write("ready\n")
+def ready(word: str = "ready") -> None:
+    sys.stdout.write(f"{word}\n")
     sys.stdout.flush()
 
 
@@ -446,6 +445,8 @@ async def run_all() -> None:
         await bench_detection(group)
     with children() as group:
         await bench_full_view(group)
+    from bench import swarmlink_hostile  # it uses this module's helpers
+
     await swarmlink_hostile.run_all()
 
 
@@ -510,7 +511,8 @@ async def child_victim(args: argparse.Namespace) -> None:
         await asyncio.Event().wait()
 
 
-def child_main(argv: list[str]) -> None:
+def quiet_child_logging() -> None:
+    """A child process logs errors only, to stderr (its stdout is the parent's channel)."""
     import logging
 
     import structlog
@@ -519,6 +521,10 @@ def child_main(argv: list[str]) -> None:
         wrapper_class=structlog.make_filtering_bound_logger(logging.ERROR),
         logger_factory=structlog.PrintLoggerFactory(file=sys.stderr),
     )
+
+
+def child_main(argv: list[str]) -> None:
+    quiet_child_logging()
     parser = argparse.ArgumentParser()
     parser.add_argument("role", choices=["raw-echo", "sl-echo", "victim"])
     parser.add_argument("--listen", default="")

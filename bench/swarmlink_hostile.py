@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import json
 import os
 import signal
 import statistics
@@ -34,11 +33,18 @@ from typing import Any
 
 import zenoh
 
+from bench.bench_swarmlink import (
+    FLEET,
+    endpoint,
+    node_config,
+    quiet_child_logging,
+    raw_config,
+    ready,
+    until,
+)
 from fleetsim.ports import free_loopback_port as free_port
-from swarmlink import MembershipEvent, Message, SwarmLinkConfig, SwarmLinkNode
+from swarmlink import MembershipEvent, Message, SwarmLinkNode
 
-SECRET = b"bench-fleet-secret-0123456789"
-FLEET = "hostile"
 FLOOD_LEGIT = 2000
 FLOOD_FRAMES = 100_000
 FLOOD_FRAME_BYTES = 16384
@@ -57,24 +63,8 @@ class Numbered(Message, frozen=True):
     body: bytes
 
 
-def endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
-
-
-def node_config(drone_id: str, port: int, connect: list[int], **kw: Any) -> SwarmLinkConfig:
-    return SwarmLinkConfig(
-        drone_id=drone_id, fleet_id=FLEET, fleet_secret=SECRET, listen=(endpoint(port),),
-        connect=tuple(endpoint(p) for p in connect), **kw,
-    )
-
-
 def raw_session(connect: list[int]) -> Any:
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("listen/endpoints", json.dumps([endpoint(free_port())]))
-    conf.insert_json5("connect/endpoints", json.dumps([endpoint(p) for p in connect]))
-    return zenoh.open(conf)
+    return zenoh.open(raw_config([endpoint(free_port())], [endpoint(p) for p in connect]))
 
 
 class Child:
@@ -120,14 +110,6 @@ def children() -> Iterator[list[Child]]:
     finally:
         for child in group:
             child.close()
-
-
-async def until(predicate: Any, what: str, timeout_s: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise TimeoutError(what)
-        await asyncio.sleep(0.002)
 
 
 def overload(node: SwarmLinkNode) -> int:
@@ -353,11 +335,6 @@ async def run_all() -> None:
 # -- child roles -----------------------------------------------------------------------------------
 
 
-def ready(word: str = "ready") -> None:
-    sys.stdout.write(f"{word}\n")
-    sys.stdout.flush()
-
-
 async def child_sender(args: argparse.Namespace) -> None:
     node = SwarmLinkNode(node_config(args.id, free_port(), [args.connect]))
     client = node.client()
@@ -416,14 +393,7 @@ async def child_victim(args: argparse.Namespace) -> None:
 
 
 def child_main(argv: list[str]) -> None:
-    import logging
-
-    import structlog
-
-    structlog.configure(
-        wrapper_class=structlog.make_filtering_bound_logger(logging.ERROR),
-        logger_factory=structlog.PrintLoggerFactory(file=sys.stderr),
-    )
+    quiet_child_logging()
     parser = argparse.ArgumentParser()
     parser.add_argument("role", choices=["sender", "flooder", "copier", "victim"])
     parser.add_argument("--id", default="peer")

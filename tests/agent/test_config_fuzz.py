@@ -8,6 +8,7 @@ import random
 from pathlib import Path
 
 from agent.config import ConfigError, load_config, load_operator_config
+from tests.fuzz_text import mutate_text
 
 INPUTS = 5000
 MESSAGE_MAX = 700  # the path plus one bounded message
@@ -57,21 +58,7 @@ PIECES = ["[", "]", "{", "}", '"', "'", "=", ".", "#", "\n", "inf", "nan", "-inf
 
 
 def mutate(rng: random.Random, text: str) -> bytes:
-    chars = list(text)
-    for _ in range(rng.randint(1, 4)):
-        at = rng.randrange(len(chars) + 1)
-        roll = rng.random()
-        if roll < 0.45:
-            chars[at:at] = list(rng.choice(PIECES))
-        elif roll < 0.65 and chars:
-            del chars[at:at + rng.randint(1, 6)]
-        elif roll < 0.8 and chars:
-            chars[at:at] = chars[at:at + rng.randint(1, 40)] * rng.randint(1, 20)
-        elif roll < 0.95 and chars:
-            chars[min(at, len(chars) - 1)] = rng.choice("0123456789.-=[]\"' \n")
-        else:
-            del chars[at:]
-    data = "".join(chars).encode()
+    data = mutate_text(rng, text, PIECES, "0123456789.-=[]\"' \n").encode()
     if rng.random() < 0.03:
         data += b"\xff\xfe"  # not UTF-8
     return data

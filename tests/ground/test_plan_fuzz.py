@@ -12,6 +12,7 @@ from agent.kb.facts import Waypoint
 from auction.messages import MAX_WAYPOINTS
 from auction.model import Waypoint as AuctionWaypoint
 from ground.plan_file import PlanError, parse_plan
+from tests.fuzz_text import mutate_text
 
 INPUTS = 5000
 MESSAGE_MAX = 400
@@ -37,24 +38,6 @@ PIECES = ["[", "]", "{", "}", '"', ",", ":", "-", "1e999", "NaN", "9" * 60, "x" 
           "]" * 40, '"Feature"', "16", "\\u0000", "\u00e9", '"' + "y" * 200 + '"', ";", "\r"]
 
 
-def mutate(rng: random.Random, text: str) -> str:
-    chars = list(text)
-    for _ in range(rng.randint(1, 5)):
-        at = rng.randrange(len(chars) + 1)
-        roll = rng.random()
-        if roll < 0.4:
-            chars[at:at] = list(rng.choice(PIECES))
-        elif roll < 0.6 and chars:
-            del chars[at:at + rng.randint(1, 8)]
-        elif roll < 0.75 and chars:
-            chars[at:at] = chars[at:at + rng.randint(1, 80)] * rng.randint(1, 30)
-        elif roll < 0.9 and chars:
-            chars[min(at, len(chars) - 1)] = rng.choice("0123456789.-eE ,[]{}\"")
-        else:
-            del chars[at:]
-    return "".join(chars)
-
-
 def check_accepted(points: list[Waypoint]) -> None:
     """What a plan returns is what the fleet takes: its own types decode it."""
     assert 0 < len(points) <= MAX_WAYPOINTS
@@ -69,7 +52,7 @@ def test_mutated_plans_are_waypoints_the_fleet_takes_or_one_bounded_line() -> No
     outcomes = {"accepted": 0, "refused": 0}
     for _ in range(INPUTS):
         suffix, seed = rng.choice(list(SEEDS.items()))
-        text = mutate(rng, seed)
+        text = mutate_text(rng, seed, PIECES, "0123456789.-eE ,[]{}\"", changes=5)
         try:
             points = parse_plan(text, rng.choice((suffix, "")))
         except PlanError as exc:
