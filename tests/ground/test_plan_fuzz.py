@@ -8,7 +8,7 @@ import random
 
 import msgspec
 
-from agent.kb.facts import Waypoint
+from agent.kb.facts import Target
 from auction.messages import MAX_WAYPOINTS
 from auction.model import Waypoint as AuctionWaypoint
 from ground.plan_file import PlanError, parse_plan
@@ -38,12 +38,12 @@ PIECES = ["[", "]", "{", "}", '"', ",", ":", "-", "1e999", "NaN", "9" * 60, "x" 
           "]" * 40, '"Feature"', "16", "\\u0000", "\u00e9", '"' + "y" * 200 + '"', ";", "\r"]
 
 
-def check_accepted(points: list[Waypoint]) -> None:
+def check_accepted(points: list[Target]) -> None:
     """What a plan returns is what the fleet takes: its own types decode it."""
     assert 0 < len(points) <= MAX_WAYPOINTS
     assert len({p.id for p in points}) == len(points)
     for p in points:
-        msgspec.convert(msgspec.to_builtins(p), Waypoint)
+        msgspec.convert(msgspec.to_builtins(p), Target)
         msgspec.convert(msgspec.to_builtins(p.to_auction(20.0)), AuctionWaypoint)
 
 
