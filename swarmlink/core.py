@@ -2,25 +2,13 @@
 
 A transport (Zenoh or in-process) gives the core a `transmit(frame)` function and a `wake()`
 function (call `poll` soon), feeds it the frames and liveliness changes it sees, and calls
-`poll(now)` again at the time each `poll` returns.
-An incoming frame goes through two steps: `screen_locked` (authenticity, fleet, sender,
-freshness, heartbeat verification; safe on a transport thread, under `lock`) and `deliver`
-(membership events, decoding, dispatch; on the event loop). The Zenoh transport screens as
-frames arrive, so a flood of forged or replayed frames never takes a place in its inbox.
-
-Which messages are fresh: the replay guard takes each (incarnation, number) of a sender once.
-A receiver that just started knows no sender, so it also asks of a sender whose incarnation it
-has not verified (see `membership`) that the message was sent after the receiver started, by
-the sender's clock: a recording made before is refused (`unverified`). Once verified, the
-sender's heartbeat has raised the guard's floor to its last message number, so a recording of
-anything it sent before is a `duplicate`. A sender whose clock lags is heard from its
-verifying heartbeat on, within a round trip of meeting.
+`poll(now)` again at the time each `poll` returns. An incoming frame goes through two steps:
+`screen.admit` (see `screen`; on a transport thread if need be, under `lock`) and `deliver`
+(membership events, decoding, dispatch; on the event loop).
 """
 
 from __future__ import annotations
 
-import collections
-import dataclasses
 import functools
 import math
 import threading
@@ -37,33 +25,17 @@ from swarmlink.heartbeat import Heartbeat, interval_ms
 from swarmlink.membership import Membership, MembershipEvent, Token, parse_token
 from swarmlink.messages import Message, MessageRegistry, UnknownMessageType, type_key
 from swarmlink.metrics import UNKNOWN_TYPE, RateLimitedLog, SwarmLinkMetrics, default_logger
-from swarmlink.replay import ReplayGuard
+from swarmlink.screen import Admitted, Screen
 
 MembershipCallback = Callable[[MembershipEvent], Awaitable[None] | None]
 _State = Literal["new", "running", "halted", "stopped"]
-_BEATS = "heartbeats"  # the replay-guard stream of a sender's heartbeats
-
-
-@dataclasses.dataclass(frozen=True, slots=True)
-class Admitted:
-    """A frame that passed screening: authentic, of this fleet, fresh; `arrival` is monotonic.
-
-    `skipped`: frames of the sender that never arrived before it; `news`: its incarnation was
-    not known here (answer with a heartbeat); `beat`: the heartbeat it carries, if one.
-    """
-
-    envelope: Envelope
-    arrival: float
-    skipped: int
-    news: bool
-    beat: Heartbeat | None
 
 
 class NodeCore:
     """Transport-independent state of one node.
 
-    Every method runs on the node's event loop except `screen_locked`, `defer_drop` and
-    `check_token`, which a transport thread may call (the first two holding `lock`).
+    Every method runs on the node's event loop except `check_token`, which a transport
+    thread may call, as it may call `screen` while holding `lock`.
     """
 
     def __init__(
@@ -92,11 +64,9 @@ class NodeCore:
         self.metrics = SwarmLinkMetrics(lambda: self.membership.peers)
         self.log = default_logger(drone_id=self.self_id, fleet_id=config.fleet_id)
         self._limited = RateLimitedLog(self.log)
-        self._guard = ReplayGuard(config.staleness_s)
         self._lanes = Lanes(self._callback_failed)
         self._handlers: dict[tuple[str, int], tuple[Callback, ...]] = {}
         self._membership_handlers: tuple[Callback, ...] = ()
-        self._beat_decoder = msgspec.msgpack.Decoder(Heartbeat)
         self._transmit = transmit
         self._transmit_beat = transmit_beat or transmit
         self._clock = clock
@@ -104,11 +74,10 @@ class NodeCore:
         self._seq = 0
         self._beat_seq = 0
         self._next_beat = -math.inf
-        self.started_at = math.inf  # wall clock, set by start()
         self._beat_wanted = False
         self._wake = wake
-        self._deferred: collections.Counter[tuple[str, DropReason]] = collections.Counter()
-        self._deferred_detail: dict[DropReason, str] = {}
+        self.screen = Screen(config, self.codec, self.membership, clock=clock,
+                             monotonic=monotonic)
         self.state: _State = "new"
 
     # -- behaviour side -------------------------------------------------------------------
@@ -238,7 +207,7 @@ class NodeCore:
     def start(self) -> None:
         if self.state != "new":
             raise RuntimeError("a swarmlink node can be started once")
-        self.started_at = self._clock()
+        self.screen.started_at = self._clock()
         self.state = "running"
 
     def halt(self) -> None:
@@ -270,7 +239,7 @@ class NodeCore:
             return
         try:
             with self.lock:
-                admitted = self.screen_locked(frame, key_sender)
+                admitted = self.screen.admit(frame, key_sender)
         except Rejected as rejected:
             self._drop(rejected)
             return
@@ -279,52 +248,12 @@ class NodeCore:
             return
         self.deliver(admitted)
 
-    def screen_locked(self, frame: bytes, key_sender: str | None) -> Admitted:
-        """Authenticate and check one frame's freshness (caller holds `lock`); raises Rejected."""
-        envelope = self.codec.open(frame)
-        name, sender, incarnation = envelope.type, envelope.sender, envelope.incarnation
-        if envelope.fleet != self.config.fleet_id:
-            raise Rejected(DropReason.WRONG_FLEET, envelope.fleet, name)
-        if key_sender is not None and key_sender != sender:
-            raise Rejected(DropReason.SENDER_MISMATCH, f"{key_sender} != {sender}", name)
-        if sender == self.self_id:
-            raise Rejected(DropReason.OWN_ID, "another node uses this drone id", name)
-        beat = self._decode_beat(envelope) if name == Heartbeat.TYPE else None
-        membership = self.membership
-        if (beat is None and not membership.is_verified(sender, incarnation)
-                and envelope.sent_at < self.started_at):
-            raise Rejected(DropReason.UNVERIFIED, f"{sender} incarnation {incarnation}: sent "
-                           "before this node started, by a sender not yet verified", name)
-        now = self._clock()
-        try:
-            skipped = self._guard.admit(
-                (sender, _BEATS) if beat is not None else sender, incarnation, envelope.seq,
-                envelope.sent_at, now,
-            )
-        except Rejected as rejected:
-            rejected.type_name = name
-            raise
-        arrival = self._monotonic()
-        news = membership.heard_of(sender, incarnation, arrival)
-        if beat is not None:
-            skipped = 0
-            if membership.verify(sender, incarnation, beat):
-                skipped = self._guard.raise_floor(sender, incarnation, beat.seq, now)
-        membership.touch(sender, incarnation, arrival)
-        return Admitted(envelope, arrival, skipped, news, beat)
-
-    def defer_drop(self, rejected: Rejected) -> None:
-        """Count a frame refused on a transport thread (caller holds `lock`); see flush_drops."""
-        self._deferred[(rejected.type_name, rejected.reason)] += 1
-        self._deferred_detail[rejected.reason] = rejected.detail
-
     def flush_drops(self) -> None:
         """Count and log, on the loop, what transport threads refused since the last flush."""
         with self.lock:
-            deferred, self._deferred = self._deferred, collections.Counter()
-            details, self._deferred_detail = self._deferred_detail, {}
-        for (type_name, reason), count in deferred.items():
-            self._drop(Rejected(reason, details.get(reason, ""), type_name), count)
+            deferred = self.screen.take_deferred()
+        for rejected, count in deferred:
+            self._drop(rejected, count)
 
     def deliver(self, admitted: Admitted) -> None:
         """Verify, decode and dispatch a screened frame; anything wrong is counted and logged."""
@@ -373,15 +302,6 @@ class NodeCore:
             raise Rejected(DropReason.INVALID, str(exc), name) from None
         self.metrics.of(name).delivered += 1
         self._lanes.submit(sender, handlers, (msg, sender))
-
-    def _decode_beat(self, envelope: Envelope) -> Heartbeat:
-        if envelope.version != Heartbeat.VERSION:
-            raise Rejected(DropReason.BAD_VERSION, f"heartbeat v{envelope.version}",
-                           envelope.type)
-        try:
-            return self._beat_decoder.decode(envelope.payload)
-        except (msgspec.DecodeError, msgspec.ValidationError) as exc:
-            raise Rejected(DropReason.INVALID, str(exc), envelope.type) from None
 
     def dropped_unread(self, count: int) -> None:
         """`count` frames the transport had to drop before reading them (its inbox was full)."""

@@ -11,7 +11,7 @@ Wiring, and why:
   frames go, in order, through a sender thread; only a lone frame that cannot
   wait behind anything is put directly (see `sender`).
 * Zenoh runs callbacks on its own threads. There each frame is *screened* at
-  once (tag, fleet, sender, freshness: `NodeCore.screen_locked`), so forged,
+  once (tag, fleet, sender, freshness: `screen`), so forged,
   stale and replayed frames are counted and dropped without ever being queued,
   however fast they come and even while the event loop is busy. What passes
   goes into a fair inbox, one queue per sender (`inbox`), drained on the event
@@ -38,11 +38,12 @@ from typing import Any
 import zenoh
 
 from swarmlink.config import SwarmLinkConfig
-from swarmlink.core import Admitted, NodeCore
+from swarmlink.core import NodeCore
 from swarmlink.envelope import DropReason, Rejected
 from swarmlink.inbox import FairInbox
 from swarmlink.membership import Token, fleet_prefix, token_key, token_selector
 from swarmlink.node import BaseNode
+from swarmlink.screen import Admitted
 from swarmlink.sender import FrameSender
 from swarmlink.zenoh_config import build_zenoh_config, prepare_runtime
 
@@ -221,11 +222,11 @@ class SwarmLinkNode(BaseNode):
             if not self._accepting:
                 return
             try:
-                admitted = core.screen_locked(frame, sender)
+                admitted = core.screen.admit(frame, sender)
             except Rejected as rejected:
-                core.defer_drop(rejected)
+                core.screen.defer(rejected)
             except Exception as exc:  # a bug here must cost one frame, never the node
-                core.defer_drop(Rejected(DropReason.INTERNAL, repr(exc)))
+                core.screen.defer(Rejected(DropReason.INTERNAL, repr(exc)))
             else:
                 if not self._inbox.put(sender, admitted, len(frame) + _ITEM_OVERHEAD):
                     self._overflowed += 1
