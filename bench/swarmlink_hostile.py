@@ -326,6 +326,12 @@ async def bench_heartbeat_cost() -> None:
 
 
 async def run_all() -> None:
+    """Every hostile scenario; the drops they cause are the point, so only errors are logged."""
+    import logging
+
+    import structlog
+
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.ERROR))
     await bench_heartbeat_cost()
     await bench_copied_token()
     await bench_replay()
@@ -412,11 +418,6 @@ def child_main(argv: list[str]) -> None:
 
 
 def main() -> None:
-    import logging
-
-    import structlog
-
-    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.ERROR))
     asyncio.run(run_all())
 
 

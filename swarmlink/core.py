@@ -268,14 +268,15 @@ class NodeCore:
 
     def _deliver(self, admitted: Admitted) -> None:
         envelope, sender, name = admitted.envelope, admitted.envelope.sender, admitted.envelope.type
-        with self.lock:
-            events = self.membership.evidence(sender, envelope.incarnation, admitted.arrival)
-        if admitted.news or (events and events[-1].kind == "joined"):
+        if admitted.wakes:
+            with self.lock:
+                events = self.membership.evidence(sender, envelope.incarnation, admitted.arrival)
+            self._emit(events)
+        if admitted.news or admitted.wakes:
             # Named before anything else this node sends once it heard of it; and a peer that
             # (re)joins here hears back at once: both ends see each other within a round trip.
             self._want_beat()
         self.metrics.last_seen[sender] = self._clock()
-        self._emit(events)
         if admitted.skipped:
             self.metrics.gaps[sender] += admitted.skipped
             self._limited.warning(

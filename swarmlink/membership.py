@@ -149,12 +149,17 @@ class Membership:
         known.grace_s = (beat.lease_ms + beat.interval_ms) / 1000
         return True
 
-    def touch(self, sender: str, incarnation: int, now: float) -> None:
-        """A fresh frame arrived (on a transport thread): it keeps a verified peer alive."""
+    def touch(self, sender: str, incarnation: int, now: float) -> bool:
+        """A fresh frame arrived (on a transport thread): it keeps a verified peer alive.
+
+        True when delivering it will change membership (`evidence` has events to give).
+        """
         known = self._known.get(sender)
-        if known is not None and known.verified == incarnation:
-            known.evidence_at = max(known.evidence_at, now)
-            known.heard_at = max(known.heard_at, now)
+        if known is None or known.verified != incarnation:
+            return False
+        known.evidence_at = max(known.evidence_at, now)
+        known.heard_at = max(known.heard_at, now)
+        return known.member and known.alive != incarnation
 
     def evidence(self, sender: str, incarnation: int, now: float) -> list[MembershipEvent]:
         """A fresh frame of `sender` is being delivered: alive again if it is a lost member."""

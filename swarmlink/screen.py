@@ -37,7 +37,8 @@ class Admitted:
     """A frame that passed screening: authentic, of this fleet, fresh; `arrival` is monotonic.
 
     `skipped`: frames of the sender that never arrived before it; `news`: its incarnation was
-    not known here (answer with a heartbeat); `beat`: the heartbeat it carries, if one.
+    not known here (answer with a heartbeat); `beat`: the heartbeat it carries, if one;
+    `wakes`: delivering it changes membership (the sender joins or comes back).
     """
 
     envelope: Envelope
@@ -45,6 +46,7 @@ class Admitted:
     skipped: int
     news: bool
     beat: Heartbeat | None
+    wakes: bool
 
 
 class Screen:
@@ -75,8 +77,8 @@ class Screen:
             raise Rejected(DropReason.OWN_ID, "another node uses this drone id", name)
         beat = self._decode_beat(envelope) if name == Heartbeat.TYPE else None
         membership = self._membership
-        if (beat is None and not membership.is_verified(sender, incarnation)
-                and envelope.sent_at < self.started_at):
+        if (beat is None and envelope.sent_at < self.started_at
+                and not membership.is_verified(sender, incarnation)):
             raise Rejected(DropReason.UNVERIFIED, f"{sender} incarnation {incarnation}: sent "
                            "before this node started, by a sender not yet verified", name)
         now = self._clock()
@@ -94,8 +96,8 @@ class Screen:
             skipped = 0
             if membership.verify(sender, incarnation, beat):
                 skipped = self._guard.raise_floor(sender, incarnation, beat.seq, now)
-        membership.touch(sender, incarnation, arrival)
-        return Admitted(envelope, arrival, skipped, news, beat)
+        wakes = membership.touch(sender, incarnation, arrival)
+        return Admitted(envelope, arrival, skipped, news, beat, wakes)
 
     def _decode_beat(self, envelope: Envelope) -> Heartbeat:
         if envelope.version != Heartbeat.VERSION:
