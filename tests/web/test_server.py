@@ -45,6 +45,7 @@ async def fleet(tmp_path: Path) -> AsyncIterator[Fleet]:
     view = LiveView(LOOPBACK, max_attempts=3)
     async with link:
         await drone.start()
+        await network.settle()  # the drone and the operator have verified each other
         view.attach(link)
         client = TestClient(TestServer(view.app, host="127.0.0.1"))
         await client.start_server()
