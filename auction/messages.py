@@ -23,9 +23,10 @@ from auction.model import (
     WaypointId,
     finite,
 )
+from auction.registry import DEFAULT_PLUGIN
 from swarmlink.messages import Message
 
-MAX_WAYPOINTS = 1500
+MAX_WAYPOINTS = 5000
 MAX_PARTICIPANTS = 256
 SpecHash = Annotated[str, msgspec.Meta(min_length=16, max_length=16, pattern="^[0-9a-f]+$")]
 Round = Annotated[int, msgspec.Meta(ge=0, le=1_000_000)]
@@ -51,7 +52,7 @@ class StartAuction(Message, frozen=True, kw_only=True):
     auction: AuctionId
     attempt: Annotated[int, msgspec.Meta(ge=0, le=100)] = 0
     reason: Annotated[str, msgspec.Meta(max_length=64)] = ""
-    plugin: Name = "sga"
+    plugin: Name = DEFAULT_PLUGIN
     cost: Name = "euclidean"
     origin: tuple[Lat, Lon, Alt]
     waypoints: Annotated[list[Waypoint], msgspec.Meta(max_length=MAX_WAYPOINTS)]
@@ -72,8 +73,16 @@ class StartAuction(Message, frozen=True, kw_only=True):
             raise ValueError("origin is not finite")
 
     def spec_hash(self) -> str:
-        """Short hash of this exact spec; later messages carry it to catch two specs, one id."""
-        return hashlib.sha256(msgspec.msgpack.encode(self)).hexdigest()[:16]
+        """Short hash of this exact spec; later messages carry it to catch two specs, one id.
+
+        Points are hashed in their four-field form (without the trailing nil of the absent
+        `end`), so a point auction hashes as it did before passes existed and drones of
+        either version agree on it; a drone that predates passes drops a pass's end when it
+        decodes it, so it hashes a pass auction differently and cannot join it."""
+        fields = {f: getattr(self, f) for f in self.__struct_fields__}
+        fields["waypoints"] = [w if w.end is not None else (w.id, w.lat, w.lon, w.alt_m)
+                               for w in self.waypoints]
+        return hashlib.sha256(msgspec.msgpack.encode(fields)).hexdigest()[:16]
 
 
 class Bid(Message, frozen=True, kw_only=True):

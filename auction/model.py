@@ -38,12 +38,24 @@ def sort_drones(drone_ids: Iterable[str]) -> tuple[str, ...]:
 
 
 class Waypoint(msgspec.Struct, frozen=True, array_like=True):
-    """A point to inspect (a panel row), geodetic WGS84; alt_m is metres above the ellipsoid."""
+    """A unit of work, geodetic WGS84 (alt_m: metres above the ellipsoid): a point to inspect,
+    or, with an `end`, a pass: the straight stretch from this position to `end`, flown in
+    either direction (`auction.passes` says which). A point is a pass of length zero.
+
+    On the wire a point is the array [id, lat, lon, alt_m, nil]; drones that predate passes
+    read it (they ignore the trailing element) and hash it as they always did
+    (`StartAuction.spec_hash`)."""
 
     id: WaypointId
     lat: Lat
     lon: Lon
     alt_m: Alt = 0.0
+    end: tuple[Lat, Lon, Alt] | None = None
+
+    @property
+    def end_position(self) -> tuple[float, float, float]:
+        """The second end: `end`, or the waypoint's own position for a point."""
+        return self.end if self.end is not None else (self.lat, self.lon, self.alt_m)
 
 
 class Participant(msgspec.Struct, frozen=True, array_like=True):

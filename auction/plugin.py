@@ -32,7 +32,8 @@ from auction.model import AuctionId
 @dataclass(frozen=True)
 class AuctionContext:
     """What a plugin knows of one auction view. `waypoints_enu[i]` is `waypoint_ids[i]` in
-    ENU metres; `states` holds every member's state from the StartAuction."""
+    ENU metres and `pass_ends_enu[i]` its pass's other end (None: every waypoint is a point);
+    `states` holds every member's state from the StartAuction."""
 
     auction_id: AuctionId
     self_id: str
@@ -42,10 +43,17 @@ class AuctionContext:
     states: Mapping[str, DroneState]
     my_state: DroneState | None
     cost: CostFunction
+    pass_ends_enu: NDArray[np.float64] | None = None
 
     @property
     def is_member(self) -> bool:
         return self.my_state is not None
+
+    @property
+    def ends_enu(self) -> NDArray[np.float64]:
+        """Rows of (first end, second end), ENU metres: both ends alike for a point."""
+        second = self.waypoints_enu if self.pass_ends_enu is None else self.pass_ends_enu
+        return np.stack([self.waypoints_enu, second], axis=1).reshape(-1, 2, 3)
 
 
 @dataclass(frozen=True)

@@ -143,6 +143,7 @@ class AuctionRun:
             states={m: self.spec.states[m] for m in self.members},
             my_state=self.spec.my_state if self.is_member else None,
             cost=self.spec.cost,
+            pass_ends_enu=self.spec.pass_ends,
         ))
         if excluded:
             self.log.info("auction_view", excluded=self._excluded_wire, members=len(self.members))

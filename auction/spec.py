@@ -20,7 +20,9 @@ from auction.plugin import CostRegistry, PluginFactory, PluginRegistry
 @dataclass(frozen=True)
 class Spec:
     """Everything derived from one StartAuction that a run needs; the same at every drone
-    except `my_state` (this drone's own state, which only shapes its own bids)."""
+    except `my_state` (this drone's own state, which only shapes its own bids). `enu[i]` is
+    waypoint i in ENU metres; `pass_ends[i]` its `end` (its own position for a point), or
+    None when every waypoint is a point."""
 
     start: StartAuction
     hash: str
@@ -28,6 +30,7 @@ class Spec:
     waypoint_ids: tuple[str, ...]
     index: Mapping[str, int]
     enu: NDArray[np.float64]
+    pass_ends: NDArray[np.float64] | None
     states: Mapping[str, DroneState]
     my_state: DroneState | None
     plugin: PluginFactory
@@ -70,6 +73,11 @@ def prepare(
     wps = start.waypoints
     enu = frame.to_enu([w.lat for w in wps], [w.lon for w in wps], [w.alt_m for w in wps])
     enu.setflags(write=False)
+    pass_ends = None
+    if any(w.end is not None for w in wps):
+        ends = [w.end_position for w in wps]
+        pass_ends = frame.to_enu([e[0] for e in ends], [e[1] for e in ends], [e[2] for e in ends])
+        pass_ends.setflags(write=False)
     states = {p.id: drone_state(frame, p) for p in start.participants}
     mine = states.get(self_id)
     if mine is not None and my_state is not None and my_state.id == self_id:
@@ -82,6 +90,7 @@ def prepare(
         waypoint_ids=ids,
         index={w: i for i, w in enumerate(ids)},
         enu=enu,
+        pass_ends=pass_ends,
         states=states,
         my_state=mine,
         plugin=factory,
@@ -92,8 +101,10 @@ def prepare(
 def default_origin(
     waypoints: Sequence[Waypoint], participants: Sequence[Participant]
 ) -> tuple[float, float, float]:
-    """The south-west corner of every waypoint and drone position, at 0 m."""
-    points = [(w.lat, w.lon) for w in waypoints] + [(p.lat, p.lon) for p in participants]
+    """The south-west corner of every waypoint (both ends of a pass) and drone position, at
+    0 m."""
+    points = ([(w.lat, w.lon) for w in waypoints] + [(p.lat, p.lon) for p in participants]
+              + [(w.end[0], w.end[1]) for w in waypoints if w.end is not None])
     lat, lon = south_west_corner(points)
     return (lat, lon, 0.0)
 

@@ -15,7 +15,7 @@ Role = Literal["drone", "operator"]
 
 _ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.\-]{0,63}")
 MIN_SECRET_BYTES = 16
-DEFAULT_MAX_PAYLOAD = 64 * 1024
+DEFAULT_MAX_PAYLOAD = 2**20  # an auction of a plant's passes (StartAuction) is a few 100 KiB
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

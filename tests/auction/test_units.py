@@ -57,7 +57,7 @@ def test_messages_survive_the_swarmlink_registry_and_bad_ones_are_refused() -> N
     start = StartAuction(auction=AuctionId(1, "d1", 123), origin=(47.0, 8.0, 0.0),
                          waypoints=wps, participants=[Participant("d1", 47.0, 8.0)])
     payload = reg.encode(start)
-    assert len(payload) < 60_000, "a 1000-waypoint auction fits SwarmLink's 64 KiB payload"
+    assert len(payload) < 60_000, "a 1000-point auction is under 60 kB"
     assert reg.decode(start.TYPE, start.VERSION, payload) == start
     bid = Bid(auction=start.auction, spec=start.spec_hash(), excluded=[], round=0,
               bidder="d1", waypoint=None, cost=3.0)
