@@ -22,8 +22,9 @@ from typing import Literal, get_args
 import msgspec
 import numpy as np
 
-from auction.geo import LocalFrame, path_length
+from auction.geo import LocalFrame
 from auction.model import Assignment, Participant, Waypoint
+from auction.passes import pass_directions, route_length_m
 
 Scope = Literal["orphaned", "remaining"]
 SCOPES: tuple[str, ...] = get_args(Scope)
@@ -41,18 +42,22 @@ class ReauctionPlan:
 def _route_end(
     drone: Participant, route: Sequence[str], by_id: Mapping[str, Waypoint]
 ) -> Participant:
-    """`drone` moved to the end of `route`, its battery reduced by the flight there."""
+    """`drone` moved to where `route` ends (the far end of a last pass, by the direction
+    rule), its battery reduced by the flight there."""
     stops = [by_id[w] for w in route if w in by_id]
     if not stops:
         return drone
-    frame = LocalFrame(drone.lat, drone.lon, drone.alt_m)
-    pts = frame.to_enu([drone.lat] + [w.lat for w in stops], [drone.lon] + [w.lon for w in stops],
-                       [drone.alt_m] + [w.alt_m for w in stops])
-    flown = path_length(pts)
+    here = (drone.lat, drone.lon, drone.alt_m)
+    frame = LocalFrame(*here)
+    flown = route_length_m(frame, here, stops)
     spent_pct = 100.0 * flown / (drone.endurance_s * drone.speed_m_s)
     last = stops[-1]
+    if last.end is not None and not pass_directions(here, stops)[-1]:
+        end = last.end
+    else:
+        end = (last.lat, last.lon, last.alt_m)
     return msgspec.structs.replace(
-        drone, lat=last.lat, lon=last.lon, alt_m=last.alt_m,
+        drone, lat=end[0], lon=end[1], alt_m=end[2],
         battery_pct=float(np.clip(drone.battery_pct - spent_pct, 0.0, 100.0)),
         home=drone.home_position, committed_m=min(drone.committed_m + flown, 1e7),
     )

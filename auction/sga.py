@@ -2,7 +2,8 @@
 
 Each round every member bids for its cheapest unclaimed waypoint from its current position
 (ties: lower waypoint index); the lowest bid wins (ties: lower drone id); the winner moves
-there; rounds go on until every waypoint is claimed, or every member declines the rest.
+there (for a pass: to the end it leaves it by); rounds go on until every waypoint is claimed,
+or every member declines the rest.
 One waypoint per round: at most M rounds of N bids, O(N*M) messages.
 """
 
@@ -15,13 +16,15 @@ from numpy.typing import NDArray
 
 from auction.costs import CostFunction, DroneState
 from auction.model import drone_order_key
+from auction.passes import as_ends
 from auction.plugin import Allocation, AuctionContext, AuctionPlugin, BidChoice, ReceivedBid
 
 
 def cheapest(
     cost: CostFunction, state: DroneState, unclaimed: NDArray[np.intp], enu: NDArray[np.float64]
 ) -> BidChoice:
-    """The cheapest finite-cost waypoint among `unclaimed` for `state`, or a decline."""
+    """The cheapest finite-cost waypoint among `unclaimed` for `state`, or a decline; `enu`
+    holds every waypoint's point (M, 3) or pass ends (M, 2, 3)."""
     if len(unclaimed) == 0:
         return BidChoice.decline()
     costs = cost.costs(state, enu[unclaimed])
@@ -42,10 +45,11 @@ class SequentialGreedy(AuctionPlugin):
         self._routes: dict[str, list[int]] = {m: [] for m in ctx.members}
         self._round_bids: list[ReceivedBid] = []
         self._state = ctx.my_state
+        self._ends = ctx.ends_enu
         self._declined_all = False
 
     def compute_bid(self, unclaimed: NDArray[np.intp], my_state: DroneState) -> BidChoice:
-        return cheapest(self.ctx.cost, my_state, unclaimed, self.ctx.waypoints_enu)
+        return cheapest(self.ctx.cost, my_state, unclaimed, self._ends)
 
     def on_bid_received(self, bid: ReceivedBid) -> None:
         self._round_bids.append(bid)
@@ -66,8 +70,7 @@ class SequentialGreedy(AuctionPlugin):
         self._claimed[win.waypoint] = True
         self._routes[win.bidder].append(win.waypoint)
         if win.bidder == self.ctx.self_id and self._state is not None:
-            point = self.ctx.waypoints_enu[win.waypoint]
-            self._state = self._state.moved_to((float(point[0]), float(point[1]), float(point[2])))
+            self._state = self._state.taking(self._ends[win.waypoint])
 
     def check_convergence(self) -> bool:
         return self._declined_all or bool(self._claimed.all())
@@ -93,7 +96,9 @@ class SequentialGreedy(AuctionPlugin):
 def greedy_reference(
     states: Mapping[str, DroneState], enu: NDArray[np.float64], cost: CostFunction
 ) -> Allocation:
-    """The same rule computed in one place: the oracle tests and benchmarks compare against."""
+    """The same rule computed in one place: the oracle tests and benchmarks compare against.
+    `enu`: every waypoint's point (M, 3) or pass ends (M, 2, 3)."""
+    enu = as_ends(enu)
     claimed = np.zeros(len(enu), dtype=bool)
     current = dict(states)
     routes: dict[str, list[int]] = {d: [] for d in states}
@@ -109,8 +114,7 @@ def greedy_reference(
         assert w is not None
         claimed[w] = True
         routes[winner].append(w)
-        p = enu[w]
-        current[winner] = current[winner].moved_to((float(p[0]), float(p[1]), float(p[2])))
+        current[winner] = current[winner].taking(enu[w])
     return Allocation(
         routes={d: tuple(r) for d, r in routes.items()},
         unassigned=tuple(int(i) for i in np.flatnonzero(~claimed)),

@@ -18,8 +18,9 @@ from typing import Any
 
 import msgspec
 
-from auction.geo import LocalFrame, path_length
+from auction.geo import LocalFrame
 from auction.model import Participant, Waypoint, sort_drones
+from auction.passes import route_length_m
 from auction.scope import merge_routes, plan_reauction
 from auctionlab.events import (
     Converged,
@@ -86,7 +87,8 @@ class RunResult:
 def route_lengths(
     routes: dict[str, list[str]], waypoints: Sequence[Waypoint], starts: dict[str, Participant]
 ) -> dict[str, float]:
-    """Each route's length from its drone's start through its waypoints, no return (metres)."""
+    """Each route's length from its drone's start through its waypoints (passes flown by the
+    direction rule, their own length counted), no return (metres)."""
     by_id = {w.id: w for w in waypoints}
     lat0 = min([w.lat for w in waypoints] + [s.lat for s in starts.values()])
     lon0 = min([w.lon for w in waypoints] + [s.lon for s in starts.values()])
@@ -94,10 +96,7 @@ def route_lengths(
     out = {}
     for drone, route in routes.items():
         s = starts[drone]
-        stops = [by_id[w] for w in route]
-        pts = frame.to_enu([s.lat] + [w.lat for w in stops], [s.lon] + [w.lon for w in stops],
-                           [s.alt_m] + [w.alt_m for w in stops])
-        out[drone] = path_length(pts)
+        out[drone] = route_length_m(frame, (s.lat, s.lon, s.alt_m), [by_id[w] for w in route])
     return out
 
 
