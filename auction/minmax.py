@@ -45,7 +45,7 @@ with guided local search given 60 s per instance, 300 s at M=1000):
 
 Energy: a route is only kept if its drone can fly it and get home with its reserve; a
 waypoint that fits nowhere is left unassigned. Decisions use integer centimetres and ticks
-(`auction.routes`), so members on different CPUs agree bit for bit; the digest check
+(`auction.exact`), so members on different CPUs agree bit for bit; the digest check
 catches any divergence.
 """
 
@@ -59,6 +59,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from auction.costs import DroneState
+from auction.exact import Ints, distances, to_cm
 from auction.minmax_fleet import Drone, Fleet, Score, pair_key
 from auction.minmax_pairs import improve_pair, improve_route
 from auction.minmax_plan import Plan, PlanHistory, plan_round, settle_idle
@@ -69,7 +70,6 @@ from auction.minmax_split import (
     rotations_for,
 )
 from auction.plugin import Allocation, AuctionContext, AuctionPlugin, BidChoice, ReceivedBid
-from auction.routes import Ints, distances, to_cm
 
 IMPROVE_ROUNDS = 6
 PAIR_BUDGET = 40
@@ -153,10 +153,10 @@ class MinMaxAuction(AuctionPlugin):
         self.members = ctx.members
         self.n = len(ctx.members)
         self.me = ctx.members.index(ctx.self_id) if ctx.self_id in ctx.members else -1
-        self.points = to_cm(ctx.waypoints_enu).reshape(-1, 3)
-        self.m = len(self.points)
+        self.ends = to_cm(ctx.ends_enu).reshape(-1, 2, 3)
+        self.m = len(self.ends)
         self.round = 0
-        self.fleet = Fleet(self.points, tuple(Drone.of(ctx.states[m]) for m in ctx.members))
+        self.fleet = Fleet.of(self.ends, [Drone.of(ctx.states[m]) for m in ctx.members])
         self.routes: list[Ints] = [np.zeros(0, dtype=np.int64) for _ in ctx.members]
         self.lengths: Ints = np.zeros(self.n, dtype=np.int64)
         self.left_out: Ints = np.arange(self.m, dtype=np.int64)
@@ -217,7 +217,7 @@ class MinMaxAuction(AuctionPlugin):
         if self.me < builders(self.n, self.m):
             drones = list(self.fleet.drones)
             drones[self.me] = mine
-            routes, _ = build_candidate(Fleet(self.points, tuple(drones)), self.me)
+            routes, _ = build_candidate(Fleet.of(self.ends, drones), self.me)
             candidate = _routes_msg(dict(enumerate(routes)))
         return msgspec.msgpack.encode(_Opening(state, candidate))
 
@@ -236,9 +236,9 @@ class MinMaxAuction(AuctionPlugin):
                 openings.append(msgspec.msgpack.decode(extra, type=_Opening))
             except msgspec.DecodeError:
                 openings.append(None)
-        self.fleet = Fleet(self.points, tuple(
+        self.fleet = Fleet.of(self.ends, [
             _drone(o.state) if o is not None and _sane(o.state) else self.fleet.drones[k]
-            for k, o in enumerate(openings)))
+            for k, o in enumerate(openings)])
         best: tuple[Score, int, list[Ints], Ints] | None = None
         for k, o in enumerate(openings[:builders(self.n, self.m)]):
             got = _unpack(o.candidate, self.m) if o is not None and o.candidate else None
@@ -279,10 +279,11 @@ class MinMaxAuction(AuctionPlugin):
                 self.history.failed(work)
                 continue
             new = [got[i] for i in work]
-            lengths = [fleet.length(i, r) for i, r in zip(work, new, strict=True)]
-            if not all(fleet.fits(i, r, x) for i, r, x in zip(work, new, lengths, strict=True)):
+            costs = [fleet.cost(i, r) for i, r in zip(work, new, strict=True)]
+            if not all(c.fits(fleet.drones[i]) for i, c in zip(work, costs, strict=True)):
                 self.history.failed(work)
                 continue
+            lengths = [c.length for c in costs]
             if self._pair_key(work, lengths) < self._pair_key(work, self.lengths[list(work)]):
                 for i, r, x in zip(work, new, lengths, strict=True):
                     self.routes[i] = r
@@ -336,14 +337,15 @@ def build_candidate(fleet: Fleet, variant: int) -> tuple[list[Ints], Ints]:
 
 
 def reachable(fleet: Fleet) -> tuple[Ints, Ints]:
-    """(waypoints some drone can fly to and home from with its reserve, the others)."""
+    """(waypoints some drone can fly to, do and fly home from with its reserve, the others)."""
     m = len(fleet.points)
     if not m or not fleet.drones:
         return np.arange(m, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    out_leg = distances(fleet.starts[:, None, :], fleet.points[None, :, :])
-    back = distances(fleet.homes[:, None, :], fleet.points[None, :, :])
+    out_leg, left = fleet.entering(fleet.starts)
+    exits = fleet.ends[np.arange(m)[None, :], left]
+    back = distances(fleet.homes[:, None, :], exits)
     limit = np.array([d.range_cm for d in fleet.drones], dtype=np.int64)[:, None]
-    ok = ((out_leg + back) <= limit).any(axis=0)
+    ok = ((out_leg + fleet.own[None, :] + back) <= limit).any(axis=0)
     return np.flatnonzero(ok).astype(np.int64), np.flatnonzero(~ok).astype(np.int64)
 
 

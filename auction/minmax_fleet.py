@@ -1,21 +1,35 @@
-"""The makespan allocator's view of one auction: waypoints and members in whole centimetres,
+"""The makespan allocator's view of one auction: work items and members in whole centimetres,
 each member's speed, energy range and committed work, and what a set of routes scores.
 
-A drone's *time* is (committed + route length) / speed in integer ticks of 10 µs; the
-makespan is the largest time. A route *fits* when its length plus the way home from its end
-stays within the drone's range (battery above the reserve, at cruise speed). Everything is
-integer arithmetic, so every drone scores a set of routes identically.
+An item is a point or a pass: `ends[i]` holds its two ends (alike for a point) and `own[i]`
+its length. A route is flown by the direction rule (`auction.passes`); its *length* counts
+every leg and every pass, and `Fleet.cost` is the one place a route is evaluated. A drone's
+*time* is (committed + route length) / speed in integer ticks of 10 µs; the makespan is the
+largest time. A route *fits* when its length plus the way home from where it ends stays within
+the drone's range (battery above the reserve, at cruise speed). Everything is integer
+arithmetic, so every drone scores a set of routes identically.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from auction.costs import DroneState
-from auction.routes import CM_PER_M, Ints, distances, to_cm
+from auction.exact import CM_PER_M, Ints, distances, matrix_with_end, to_cm
+from auction.passes import (
+    SECOND,
+    Cascade,
+    Walk,
+    entry_ends,
+    pass_lengths,
+    route_walk,
+    sequence_legs,
+)
+from auction.routes import Graph
 
 TICKS_PER_S = 100_000
 MM_PER_M = 1000
@@ -52,11 +66,43 @@ class Drone:
 
 
 @dataclass(frozen=True)
-class Fleet:
-    """Waypoints (`points[i]` = waypoint index i, cm) and the members, in member order."""
+class RouteCost:
+    """A route flown by the rule: its length (cm, from the start, every leg and pass) and the
+    leg home from where it ends (0 for an empty route)."""
 
-    points: Ints
+    length: int
+    home_leg: int
+    empty: bool
+
+    def fits(self, drone: Drone) -> bool:
+        return self.empty or self.length + self.home_leg <= drone.range_cm
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """Items (`ends[i]`: the two ends of item i, cm) and the members, in member order."""
+
+    ends: Ints
     drones: tuple[Drone, ...]
+
+    @classmethod
+    def of(cls, ends_cm: Ints, drones: Sequence[Drone]) -> Fleet:
+        return cls(np.asarray(ends_cm, dtype=np.int64).reshape(-1, 2, 3), tuple(drones))
+
+    @cached_property
+    def points(self) -> Ints:
+        """Every item's first end (a point's position)."""
+        return np.ascontiguousarray(self.ends[:, 0])
+
+    @cached_property
+    def own(self) -> Ints:
+        """Every item's own length (cm): 0 for a point."""
+        return pass_lengths(self.ends)
+
+    @cached_property
+    def plain(self) -> bool:
+        """Whether every item is a point (then nothing about directions needs deciding)."""
+        return bool((self.ends[:, 0] == self.ends[:, 1]).all())
 
     @property
     def starts(self) -> Ints:
@@ -74,22 +120,66 @@ class Fleet:
         return np.asarray((np.asarray(lengths, dtype=np.int64) + committed) * scale // speed,
                           dtype=np.int64)
 
+    # ---- entering items from a position (the direction rule, vectorised) --------------------
+
+    def entering(self, origins: Ints, items: Ints | None = None) -> tuple[Ints, Ints]:
+        """(leg cm, end left by) for a drone at each of `origins` (P, 3) taking each of `items`
+        (default: all) first: (P, K) arrays."""
+        ends = self.ends if items is None else self.ends[items]
+        legs = distances(np.asarray(origins)[:, None, None, :], ends[None, :, :, :])
+        entry = entry_ends(legs[..., 0], legs[..., 1])
+        return np.where(entry == SECOND, legs[..., 1], legs[..., 0]), 1 - entry
+
+    def home_legs(self, k: int) -> Ints:
+        """(M, 2): distance from each end of every item to member k's home."""
+        return distances(self.ends, np.asarray(self.drones[k].home, dtype=np.int64))
+
+    # ---- evaluating routes --------------------------------------------------------------------
+
+    def walk(self, k: int, route: Sequence[int] | Ints) -> Walk:
+        """Member k's route flown by the direction rule from its start."""
+        r = np.asarray(route, dtype=np.int64)
+        return route_walk(np.asarray(self.drones[k].start, dtype=np.int64), self.ends[r],
+                          self.own[r])
+
+    def cost(self, k: int, route: Sequence[int] | Ints) -> RouteCost:
+        """Member k's route: length and the leg home from where it ends."""
+        r = np.asarray(route, dtype=np.int64)
+        if len(r) == 0:
+            return RouteCost(0, 0, True)
+        home = np.asarray(self.drones[k].home, dtype=np.int64)
+        if self.plain:
+            length = self.length(k, r)
+            return RouteCost(length, int(distances(self.points[r[-1]], home)), False)
+        w = self.walk(k, r)
+        return RouteCost(w.length, int(distances(self.ends[r[-1], w.exit_end], home)), False)
+
     def length(self, k: int, route: Sequence[int] | Ints) -> int:
         """Route length of member k from its start through `route` (waypoint indices)."""
         r = np.asarray(route, dtype=np.int64)
         if len(r) == 0:
             return 0
+        if not self.plain:
+            return self.walk(k, r).length
         pts = np.vstack([np.asarray(self.drones[k].start, dtype=np.int64)[None, :],
                          self.points[r]])
         return int(distances(pts[:-1], pts[1:]).sum())
 
+    def view(self, k: int, route: Ints) -> RouteView:
+        """Member k's route prepared for pricing one item more or less anywhere in it."""
+        return RouteView(self, k, np.asarray(route, dtype=np.int64))
+
     def lengths_and_fit(self, routes: Sequence[Ints]) -> tuple[Ints, bool]:
         """Every route's length (cm), and whether every drone can fly its route and get home
-        (one vectorised pass)."""
+        (one vectorised pass for point plans)."""
         n = len(routes)
         counts = np.array([len(r) for r in routes], dtype=np.int64)
         if n == 0 or not counts.any():
             return np.zeros(n, dtype=np.int64), True
+        if not self.plain:
+            costs = [self.cost(k, r) for k, r in enumerate(routes)]
+            return (np.array([c.length for c in costs], dtype=np.int64),
+                    all(c.fits(d) for c, d in zip(costs, self.drones, strict=True)))
         busy = np.flatnonzero(counts)
         seq = np.vstack([np.vstack([np.asarray(self.drones[k].start, dtype=np.int64)[None, :],
                                     self.points[routes[int(k)]]]) for k in busy])
@@ -107,24 +197,114 @@ class Fleet:
         ranges = np.array([self.drones[int(k)].range_cm for k in busy], dtype=np.int64)
         return out, bool((out[busy] + back <= ranges).all())
 
-    def fits(self, k: int, route: Sequence[int] | Ints, length: int) -> bool:
-        """Whether member k can fly `route` (`length` cm) and still get home with its reserve."""
-        r = np.asarray(route, dtype=np.int64)
-        if len(r) == 0:
-            return True
-        drone = self.drones[k]
-        back = distances(self.points[r[-1]], np.asarray(drone.home, dtype=np.int64))
-        return bool(length + int(back) <= drone.range_cm)
-
     def score(self, routes: Sequence[Ints], unassigned: int = 0) -> Score:
         """(waypoints left out, makespan ticks, total cm): lower is better, in this order."""
         lengths = [self.length(k, r) for k, r in enumerate(routes)]
         span = max((int(self.drones[k].ticks(x)) for k, x in enumerate(lengths)), default=0)
         return (unassigned, span, sum(lengths))
 
+    # ---- local search graphs ------------------------------------------------------------------
+
+    def graph(self, fixed: Ints, items: Ints) -> tuple[Graph, Ints]:
+        """A search graph over `fixed` points (nodes 0..F-1: starts, homes) and `items` (their
+        first ends next, then the other ends of the passes among them); and each item's node."""
+        items = np.asarray(items, dtype=np.int64)
+        f, k = len(fixed), len(items)
+        passes = np.flatnonzero((self.ends[items, 0] != self.ends[items, 1]).any(axis=1))
+        pts = np.vstack([np.asarray(fixed, dtype=np.int64).reshape(-1, 3),
+                         self.ends[items, 0], self.ends[items[passes], 1]])
+        size = len(pts)
+        other = np.arange(size, dtype=np.int64)
+        other[f + passes] = f + k + np.arange(len(passes))
+        other[f + k:] = f + passes
+        own = np.zeros(size, dtype=np.int64)
+        own[f:f + k] = self.own[items]
+        own[f + k:] = self.own[items[passes]]
+        return Graph(matrix_with_end(pts), other, own), f + np.arange(k, dtype=np.int64)
+
 
 Score = tuple[int, int, int]
 
+
+class RouteView:
+    """One member's route flown by the direction rule from its start, with what it costs to
+    insert an item at any position or to remove any one item (exact: the directions of the
+    items after the change follow the rule from where the drone then is)."""
+
+    def __init__(self, fleet: Fleet, k: int, route: Ints) -> None:
+        self.fleet, self.k, self.route = fleet, k, route
+        drone = fleet.drones[k]
+        start = np.asarray(drone.start, dtype=np.int64)
+        self.home = np.asarray(drone.home, dtype=np.int64)
+        ends = fleet.ends[route]
+        n = len(route)
+        c = Cascade(sequence_legs(ends, start), fleet.own[route])
+        # where the drone is before each position: the start, then each item's exit end
+        self.after = np.vstack([start[None, :], ends[np.arange(n), c.exits]])
+        self.prefix = np.concatenate([[0], c.canon]).astype(np.int64)
+        # [s, i]: cost of the items after i, and the end the last is left by, if i is left by s
+        self.rest = np.zeros((2, n), dtype=np.int64)
+        self.rest_end = np.zeros((2, n), dtype=np.int64)
+        if n:
+            for end in (0, 1):
+                self.rest[end], self.rest_end[end] = c.stretch(np.arange(n), end, n - 1)
+        self.last_home = (distances(fleet.ends[route[-1]], self.home) if n
+                          else np.zeros(2, dtype=np.int64))
+
+    def _joined(self, origins: Ints, at: Ints) -> tuple[Ints, Ints]:
+        """(cost of items at.. to the end, leg home) for a drone arriving at item `at[i]` from
+        `origins[i, ...]` (origins may have more axes after the first: (len(at), ..., 3))."""
+        fleet, items = self.fleet, self.route[at]
+        extra = (1,) * (origins.ndim - 2)
+        ends = fleet.ends[items].reshape(len(at), *extra, 2, 3)
+        to_next = distances(origins[..., None, :], ends)
+        entry = entry_ends(to_next[..., 0], to_next[..., 1])
+        left = 1 - entry
+        pos = np.asarray(at).reshape(len(at), *extra)
+        leg = np.where(entry == SECOND, to_next[..., 1], to_next[..., 0])
+        cost = leg + fleet.own[items].reshape(len(at), *extra) + self.rest[left, pos]
+        return cost, self.last_home[self.rest_end[left, pos]]
+
+    def insertions(self, at: Ints, items: Ints) -> tuple[Ints, Ints]:
+        """(length, leg home) of the route with `items[j]` inserted at position `at[j]`
+        (np.insert's index), for each pair j."""
+        fleet, n = self.fleet, len(self.route)
+        at, items = np.asarray(at, dtype=np.int64), np.asarray(items, dtype=np.int64)
+        ends = fleet.ends[items]
+        to_item = distances(self.after[at][:, None, :], ends)
+        entry = entry_ends(to_item[:, 0], to_item[:, 1])
+        pick = np.arange(len(at))
+        exit_ = ends[pick, 1 - entry]
+        length = self.prefix[at] + to_item[pick, entry] + fleet.own[items]
+        home_leg = distances(exit_, self.home)
+        inner = np.flatnonzero(at < n)
+        if len(inner):
+            rest, home = self._joined(exit_[inner], at[inner])
+            length[inner] += rest
+            home_leg[inner] = home
+        return np.asarray(length, dtype=np.int64), np.asarray(home_leg, dtype=np.int64)
+
+    def insertion_floor(self) -> Ints:
+        """(len(route) + 1,): a lower bound of length + leg home with an item inserted at each
+        position, less the item's own length and the leg to it (and, at the end, the leg home
+        from it): what the route costs whichever way the items after it turn."""
+        n = len(self.route)
+        floor = self.prefix.copy()
+        if n:
+            floor[:-1] += (self.fleet.own[self.route] + self.rest.min(axis=0)
+                           + int(self.last_home.min()))
+        return floor
+
+    def removals(self) -> tuple[Ints, Ints]:
+        """(length, leg home) of the route without its item at each position."""
+        n = len(self.route)
+        length = self.prefix[:-1].copy()
+        home_leg = distances(self.after[:-1], self.home)
+        if n > 1:
+            rest, home = self._joined(self.after[:-2], np.arange(1, n))
+            length[:-1] += rest
+            home_leg[:-1] = home
+        return np.asarray(length, dtype=np.int64), np.asarray(home_leg, dtype=np.int64)
 
 
 def pair_key(drones: Sequence[Drone], lengths: Sequence[int] | Ints) -> tuple[int, int]:

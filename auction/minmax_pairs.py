@@ -1,11 +1,16 @@
 """Exchange between two drones' routes: the local search one drone runs for a pair.
 
-Moves: a run of 1-3 waypoints from one route into the other (either way round), a swap of
-one waypoint each, and an exchange of route tails (2-opt*, each tail either way round); after
-every accepted move both routes get 2-opt/Or-opt. A move is taken only if it lowers the pair's
+Moves: a run of 1-3 items from one route into the other (either way round), a swap of one
+item each, and an exchange of route tails (2-opt*, each tail either way round); after every
+accepted move both routes get 2-opt/Or-opt. A move is taken only if it lowers the pair's
 (longer time, total length) lexicographically and both drones still get home with their
 reserve, so the fleet's makespan never grows and the search ends. Moves are ranked in bulk
-with integer arrays and the chosen one is re-checked exactly.
+with integer arrays (with the ends each item is entered and left by now) and the chosen one is
+flown by the direction rule and re-checked exactly.
+
+A search graph holds a node per point and two per pass of both routes; a pair whose graph
+would exceed `MAX_SEARCH_NODES` is left as it is (its matrix would not fit a companion
+computer's memory: 3000 nodes are 72 MB).
 """
 
 from __future__ import annotations
@@ -14,10 +19,18 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from auction.exact import Ints
 from auction.minmax_fleet import Drone, Fleet, pair_key
-from auction.routes import Ints, improve_path, matrix_with_end, path_length
+from auction.routes import PathState, improve_path
 
 TOP = 6  # candidates re-checked exactly per move family
+MAX_SEARCH_NODES = 3000
+
+
+def search_nodes(fleet: Fleet, items: Ints, fixed: int) -> int:
+    """Nodes a search graph over `items` and `fixed` starts and homes has."""
+    passes = int((fleet.ends[items, 0] != fleet.ends[items, 1]).any(axis=1).sum())
+    return fixed + len(items) + passes
 
 
 class PairSearch:
@@ -26,32 +39,28 @@ class PairSearch:
     def __init__(self, fleet: Fleet, a: int, route_a: Ints, b: int, route_b: Ints) -> None:
         self.da, self.db = fleet.drones[a], fleet.drones[b]
         self.nodes = np.concatenate([route_a, route_b]).astype(np.int64)
-        pts = np.vstack([
-            np.array([self.da.start, self.db.start, self.da.home, self.db.home], dtype=np.int64),
-            fleet.points[self.nodes],
-        ])
-        self.d = matrix_with_end(pts)
-        self.end = len(self.d) - 1
-        first = 4 + np.arange(len(route_a) + len(route_b), dtype=np.int64)
+        fixed = np.array([self.da.start, self.db.start, self.da.home, self.db.home],
+                         dtype=np.int64)
+        self.graph, first = fleet.graph(fixed, self.nodes)
+        self.d = self.graph.d
+        self.end = self.graph.end
         self.pa = np.concatenate([[0], first[:len(route_a)]]).astype(np.int64)
         self.pb = np.concatenate([[1], first[len(route_a):]]).astype(np.int64)
 
     # ---- exact evaluation -------------------------------------------------------------------
 
-    def _within(self, path: Ints, length: int, drone: Drone, home: int) -> bool:
-        return len(path) < 2 or length + int(self.d[path[-1], home]) <= drone.range_cm
+    def _within(self, st: PathState, drone: Drone, home: int) -> bool:
+        return len(st.ins) < 2 or st.length + int(self.d[st.exit_node, home]) <= drone.range_cm
 
-    def _fits(self, path: Ints, drone: Drone, home: int) -> bool:
-        return self._within(path, path_length(self.d, path), drone, home)
+    def fits_a(self, length: int, exit_node: int) -> bool:
+        return length + int(self.d[exit_node, 2]) <= self.da.range_cm
 
-    def fits_a(self, path: Ints) -> bool:
-        return self._fits(path, self.da, 2)
-
-    def fits_b(self, path: Ints) -> bool:
-        return self._fits(path, self.db, 3)
+    def fits_b(self, length: int, exit_node: int) -> bool:
+        return length + int(self.d[exit_node, 3]) <= self.db.range_cm
 
     def key(self, pa: Ints, pb: Ints) -> tuple[int, int]:
-        return pair_key((self.da, self.db), (path_length(self.d, pa), path_length(self.d, pb)))
+        return pair_key((self.da, self.db),
+                        (self.graph.state(pa).length, self.graph.state(pb).length))
 
     def routes(self) -> tuple[Ints, Ints]:
         """The current routes as waypoint indices."""
@@ -75,16 +84,17 @@ class PairSearch:
         return made
 
     def _polish(self) -> None:
-        self.pa = improve_path(self.d, self.pa, self.fits_a)
-        self.pb = improve_path(self.d, self.pb, self.fits_b)
+        self.pa = improve_path(self.graph, self.pa, self.fits_a)
+        self.pb = improve_path(self.graph, self.pb, self.fits_b)
 
     def _best_exchange(self, current: tuple[int, int]) -> tuple[Ints, Ints] | None:
         best: tuple[tuple[int, int], Ints, Ints] | None = None
-        for pa, pb in self._candidates():
-            la, lb = path_length(self.d, pa), path_length(self.d, pb)
-            if not (self._within(pa, la, self.da, 2) and self._within(pb, lb, self.db, 3)):
+        sa, sb = self.graph.state(self.pa), self.graph.state(self.pb)
+        for pa, pb in self._candidates(sa, sb):
+            ta, tb = self.graph.state(pa), self.graph.state(pb)
+            if not (self._within(ta, self.da, 2) and self._within(tb, self.db, 3)):
                 continue
-            k = pair_key((self.da, self.db), (la, lb))
+            k = pair_key((self.da, self.db), (ta.length, tb.length))
             if k < current and (best is None or k < best[0]):
                 best = (k, pa, pb)
         return None if best is None else (best[1], best[2])
@@ -101,29 +111,33 @@ class PairSearch:
         order = np.lexsort((pool, total[pool], mx[pool]))
         return pool[order[:TOP]]
 
-    def _candidates(self) -> Iterator[tuple[Ints, Ints]]:
-        yield from self._relocations(self.pa, self.pb, False)
-        yield from self._relocations(self.pb, self.pa, True)
-        yield from self._swaps()
-        yield from self._tail_exchanges()
+    def _candidates(self, sa: PathState, sb: PathState) -> Iterator[tuple[Ints, Ints]]:
+        yield from self._relocations(self.pa, sa, self.pb, sb, False)
+        yield from self._relocations(self.pb, sb, self.pa, sa, True)
+        yield from self._swaps(sa, sb)
+        yield from self._tail_exchanges(sa, sb)
 
-    def _relocations(self, src: Ints, dst: Ints, swapped: bool) -> Iterator[tuple[Ints, Ints]]:
-        d, end = self.d, self.end
+    def _relocations(self, src: Ints, ss: PathState, dst: Ints, sd: PathState,
+                     swapped: bool) -> Iterator[tuple[Ints, Ints]]:
+        d, end, own = self.d, self.end, self.graph.own
         ks, kd = len(src) - 1, len(dst) - 1
         if ks < 1:
             return
-        ls, ld = path_length(d, src), path_length(d, dst)
-        fs, fd = np.append(src, end), np.append(dst, end)
-        a, b = fd[:kd + 1], fd[1:kd + 2]
+        ls, ld = ss.length, sd.length
+        s_in, s_out = np.append(ss.ins, end), np.append(ss.outs, end)
+        d_in, d_out = np.append(sd.ins, end), np.append(sd.outs, end)
+        a, b = d_out[:kd + 1], d_in[1:kd + 2]
         base = d[a, b]
         for length in range(1, min(3, ks) + 1):
             at = np.arange(1, ks - length + 2)
-            first, last = fs[at], fs[at + length - 1]
+            first, last = s_in[at], s_out[at + length - 1]
             inner = np.zeros(len(at), dtype=np.int64)
             for t in range(length - 1):
-                inner += d[fs[at + t], fs[at + t + 1]]
-            gain = d[fs[at - 1], first] + inner + d[last, fs[at + length]] - d[fs[at - 1],
-                                                                                 fs[at + length]]
+                inner += d[s_out[at + t], s_in[at + t + 1]]
+            for t in range(length):
+                inner += own[src[at + t]]
+            gain = (d[s_out[at - 1], first] + inner + d[last, s_in[at + length]]
+                    - d[s_out[at - 1], s_in[at + length]])
             fwd = d[a[None, :], first[:, None]] + d[last[:, None], b[None, :]] - base[None, :]
             rev = d[a[None, :], last[:, None]] + d[first[:, None], b[None, :]] - base[None, :]
             new_s = np.broadcast_to((ls - gain)[:, None], fwd.shape)
@@ -139,43 +153,48 @@ class PairSearch:
                 dst2 = np.concatenate([dst[:j + 1], seg, dst[j + 1:]])
                 yield (dst2, src2) if swapped else (src2, dst2)
 
-    def _swaps(self) -> Iterator[tuple[Ints, Ints]]:
-        d, end = self.d, self.end
+    def _swaps(self, sa: PathState, sb: PathState) -> Iterator[tuple[Ints, Ints]]:
+        d, end, own = self.d, self.end, self.graph.own
         pa, pb = self.pa, self.pb
         ka, kb = len(pa) - 1, len(pb) - 1
         if ka < 1 or kb < 1:
             return
-        fa, fb = np.append(pa, end), np.append(pb, end)
-        ua, xa, wa = fa[:ka], fa[1:ka + 1], fa[2:ka + 2]
-        ub, xb, wb = fb[:kb], fb[1:kb + 1], fb[2:kb + 2]
-        old_a = d[ua, xa] + d[xa, wa]
-        old_b = d[ub, xb] + d[xb, wb]
-        new_a = path_length(d, pa) + d[ua[:, None], xb[None, :]] + d[xb[None, :], wa[:, None]] \
-            - old_a[:, None]
-        new_b = path_length(d, pb) + d[ub[None, :], xa[:, None]] + d[xa[:, None], wb[None, :]] \
-            - old_b[None, :]
+        a_in, a_out = np.append(sa.ins, end), np.append(sa.outs, end)
+        b_in, b_out = np.append(sb.ins, end), np.append(sb.outs, end)
+        ua, xa_in, xa_out, wa = a_out[:ka], a_in[1:ka + 1], a_out[1:ka + 1], a_in[2:ka + 2]
+        ub, xb_in, xb_out, wb = b_out[:kb], b_in[1:kb + 1], b_out[1:kb + 1], b_in[2:kb + 2]
+        own_a, own_b = own[pa[1:]], own[pb[1:]]
+        old_a = d[ua, xa_in] + d[xa_out, wa] + own_a
+        old_b = d[ub, xb_in] + d[xb_out, wb] + own_b
+        new_a = (sa.length + d[ua[:, None], xb_in[None, :]] + d[xb_out[None, :], wa[:, None]]
+                 + own_b[None, :] - old_a[:, None])
+        new_b = (sb.length + d[ub[None, :], xa_in[:, None]] + d[xa_out[:, None], wb[None, :]]
+                 + own_a[:, None] - old_b[None, :])
         for flat in self._ranked(new_a, new_b):
             i, j = divmod(int(flat), kb)
             a2, b2 = pa.copy(), pb.copy()
             a2[i + 1], b2[j + 1] = pb[j + 1], pa[i + 1]
             yield a2, b2
 
-    def _tail_exchanges(self) -> Iterator[tuple[Ints, Ints]]:
-        d = self.d
+    def _tail_exchanges(self, sa: PathState, sb: PathState) -> Iterator[tuple[Ints, Ints]]:
+        d, own = self.d, self.graph.own
         pa, pb = self.pa, self.pb
         ka, kb = len(pa) - 1, len(pb) - 1
-        pre_a = np.concatenate([[0], np.cumsum(d[pa[:-1], pa[1:]])]).astype(np.int64)
-        pre_b = np.concatenate([[0], np.cumsum(d[pb[:-1], pb[1:]])]).astype(np.int64)
+        pre_a = np.concatenate([[0], np.cumsum(d[sa.outs[:-1], sa.ins[1:]] + own[pa[1:]])]
+                               ).astype(np.int64)
+        pre_b = np.concatenate([[0], np.cumsum(d[sb.outs[:-1], sb.ins[1:]] + own[pb[1:]])]
+                               ).astype(np.int64)
         cut_a, cut_b = np.arange(ka + 1), np.arange(kb + 1)  # keep pa[:i+1], pb[:j+1]
-        tail_a = pre_a[-1] - pre_a[np.minimum(cut_a + 1, ka)]
-        tail_b = pre_b[-1] - pre_b[np.minimum(cut_b + 1, kb)]
         has_a, has_b = cut_a < ka, cut_b < kb
+        next_a, next_b = np.minimum(cut_a + 1, ka), np.minimum(cut_b + 1, kb)
+        tail_a = pre_a[-1] - pre_a[next_a] + np.where(has_a, own[pa[next_a]], 0)
+        tail_b = pre_b[-1] - pre_b[next_b] + np.where(has_b, own[pb[next_b]], 0)
         for rev_a in (False, True):
             for rev_b in (False, True):
-                head_b = np.full(kb + 1, pb[-1]) if rev_b else pb[np.minimum(cut_b + 1, kb)]
-                head_a = np.full(ka + 1, pa[-1]) if rev_a else pa[np.minimum(cut_a + 1, ka)]
-                join_a = np.where(has_b[None, :], d[pa[cut_a][:, None], head_b[None, :]], 0)
-                join_b = np.where(has_a[:, None], d[pb[cut_b][None, :], head_a[:, None]], 0)
+                head_b = np.full(kb + 1, sb.outs[-1]) if rev_b else sb.ins[next_b]
+                head_a = np.full(ka + 1, sa.outs[-1]) if rev_a else sa.ins[next_a]
+                join_a = np.where(has_b[None, :], d[sa.outs[cut_a][:, None], head_b[None, :]], 0)
+                join_b = np.where(has_a[:, None], d[sb.outs[cut_b][None, :], head_a[:, None]], 0)
                 new_a = pre_a[:, None] + join_a + np.where(has_b, tail_b, 0)[None, :]
                 new_b = pre_b[None, :] + join_b + np.where(has_a, tail_a, 0)[:, None]
                 for flat in self._ranked(new_a, new_b):
@@ -187,7 +206,11 @@ class PairSearch:
 
 def improve_pair(fleet: Fleet, a: int, route_a: Ints, b: int, route_b: Ints, *,
                  budget: int) -> tuple[Ints, Ints]:
-    """Members a's and b's routes after the pair search (unchanged if nothing improves)."""
+    """Members a's and b's routes after the pair search (unchanged if nothing improves, or if
+    the pair is too large to search)."""
+    items = np.concatenate([route_a, route_b]).astype(np.int64)
+    if search_nodes(fleet, items, 4) > MAX_SEARCH_NODES:
+        return route_a, route_b
     search = PairSearch(fleet, a, route_a, b, route_b)
     search.run(budget)
     return search.routes()
@@ -195,13 +218,15 @@ def improve_pair(fleet: Fleet, a: int, route_a: Ints, b: int, route_b: Ints, *,
 
 def improve_route(fleet: Fleet, k: int, route: Ints) -> Ints:
     """Member k's route after 2-opt/Or-opt within it (its own start, its own energy bound)."""
+    route = np.asarray(route, dtype=np.int64)
+    if search_nodes(fleet, route, 2) > MAX_SEARCH_NODES:
+        return route
     drone = fleet.drones[k]
-    pts = np.vstack([np.array([drone.start, drone.home], dtype=np.int64), fleet.points[route]])
-    d = matrix_with_end(pts)
+    graph, first = fleet.graph(np.array([drone.start, drone.home], dtype=np.int64), route)
+    d = graph.d
 
-    def fits(path: Ints) -> bool:
-        return path_length(d, path) + int(d[path[-1], 1]) <= drone.range_cm
+    def fits(length: int, exit_node: int) -> bool:
+        return length + int(d[exit_node, 1]) <= drone.range_cm
 
-    path = improve_path(d, np.concatenate([[0], 2 + np.arange(len(route))]).astype(np.int64),
-                        fits)
-    return np.asarray(route, dtype=np.int64)[path[1:] - 2]
+    path = improve_path(graph, np.concatenate([[0], first]).astype(np.int64), fits)
+    return route[path[1:] - 2]

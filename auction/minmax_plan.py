@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from auction.exact import Ints, distances, rounded_root, squared
 from auction.minmax_fleet import Fleet
-from auction.routes import Ints, distances, rounded_root, squared
 
 SAMPLE_BUDGET = 600  # route sample points for the gap estimate, over the whole fleet
 
@@ -128,17 +128,11 @@ def settle_idle(fleet: Fleet, routes: list[Ints], lengths: Ints) -> list[Ints]:
             if len(r) < 2 or j == k:
                 continue
             drone_j = fleet.drones[j]
-            path = np.vstack([np.asarray(drone_j.start, dtype=np.int64)[None, :],
-                              fleet.points[r]])
-            legs = distances(path[:-1], path[1:])
-            lj = lengths[j] - legs - np.append(legs[1:], 0)
-            lj[:-1] += distances(path[:-2], path[2:])
-            wps = fleet.points[r]
-            lk = distances(start_k, wps)
-            last = np.full(len(r), r[-1])
-            last[-1] = r[-2]
-            back_j = distances(fleet.points[last], np.asarray(drone_j.home, dtype=np.int64))
-            ok = ((lk + distances(wps, home_k) <= drone_k.range_cm)
+            lj, back_j = fleet.view(j, r).removals()
+            leg, left = fleet.entering(start_k[None, :], r)
+            lk = leg[0] + fleet.own[r]
+            exits = fleet.ends[r, left[0]]
+            ok = ((lk + distances(exits, home_k) <= drone_k.range_cm)
                   & (lj + back_j <= drone_j.range_cm))
             others = [int(t) for x, t in enumerate(times) if x not in (j, k)]
             new_span = np.maximum(np.maximum(drone_k.ticks(lk), drone_j.ticks(lj)),

@@ -18,8 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from auction.exact import CM_PER_M, Ints, distances, rounded_root
 from auction.minmax_fleet import MM_PER_M, TICKS_PER_S, Drone, Fleet, Score
-from auction.routes import CM_PER_M, Ints, distances
+from auction.passes import SECOND, Cascade, entry_ends, pass_lengths, sequence_legs
 
 BIG = np.iinfo(np.int64).max // 4
 MAX_ROTATIONS = 24
@@ -28,20 +29,33 @@ CANDIDATES = 8  # unused drones nearest to an arc's start that may take it
 
 def nearest_neighbour_tour(fleet: Fleet, nodes: Ints, first: Ints) -> Ints:
     """`nodes` (waypoint indices) in the order of a walk from point `first` that always goes
-    to the nearest waypoint not yet visited (exact squared distances)."""
+    to the item with the nearest end not yet visited (exact squared distances), entering it by
+    the direction rule and leaving it by its other end."""
     left = np.asarray(nodes, dtype=np.int64).copy()
     pts = fleet.points[left].copy()
+    seconds = None if fleet.plain else fleet.ends[left, 1].copy()
     order = np.empty(len(left), dtype=np.int64)
     cur = np.asarray(first, dtype=np.int64)
     for step in range(len(order)):
         diff = pts - cur
-        j = int(np.argmin((diff * diff).sum(axis=1)))
+        near = (diff * diff).sum(axis=1)
+        if seconds is None:
+            j = int(np.argmin(near))
+            cur = pts[j].copy()
+        else:
+            diff2 = seconds - cur
+            near2 = (diff2 * diff2).sum(axis=1)
+            j = int(np.argmin(np.minimum(near, near2)))
+            entry = entry_ends(rounded_root(near[j]), rounded_root(near2[j]))
+            cur = (pts[j] if entry == SECOND else seconds[j]).copy()
         order[step] = left[j]
-        cur = pts[j].copy()
         last = len(left) - 1
         left[j] = left[last]
         pts[j] = pts[last]
         left, pts = left[:last], pts[:last]
+        if seconds is not None:
+            seconds[j] = seconds[last]
+            seconds = seconds[:last]
     return order
 
 
@@ -55,18 +69,32 @@ class Split:
 
 
 class _Cutter:
-    """Bisection of one rotated tour."""
+    """Bisection of one rotated tour. An arc is flown by the direction rule, forwards (tour
+    order) or backwards, so its cost is exact (`Cascade` per direction)."""
 
     def __init__(self, fleet: Fleet, tour: Ints) -> None:
         self.fleet = fleet
         self.tour = tour
-        m = len(tour)
-        pts = fleet.points[tour]
-        steps = distances(pts[:-1], pts[1:]) if m > 1 else np.zeros(0, dtype=np.int64)
-        self.pre = np.concatenate([np.zeros(1, dtype=np.int64), np.cumsum(steps)])
-        self.enter = distances(fleet.starts[:, None, :], pts[None, :, :])
-        self.back = distances(fleet.homes[:, None, :], pts[None, :, :])
+        ends, own = fleet.ends[tour], fleet.own[tour]
+        self.own = own
+        self.fwd = Cascade(sequence_legs(ends), own)
+        self.bwd = Cascade(sequence_legs(ends[::-1]), own[::-1])
+        gaps = self.fwd_gaps(ends)
+        # lower bound of flying tour[a..b] either way (stop of the arc search)
+        self.pre = np.concatenate([np.zeros(1, dtype=np.int64), np.cumsum(gaps)])
+        self.enter, left_by = fleet.entering(fleet.starts, tour)
+        self.exit_first = left_by  # [k, a]: end tour[a] is left by when drone k enters it
+        self.back = distances(ends[None, :, :, :], fleet.homes[:, None, None, :])
         self.nearest = np.argsort(self.enter, axis=0, kind="stable").T  # [a]: drones by entry
+
+    @staticmethod
+    def fwd_gaps(ends: Ints) -> Ints:
+        """For consecutive items: the least leg between them plus the shorter one's length."""
+        if len(ends) < 2:
+            return np.zeros(0, dtype=np.int64)
+        legs = distances(ends[:-1, :, None, :], ends[1:, None, :, :]).reshape(-1, 4).min(axis=1)
+        own = pass_lengths(ends)
+        return np.asarray(legs + np.minimum(own[:-1], own[1:]), dtype=np.int64)
 
     def walk(self, limit: int, skip: bool) -> tuple[list[tuple[int, int, int, bool]], list[int]]:
         """Arcs (drone, a, b, reversed) of one walk at makespan `limit`; with `skip`, a waypoint
@@ -114,13 +142,17 @@ class _Cutter:
         counting the way home against its range; and whether to fly it backwards."""
         if cap < 0:
             return None
+        m = len(self.tour)
         stop = int(np.searchsorted(self.pre, int(self.pre[a]) + cap, side="right"))
-        span = self.pre[a:stop] - self.pre[a]
+        bs = np.arange(a, stop)
         home = self.fleet.drones[k].range_cm
-        fwd = self.enter[k, a] + span
-        rev = self.enter[k, a:stop] + span
-        ok_f = (fwd <= cap) & (fwd + self.back[k, a:stop] <= home)
-        ok_r = (rev <= cap) & (rev + self.back[k, a] <= home)
+        base = self.enter[k, a] + self.own[a]
+        span_f, end_f = self.fwd.stretch(a, self.exit_first[k, a], bs)
+        fwd = base + span_f
+        ok_f = (fwd <= cap) & (fwd + self.back[k, bs, end_f] <= home)
+        span_r, end_r = self.bwd.stretch(m - 1 - bs, self.exit_first[k, bs], m - 1 - a)
+        rev = self.enter[k, bs] + self.own[bs] + span_r
+        ok_r = (rev <= cap) & (rev + self.back[k, a, end_r] <= home)
         ok = np.flatnonzero(ok_f | ok_r)
         if len(ok) == 0:
             return None
@@ -143,7 +175,8 @@ class _Cutter:
         if not len(self.tour):
             empty = [np.zeros(0, dtype=np.int64) for _ in fleet.drones]
             return Split(tuple(empty), np.zeros(0, dtype=np.int64), fleet.score(empty))
-        hi = max(int(d.ticks(int(self.pre[-1]) + int(self.enter[k].max())))
+        whole = max(int(self.fwd.stretch(0, end, len(self.tour) - 1)[0]) for end in (0, 1))
+        hi = max(int(d.ticks(whole + int(self.own[0]) + int(self.enter[k].max())))
                  for k, d in enumerate(fleet.drones))
         if bound is not None and bound < hi:
             hi = bound
@@ -155,7 +188,7 @@ class _Cutter:
             routes = self.routes(arcs)
             out = self.tour[left]
             return Split(tuple(routes), out, fleet.score(routes, len(out)))
-        reach = np.stack([d.ticks(self.enter[k]) for k, d in enumerate(fleet.drones)])
+        reach = np.stack([d.ticks(self.enter[k] + self.own) for k, d in enumerate(fleet.drones)])
         lo = int(reach.min(axis=0).max())
         probe = lo
         while probe < hi:  # gallop up from the reach bound, then bisect
@@ -196,7 +229,7 @@ def rotations_for(fleet: Fleet, tour: Ints, most: int = MAX_ROTATIONS) -> list[i
     drone's start (ascending, without repeats), thinned evenly to at most `most`."""
     if not len(tour):
         return [0]
-    near = distances(fleet.starts[:, None, :], fleet.points[tour][None, :, :]).argmin(axis=1)
+    near = fleet.entering(fleet.starts, tour)[0].argmin(axis=1)
     found = sorted({int(x) for x in near} - {0})
     if len(found) > most - 1:
         found = [found[(i * len(found)) // (most - 1)] for i in range(most - 1)]
@@ -204,33 +237,47 @@ def rotations_for(fleet: Fleet, tour: Ints, most: int = MAX_ROTATIONS) -> list[i
 
 
 def insert_left_out(fleet: Fleet, routes: list[Ints], left_out: Ints) -> tuple[list[Ints], Ints]:
-    """Put each left-out waypoint where it lengthens its drone's time least among positions
-    from which the drone still gets home with its reserve; what fits nowhere stays out."""
+    """Put each left-out waypoint (in order) where it lengthens its drone's time least among
+    positions from which the drone still gets home with its reserve (ties: lower member, then
+    earlier position); what fits nowhere stays out."""
+    left_out = np.asarray(left_out, dtype=np.int64)
     out = []
-    for w in (int(x) for x in left_out):
-        p = fleet.points[w]
+    best_at = [_cheapest_insertions(fleet, k, r, left_out) for k, r in enumerate(routes)]
+    for t, w in enumerate(int(x) for x in left_out):
         best: tuple[int, int, int, int] | None = None
-        for k, r in enumerate(routes):
-            drone = fleet.drones[k]
-            path = np.vstack([np.asarray(drone.start, dtype=np.int64)[None, :], fleet.points[r]])
-            legs = distances(path[:-1], path[1:])
-            to_w = distances(path, p)
-            added = to_w.copy()
-            added[:-1] += to_w[1:] - legs
-            length = int(legs.sum()) + added
-            home = np.asarray(drone.home, dtype=np.int64)
-            last_back = int(distances(path[-1], home))
-            back = np.full(len(path), last_back, dtype=np.int64)
-            back[-1] = int(distances(p, home))
-            ok = np.flatnonzero(length + back <= drone.range_cm)
-            if len(ok):
-                ticks = drone.ticks(length[ok])
-                i = int(np.lexsort((ok, length[ok], ticks))[0])
-                key = (int(ticks[i]), int(length[ok][i]), k, int(ok[i]))
+        for k, (length, pos) in enumerate(best_at):
+            if length[t] >= 0:
+                key = (int(fleet.drones[k].ticks(int(length[t]))), int(length[t]), k,
+                       int(pos[t]))
                 if best is None or key < best:
                     best = key
         if best is None:
             out.append(w)
-        else:
-            routes[best[2]] = np.insert(routes[best[2]], best[3], w)
+            continue
+        k = best[2]
+        routes[k] = np.insert(routes[k], best[3], w)
+        length, pos = _cheapest_insertions(fleet, k, routes[k], left_out[t + 1:])
+        best_at[k] = (np.concatenate([np.zeros(t + 1, dtype=np.int64), length]),
+                      np.concatenate([np.zeros(t + 1, dtype=np.int64), pos]))
     return routes, np.asarray(out, dtype=np.int64)
+
+
+def _cheapest_insertions(fleet: Fleet, k: int, route: Ints, items: Ints) -> tuple[Ints, Ints]:
+    """For each of `items`: the shortest length of member k's route with it inserted where the
+    drone still gets home with its reserve (-1: nowhere), and that position (the first on a
+    tie). Positions a lower bound already rules out are not priced."""
+    if not len(items):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    drone, view, n = fleet.drones[k], fleet.view(k, route), len(route)
+    bound = view.insertion_floor()[None, :] + fleet.own[items][:, None]
+    ends = fleet.ends[items]
+    bound[:, 0] += distances(np.asarray(drone.start, dtype=np.int64), ends).min(axis=1)
+    bound[:, n] += distances(np.asarray(drone.home, dtype=np.int64), ends).min(axis=1)
+    which, at = np.nonzero(bound <= drone.range_cm)
+    length, back = view.insertions(at, items[which])
+    ok = length + back <= drone.range_cm
+    table = np.full((len(items), n + 1), BIG, dtype=np.int64)
+    table[which[ok], at[ok]] = length[ok]
+    pos = np.argmin(table, axis=1)
+    best = table[np.arange(len(items)), pos]
+    return np.where(best < BIG, best, -1).astype(np.int64), pos.astype(np.int64)

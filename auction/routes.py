@@ -1,100 +1,119 @@
-"""Bit-exact route geometry for the makespan allocator, and the moves a drone applies to its
-own route (2-opt, Or-opt).
+"""The moves a drone applies to its own route (2-opt, Or-opt), over a small search graph.
 
-Every decision a fleet must agree on is taken in integers: points are whole centimetres in the
-auction's ENU frame, a distance is the correctly rounded square root of an exact integer sum
-of squares, rounded to the centimetre, and route lengths are integer sums. IEEE 754 makes
-those steps identical on x86 and aarch64 (no float reductions, no libm calls), so drones of a
-mixed fleet compute the same routes.
+A graph's nodes are the ends of the items in play: a drone's start and home and every point
+are one node each, a pass is two nodes (`other` pairs them, `own` is its length), and the
+matrix's last index is a virtual END at zero distance from everything, so an open route is a
+path from its start to END and the classic closed-path moves apply. A path lists one node per
+item (a pass by its first end); which end each pass is entered by follows from the direction
+rule (`Graph.state`, through `auction.passes`).
 
-Paths here are arrays of local node indices into a small distance matrix built for the job:
-index 0 (or the path's first entry) is the drone's start, and the matrix's last index is a
-virtual END at zero distance from everything, so an open route is a path from its start to
-END and the classic closed-path moves apply unchanged.
+Moves are ranked in bulk with the ends the route enters and leaves each item by now (a
+reversed stretch is flown the other way round); for points that ranking is exact. The chosen
+move is then flown by the rule and kept only if the route is really shorter and still fits,
+so the search never gets worse and ends.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
 
-Ints = NDArray[np.int64]
+from auction.exact import Ints, path_length
+from auction.passes import SECOND, matrix_legs, walk
 
-CM_PER_M = 100
 MAX_PASSES = 400
+FALLBACKS = 8  # candidates of a move family tried, best first, before giving up on it
 
 
-def to_cm(points_m: NDArray[np.float64]) -> Ints:
-    """ENU metres to whole centimetres."""
-    return np.asarray(np.rint(np.asarray(points_m, dtype=np.float64) * CM_PER_M), dtype=np.int64)
+@dataclass(frozen=True)
+class PathState:
+    """A path flown by the rule: its length (cm), the node each position is entered and left
+    by (position 0, the start, is both), and the node it ends at."""
+
+    length: int
+    ins: Ints
+    outs: Ints
+
+    @property
+    def exit_node(self) -> int:
+        return int(self.outs[-1])
 
 
-def squared(a: Ints, b: Ints) -> Ints:
-    """Exact squared distances (cm²) between points `a` and `b` (last axis x, y, z)."""
-    dx = a[..., 0] - b[..., 0]
-    dy = a[..., 1] - b[..., 1]
-    dz = a[..., 2] - b[..., 2]
-    return np.asarray(dx * dx + dy * dy + dz * dz, dtype=np.int64)
+@dataclass(frozen=True)
+class Graph:
+    """Search nodes: distances `d` (END last), the node at the other end of each node's item
+    (itself for a start, a home or a point) and each node's item length."""
+
+    d: Ints
+    other: Ints
+    own: Ints
+
+    @cached_property
+    def plain(self) -> bool:
+        """No passes: every route is a plain path through its nodes."""
+        return bool((self.other == np.arange(len(self.other))).all())
+
+    @property
+    def end(self) -> int:
+        return len(self.d) - 1
+
+    def state(self, path: Ints) -> PathState:
+        """`path` (start first) flown by the direction rule."""
+        if self.plain or len(path) < 2:
+            return PathState(path_length(self.d, path), path, path)
+        items = path[1:]
+        got = walk(matrix_legs(self.d, int(path[0]), items, self.other[items]), self.own[items])
+        entered = np.where(got.entries == SECOND, self.other[items], items)
+        left = np.where(got.entries == SECOND, items, self.other[items])
+        return PathState(got.length, np.concatenate([path[:1], entered]),
+                         np.concatenate([path[:1], left]))
 
 
-def rounded_root(sq: Ints) -> Ints:
-    """Distances (cm) from exact squared distances."""
-    return np.asarray(np.rint(np.sqrt(np.asarray(sq, dtype=np.float64))), dtype=np.int64)
+Fits = Callable[[int, int], bool]  # (route length, node it ends at) -> within energy
+Move = tuple[Ints, PathState]
 
 
-def distances(a: Ints, b: Ints) -> Ints:
-    """Distances (cm) between points `a` and `b` (integer cm, broadcastable)."""
-    return rounded_root(squared(np.asarray(a), np.asarray(b)))
+def _accept(graph: Graph, cand: Ints, current: int, fits: Fits | None) -> PathState | None:
+    """The state of `cand` if it is really shorter than `current` and fits."""
+    st = graph.state(cand)
+    if st.length >= current or (fits is not None and not fits(st.length, st.exit_node)):
+        return None
+    return st
 
 
-def matrix_with_end(points: Ints) -> Ints:
-    """Pairwise distances between `points` plus a last row/column for the virtual END."""
-    k = len(points)
-    out = np.zeros((k + 1, k + 1), dtype=np.int64)
-    if k:
-        out[:k, :k] = distances(points[:, None, :], points[None, :, :])
-    return out
-
-
-def path_length(d: Ints, path: Ints) -> int:
-    """Length of the open path `path` (local indices) under matrix `d`."""
-    if len(path) < 2:
-        return 0
-    return int(d[path[:-1], path[1:]].sum())
-
-
-Feasible = Callable[[Ints], bool]
-Move = tuple[int, Ints]
-
-
-def _pick(delta: Ints, make: Callable[[int], Ints], feasible: Feasible | None) -> Move | None:
-    """The most negative entry of `delta` whose move `make(flat index)` is feasible; ties go
-    to the lower flat index."""
+def _pick(graph: Graph, delta: Ints, make: Callable[[int], Ints], current: int,
+          fits: Fits | None) -> Move | None:
+    """The best-ranked entry of `delta` (most negative first, ties to the lower flat index)
+    whose move `make(flat index)`, flown by the rule, is shorter and fits."""
     flat = int(np.argmin(delta))
     if delta.flat[flat] >= 0:
         return None
     cand = make(flat)
-    if feasible is None or feasible(cand):
-        return int(delta.flat[flat]), cand
-    for other in np.argsort(delta, axis=None, kind="stable")[1:8]:
+    st = _accept(graph, cand, current, fits)
+    if st is not None:
+        return cand, st
+    for other in np.argsort(delta, axis=None, kind="stable")[1:FALLBACKS]:
         if delta.flat[other] >= 0:
             return None
         cand = make(int(other))
-        if feasible(cand):
-            return int(delta.flat[other]), cand
+        st = _accept(graph, cand, current, fits)
+        if st is not None:
+            return cand, st
     return None
 
 
-def _two_opt_step(d: Ints, path: Ints, end: int, feasible: Feasible | None) -> Move | None:
+def _two_opt_step(graph: Graph, path: Ints, st: PathState, fits: Fits | None) -> Move | None:
     """The best improving segment reversal of `path` (first node fixed)."""
     k = len(path) - 1  # nodes after the start
     if k < 2:
         return None
-    full = np.append(path, end)
-    u, x = full[0:k], full[1:k + 1]
-    y, z = full[1:k + 1], full[2:k + 2]
+    d, end = graph.d, graph.end
+    ins, outs = np.append(st.ins, end), np.append(st.outs, end)
+    u, x = outs[0:k], ins[1:k + 1]
+    y, z = outs[1:k + 1], ins[2:k + 2]
     delta = (d[u[:, None], y[None, :]] + d[x[:, None], z[None, :]]
              - d[u, x][:, None] - d[y, z][None, :])
     delta[np.tril_indices(k)] = 0
@@ -103,22 +122,23 @@ def _two_opt_step(d: Ints, path: Ints, end: int, feasible: Feasible | None) -> M
         i, j = divmod(flat, k)
         return np.concatenate([path[:i + 1], path[i + 1:j + 2][::-1], path[j + 2:]])
 
-    return _pick(delta, make, feasible)
+    return _pick(graph, delta, make, st.length, fits)
 
 
-def _or_opt_step(d: Ints, path: Ints, end: int, feasible: Feasible | None,
+def _or_opt_step(graph: Graph, path: Ints, st: PathState, fits: Fits | None,
                  max_len: int = 3) -> Move | None:
-    """The best improving move of a run of 1..max_len nodes elsewhere, either way round."""
+    """The best improving move of a run of 1..max_len items elsewhere, either way round."""
     k = len(path) - 1
+    d, end = graph.d, graph.end
     best: Move | None = None
-    full = np.append(path, end)
+    ins, outs = np.append(st.ins, end), np.append(st.outs, end)
     gaps = np.arange(0, k + 1)
-    a, b = full[gaps], full[gaps + 1]
+    a, b = outs[gaps], ins[gaps + 1]
     base = d[a, b]
     for length in range(1, min(max_len, k - 1) + 1):
         starts = np.arange(1, k - length + 2)
-        first, last = full[starts], full[starts + length - 1]
-        prev, nxt = full[starts - 1], full[starts + length]
+        first, last = ins[starts], outs[starts + length - 1]
+        prev, nxt = outs[starts - 1], ins[starts + length]
         gain = d[prev, first] + d[last, nxt] - d[prev, nxt]
         fwd = d[a[None, :], first[:, None]] + d[last[:, None], b[None, :]] - base[None, :]
         rev = d[a[None, :], last[:, None]] + d[first[:, None], b[None, :]] - base[None, :]
@@ -137,22 +157,22 @@ def _or_opt_step(d: Ints, path: Ints, end: int, feasible: Feasible | None,
             at = g + 1 if g < s else g + 1 - length
             return np.concatenate([rest[:at], seg, rest[at:]])
 
-        move = _pick(delta, make, feasible)
-        if move is not None and (best is None or move[0] < best[0]):
+        move = _pick(graph, delta, make, st.length, fits)
+        if move is not None and (best is None or move[1].length < best[1].length):
             best = move
     return best
 
 
-def improve_path(d: Ints, path: Ints, feasible: Feasible | None = None,
+def improve_path(graph: Graph, path: Ints, fits: Fits | None = None,
                  max_passes: int = MAX_PASSES) -> Ints:
     """`path` (first node fixed, open end) after best-improvement 2-opt and Or-opt moves until
-    neither improves or `max_passes` moves were made. `feasible(path)` may veto a move (energy);
-    `d` must have the virtual END as its last index."""
-    end = len(d) - 1
+    neither improves or `max_passes` moves were made. `fits(length, end node)` may veto a move
+    (energy)."""
     path = np.asarray(path, dtype=np.int64)
+    st = graph.state(path)
     for _ in range(max_passes):
-        step = _two_opt_step(d, path, end, feasible) or _or_opt_step(d, path, end, feasible)
+        step = _two_opt_step(graph, path, st, fits) or _or_opt_step(graph, path, st, fits)
         if step is None:
             break
-        path = step[1]
+        path, st = step
     return path

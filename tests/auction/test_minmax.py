@@ -23,10 +23,9 @@ from auction.plugin import Allocation, AuctionContext, BidChoice, ReceivedBid
 from auction.registry import COSTS, DEFAULT_PLUGIN, PLUGINS, plugin_for_objective
 from auction.spec import Spec, default_origin, prepare
 from ground.pv_layout import pv_plant_layout
+from swarmlink.config import DEFAULT_MAX_PAYLOAD
 from swarmlink.messages import MessageRegistry
 from tests.auction.instances import ORIGIN, offset, waypoints
-
-MAX_PAYLOAD = 64 * 1024
 
 
 def spec_of(wps: list[Waypoint], drones: list[Participant], plugin: str = "minmax") -> Spec:
@@ -243,14 +242,19 @@ def test_a_proposal_that_breaks_the_rules_changes_nothing(payload: bytes) -> Non
 # ---- wire sizes and exact arithmetic -------------------------------------------------------
 
 def test_the_largest_start_and_opening_bid_fit_swarmlink_payloads() -> None:
-    wps = pv(MAX_WAYPOINTS, 1)
+    """MAX_WAYPOINTS passes with the longest ids and 20 drones: the StartAuction fits the
+    default SwarmLink payload, and a round-0 bid carrying a whole candidate allocation fits a
+    bid's `extra`."""
+    wps = [msgspec.structs.replace(w, id=f"{i:0>64}", end=(w.lat + 1e-4, w.lon, w.alt_m))
+           for i, w in enumerate(pv(MAX_WAYPOINTS, 1))]
     drones = at((min(w.lat for w in wps), min(w.lon for w in wps)), 20)
     start = StartAuction(auction=AuctionId(1, "d1"), origin=default_origin(wps, drones),
                          waypoints=wps, participants=drones)
     registry = MessageRegistry()
     registry.add(StartAuction)
-    assert len(registry.encode(start)) < MAX_PAYLOAD
-    routes = {k: np.arange(k * 75, (k + 1) * 75, dtype=np.int64) for k in range(20)}
+    assert len(registry.encode(start)) < DEFAULT_MAX_PAYLOAD
+    per = MAX_WAYPOINTS // 20
+    routes = {k: np.arange(k * per, (k + 1) * per, dtype=np.int64) for k in range(20)}
     extra = encode_routes(routes)
     assert len(extra) < 16_384
     assert {k: list(v) for k, v in (decode_routes(extra, MAX_WAYPOINTS) or {}).items()} == {
@@ -258,7 +262,7 @@ def test_the_largest_start_and_opening_bid_fit_swarmlink_payloads() -> None:
 
 
 def test_distances_are_the_exactly_rounded_integer_root() -> None:
-    from auction.routes import distances
+    from auction.exact import distances
 
     rng = np.random.default_rng(7)
     pts = rng.integers(-500_000, 500_000, size=(2000, 3), dtype=np.int64)
