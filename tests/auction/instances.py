@@ -36,3 +36,22 @@ def drones(rng: random.Random, n: int, *, spread: bool) -> list[Participant]:
             lat, lon = ORIGIN
         out.append(Participant(f"d{i + 1}", lat, lon, 0.0))
     return out
+
+
+def passes(rng: random.Random, m: int, grid_m: float = 10.0, size_m: float = 600.0,
+           points: float = 0.2) -> list[Waypoint]:
+    """Random work: passes along either axis on the grid (5-120 m, so ends often tie and
+    stretches meet end to end), a share `points` of them points."""
+    cells = int(size_m / grid_m)
+    out = []
+    for i in range(m):
+        north, east = rng.randrange(cells) * grid_m, rng.randrange(cells) * grid_m
+        lat, lon = offset(north, east)
+        if rng.random() < points:
+            out.append(Waypoint(f"p{i}", lat, lon, 20.0))
+            continue
+        length = rng.randrange(1, 13) * grid_m / 2
+        along_north = rng.random() < 0.5
+        end = offset(north + length, east) if along_north else offset(north, east + length)
+        out.append(Waypoint(f"p{i}", lat, lon, 20.0, end=(end[0], end[1], 20.0)))
+    return out
