@@ -24,6 +24,7 @@ from auction.minmax_fleet import Drone, Fleet, pair_key
 from auction.routes import PathState, improve_path
 
 TOP = 6  # candidates re-checked exactly per move family
+Candidate = tuple[Ints, Ints, int, int]  # routes a and b, and the lengths they were ranked by
 MAX_SEARCH_NODES = 3000
 
 
@@ -90,11 +91,14 @@ class PairSearch:
     def _best_exchange(self, current: tuple[int, int]) -> tuple[Ints, Ints] | None:
         best: tuple[tuple[int, int], Ints, Ints] | None = None
         sa, sb = self.graph.state(self.pa), self.graph.state(self.pb)
-        for pa, pb in self._candidates(sa, sb):
+        pair = (self.da, self.db)
+        for pa, pb, ranked_a, ranked_b in self._candidates(sa, sb):
+            if pair_key(pair, (int(ranked_a), int(ranked_b))) >= current:
+                continue  # as ranked it does not improve (exact for points)
             ta, tb = self.graph.state(pa), self.graph.state(pb)
             if not (self._within(ta, self.da, 2) and self._within(tb, self.db, 3)):
                 continue
-            k = pair_key((self.da, self.db), (ta.length, tb.length))
+            k = pair_key(pair, (ta.length, tb.length))
             if k < current and (best is None or k < best[0]):
                 best = (k, pa, pb)
         return None if best is None else (best[1], best[2])
@@ -111,14 +115,15 @@ class PairSearch:
         order = np.lexsort((pool, total[pool], mx[pool]))
         return pool[order[:TOP]]
 
-    def _candidates(self, sa: PathState, sb: PathState) -> Iterator[tuple[Ints, Ints]]:
+    def _candidates(self, sa: PathState, sb: PathState) -> Iterator[Candidate]:
+        """Exchanged routes with the lengths they were ranked by."""
         yield from self._relocations(self.pa, sa, self.pb, sb, False)
         yield from self._relocations(self.pb, sb, self.pa, sa, True)
         yield from self._swaps(sa, sb)
         yield from self._tail_exchanges(sa, sb)
 
     def _relocations(self, src: Ints, ss: PathState, dst: Ints, sd: PathState,
-                     swapped: bool) -> Iterator[tuple[Ints, Ints]]:
+                     swapped: bool) -> Iterator[Candidate]:
         d, end, own = self.d, self.end, self.graph.own
         ks, kd = len(src) - 1, len(dst) - 1
         if ks < 1:
@@ -151,9 +156,10 @@ class PairSearch:
                     seg = seg[::-1]
                 src2 = np.concatenate([src[:s], src[s + length:]])
                 dst2 = np.concatenate([dst[:j + 1], seg, dst[j + 1:]])
-                yield (dst2, src2) if swapped else (src2, dst2)
+                ls2, ld2 = int(new_s[i, j]), int(new_d[i, j])
+                yield (dst2, src2, ld2, ls2) if swapped else (src2, dst2, ls2, ld2)
 
-    def _swaps(self, sa: PathState, sb: PathState) -> Iterator[tuple[Ints, Ints]]:
+    def _swaps(self, sa: PathState, sb: PathState) -> Iterator[Candidate]:
         d, end, own = self.d, self.end, self.graph.own
         pa, pb = self.pa, self.pb
         ka, kb = len(pa) - 1, len(pb) - 1
@@ -174,9 +180,9 @@ class PairSearch:
             i, j = divmod(int(flat), kb)
             a2, b2 = pa.copy(), pb.copy()
             a2[i + 1], b2[j + 1] = pb[j + 1], pa[i + 1]
-            yield a2, b2
+            yield a2, b2, int(new_a[i, j]), int(new_b[i, j])
 
-    def _tail_exchanges(self, sa: PathState, sb: PathState) -> Iterator[tuple[Ints, Ints]]:
+    def _tail_exchanges(self, sa: PathState, sb: PathState) -> Iterator[Candidate]:
         d, own = self.d, self.graph.own
         pa, pb = self.pa, self.pb
         ka, kb = len(pa) - 1, len(pb) - 1
@@ -201,7 +207,8 @@ class PairSearch:
                     i, j = divmod(int(flat), kb + 1)
                     ta = pa[i + 1:][::-1] if rev_a else pa[i + 1:]
                     tb = pb[j + 1:][::-1] if rev_b else pb[j + 1:]
-                    yield np.concatenate([pa[:i + 1], tb]), np.concatenate([pb[:j + 1], ta])
+                    yield (np.concatenate([pa[:i + 1], tb]), np.concatenate([pb[:j + 1], ta]),
+                           int(new_a[i, j]), int(new_b[i, j]))
 
 
 def improve_pair(fleet: Fleet, a: int, route_a: Ints, b: int, route_b: Ints, *,

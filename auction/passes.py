@@ -50,6 +50,13 @@ def as_ends(targets: NDArray[np.float64]) -> NDArray[np.float64]:
     return arr
 
 
+def stack_ends(first: NDArray[np.float64],
+               second: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    """Rows of (first end, second end) from each item's position and its pass's other end
+    (None: every item is a point)."""
+    return np.stack([first, first if second is None else second], axis=1).reshape(-1, 2, 3)
+
+
 def pass_lengths(ends_cm: Ints) -> Ints:
     """Each item's own length (cm): 0 for a point."""
     return distances(ends_cm[:, 0], ends_cm[:, 1])
@@ -81,6 +88,24 @@ def matrix_legs(d: Ints, start: int, first: Ints, second: Ints) -> Ints:
     return np.asarray(d[prev[:, :, None], cur[:, None, :]], dtype=np.int64)
 
 
+def _directions(legs: Ints) -> tuple[Ints, Ints, Ints, Ints]:
+    """For a sequence's legs: (entry end of item p if item p-1 was left by end s, where the
+    map from p-1 to p resets, prefix parity of swaps, the end each item is left by when the
+    sequence is flown from its start)."""
+    k = len(legs)
+    idx = np.arange(k)
+    choice = entry_ends(legs[:, :, 0], legs[:, :, 1])
+    leave = 1 - choice
+    reset = leave[:, 0] == leave[:, 1]
+    if k:
+        reset[0] = True  # row 0 is from the start: nothing before it to depend on
+    swap = (leave[:, 0] == SECOND) & ~reset
+    parity = np.asarray(np.cumsum(swap) & 1, dtype=np.int64)
+    last = np.maximum.accumulate(np.where(reset, idx, 0)) if k else idx
+    exits = np.asarray(leave[last, 0] ^ parity ^ parity[last], dtype=np.int64)
+    return choice, reset, parity, exits
+
+
 class Cascade:
     """How directions and costs follow from the rule along one fixed sequence (see the module
     docstring). The canonical walk is the sequence flown from its start; `stretch` gives the
@@ -90,15 +115,7 @@ class Cascade:
         k = len(legs)
         self.size = k
         idx = np.arange(k)
-        self.choice = entry_ends(legs[:, :, 0], legs[:, :, 1])  # [p, s]: entered by
-        leave = 1 - self.choice                                  # [p, s]: left by
-        reset = leave[:, 0] == leave[:, 1]
-        if k:
-            reset[0] = True  # row 0 is from the start: nothing before it to depend on
-        swap = (leave[:, 0] == SECOND) & ~reset
-        self.parity = np.asarray(np.cumsum(swap) & 1, dtype=np.int64)
-        last = np.maximum.accumulate(np.where(reset, idx, 0)) if k else idx
-        self.exits = np.asarray(leave[last, 0] ^ self.parity ^ self.parity[last], dtype=np.int64)
+        self.choice, reset, self.parity, self.exits = _directions(legs)
         before = np.concatenate([[FIRST], self.exits[:-1]]).astype(np.int64) if k else idx
         self.entries = self.choice[idx, before]
         self.legs = legs[idx, before, self.entries]
@@ -158,8 +175,12 @@ def walk(legs: Ints, lengths: Ints) -> Walk:
         entries = entry_ends(legs[:, 0, 0], legs[:, 0, 1])
         chosen = np.where(entries == SECOND, legs[:, 0, 1], legs[:, 0, 0])
         return Walk(entries, chosen, int(chosen.sum() + lengths.sum()), int(1 - entries[-1]))
-    c = Cascade(legs, lengths)
-    return Walk(c.entries, c.legs, c.length, c.exit_end)
+    choice, _, _, exits = _directions(legs)
+    idx = np.arange(len(legs))
+    before = np.concatenate([[FIRST], exits[:-1]])
+    entries = choice[idx, before]
+    chosen = legs[idx, before, entries]
+    return Walk(entries, chosen, int(chosen.sum() + lengths.sum()), int(exits[-1]))
 
 
 def route_walk(start_cm: Ints, ends_cm: Ints, lengths_cm: Ints | None = None) -> Walk:

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from auction.costs import CostFunction, DroneState
 from auction.model import AuctionId
+from auction.passes import stack_ends
 
 
 @dataclass(frozen=True)
@@ -52,8 +53,7 @@ class AuctionContext:
     @property
     def ends_enu(self) -> NDArray[np.float64]:
         """Rows of (first end, second end), ENU metres: both ends alike for a point."""
-        second = self.waypoints_enu if self.pass_ends_enu is None else self.pass_ends_enu
-        return np.stack([self.waypoints_enu, second], axis=1).reshape(-1, 2, 3)
+        return stack_ends(self.waypoints_enu, self.pass_ends_enu)
 
 
 @dataclass(frozen=True)

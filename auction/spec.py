@@ -14,6 +14,7 @@ from auction.costs import CostFunction, DroneState
 from auction.geo import LocalFrame, south_west_corner
 from auction.messages import StartAuction
 from auction.model import AuctionId, Participant, Waypoint, sort_drones
+from auction.passes import stack_ends
 from auction.plugin import CostRegistry, PluginFactory, PluginRegistry
 
 
@@ -39,6 +40,11 @@ class Spec:
     @property
     def auction_id(self) -> AuctionId:
         return self.start.auction
+
+    @property
+    def ends(self) -> NDArray[np.float64]:
+        """Rows of (first end, second end), ENU metres: both alike for a point."""
+        return stack_ends(self.enu, self.pass_ends)
 
 
 def drone_state(frame: LocalFrame, p: Participant) -> DroneState:

@@ -1,8 +1,8 @@
-"""Property tests of the sans-IO core over a simulated fleet, for every allocation plugin:
-random instances, random interleavings across senders, random kills (the initiator too) at
-random rounds with the dying drone's traffic cut at random points, and concurrent or
-superseding starts. The survivors' result must be the plugin's own allocation over them,
-computed in one place (`auction.lockstep`)."""
+"""Property tests of the sans-IO core over a simulated fleet, for every allocation plugin and
+for point and pass plans: random instances, random interleavings across senders, random kills
+(the initiator too) at random rounds with the dying drone's traffic cut at random points, and
+concurrent or superseding starts. The survivors' result must be the plugin's own allocation
+over them, computed in one place (`auction.lockstep`)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from auction.plugin import AuctionContext
 from auction.registry import COSTS, PLUGINS
 from auction.sga import greedy_reference
 from auction.spec import prepare
-from tests.auction.instances import drones, waypoints
+from tests.auction.instances import drones, passes, waypoints
 from tests.auction.simnet import SimNet
 
 AFTER_AGREEMENT = 10**9  # a kill "round" meaning: once the victim has agreed
@@ -37,11 +37,12 @@ class Scenario:
     starters: tuple[int, ...]               # drones that start the first auction together
     late_start: tuple[int, int] | None      # (drone index, round of d1's run) for a newer start
     plugin: str = "sga"
+    passes: bool = False                    # a plan of passes (and some points)
 
 
 @st.composite
 def scenarios(draw: st.DrawFn, max_n: int = 20, max_m: int = 500, budget: int = 1500,
-              plugin: str = "sga") -> Scenario:
+              plugin: str = "sga", *, passes: bool = False) -> Scenario:
     n = draw(st.integers(1, max_n))
     m = draw(st.integers(0, min(max_m, max(budget // n, 1))))
     victims = draw(st.lists(st.integers(0, n - 1), unique=True, max_size=min(3, n - 1)))
@@ -51,7 +52,7 @@ def scenarios(draw: st.DrawFn, max_n: int = 20, max_m: int = 500, budget: int = 
     starters = tuple(draw(st.lists(st.integers(0, n - 1), unique=True, min_size=1, max_size=3)))
     late = draw(st.none() | st.tuples(st.integers(0, n - 1), st.integers(0, max(min(m, last), 1))))
     return Scenario(n, m, draw(st.integers(0, 2**32 - 1)), draw(st.booleans()), kills,
-                    starters, late, plugin)
+                    starters, late, plugin, passes)
 
 
 def _probe() -> AuctionContext:
@@ -67,7 +68,7 @@ def _probe() -> AuctionContext:
 
 def simulate(sc: Scenario) -> SimNet:
     rng = random.Random(sc.seed)
-    wps = waypoints(rng, sc.m)
+    wps = passes(rng, sc.m) if sc.passes else waypoints(rng, sc.m)
     parts = drones(rng, sc.n, spread=sc.spread)
     ids = [p.id for p in parts]
     net = SimNet(ids, rng)
@@ -157,7 +158,7 @@ def check(net: SimNet) -> None:
     ref = run_lockstep(PLUGINS[spec.start.plugin], spec, final.members).allocation
     assert {m: tuple(ids[i] for i in r) for m, r in ref.routes.items()} == dict(final.routes)
     if spec.start.plugin == "sga":
-        paper = greedy_reference({m: spec.states[m] for m in final.members}, spec.enu,
+        paper = greedy_reference({m: spec.states[m] for m in final.members}, spec.ends,
                                  EuclideanCost())
         assert paper.routes == ref.routes
     assert final.members == sort_drones(final.members)
@@ -185,6 +186,18 @@ def test_minmax_survivors_agree_on_an_exactly_once_allocation(sc: Scenario) -> N
 @given(scenarios(max_n=20, max_m=400, budget=4000, plugin="minmax").filter(
     lambda s: s.n * s.m >= 1500))
 def test_minmax_large_fleets_agree_too(sc: Scenario) -> None:
+    check(simulate(sc))
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(max_n=8, max_m=60, budget=300, plugin="minmax", passes=True))
+def test_minmax_survivors_agree_on_an_exactly_once_allocation_of_passes(sc: Scenario) -> None:
+    check(simulate(sc))
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(max_n=8, max_m=80, budget=400, passes=True))
+def test_sga_survivors_agree_on_an_exactly_once_allocation_of_passes(sc: Scenario) -> None:
     check(simulate(sc))
 
 
