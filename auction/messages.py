@@ -43,7 +43,9 @@ class StartAuction(Message, frozen=True, kw_only=True):
     """Opens an auction: everything a bidder needs, so bidders set up inside its callback.
 
     `origin` is the geodetic origin of the ENU frame every bidder computes distances in;
-    `attempt` counts re-auctions of one allocation after a digest mismatch.
+    `attempt` counts re-auctions of one allocation after a digest mismatch. `waypoints` is the
+    work, points and passes: at most MAX_WAYPOINTS, whose largest StartAuction (64-character
+    ids, all passes, 20 drones) is 612 kB, within SwarmLink's default payload of 1 MiB.
     """
 
     TYPE: ClassVar[str] = "auction.start"

@@ -8,6 +8,10 @@ every leg and every pass, and `Fleet.cost` is the one place a route is evaluated
 largest time. A route *fits* when its length plus the way home from where it ends stays within
 the drone's range (battery above the reserve, at cruise speed). Everything is integer
 arithmetic, so every drone scores a set of routes identically.
+
+`RouteView` prices one more or one less item anywhere in a route exactly (the directions after
+the change follow the rule). A stop at home between sorties fits the same mould: it is a point
+at the drone's home (a point resets the directions after it), so inserting one is an insertion.
 """
 
 from __future__ import annotations

@@ -1,10 +1,13 @@
 """Construction for the makespan allocator: one tour through every waypoint, cut into arcs,
 one arc per drone (route first, cluster second).
 
+The tour is a nearest-neighbour walk that goes to the item with the nearest end, enters it by
+the direction rule and leaves it by the other end, so on parallel lines it is a serpentine.
 The cut is found by bisection on the makespan T: walking along the tour, the arc starting at
 position `a` goes to the unused drone nearest to the waypoint there (or, if it cannot fly even
-that one, the next nearest of a few), and grows as long as that drone can fly it (entering at
-the nearer end) within T and home with its reserve. The
+that one, the next nearest of a few), and grows as long as that drone can fly it (from either
+end of the arc, each item by the direction rule) within T and home with its reserve. An arc's
+cost is exact (a `Cascade` per direction of the tour), so every route the cut makes fits. The
 smallest T whose walk covers the tour wins. From a common launch point this alone reaches the
 farthest-waypoint bound on PV layouts; from spread starts the drone-nearest-to-the-arc rule
 keeps approach legs short. A tour can be cut anywhere (it is treated as a cycle): each

@@ -38,6 +38,16 @@ def drones(rng: random.Random, n: int, *, spread: bool) -> list[Participant]:
     return out
 
 
+def tired(rng: random.Random, n: int) -> list[Participant]:
+    """Drones spread over 900 m with low, varied batteries and speeds, some with committed
+    work: energy binds."""
+    return [Participant(f"d{i + 1}", *offset(rng.uniform(0, 900), rng.uniform(0, 900)), 0.0,
+                        battery_pct=rng.uniform(20.0, 100.0), speed_m_s=rng.uniform(4.0, 12.0),
+                        endurance_s=rng.uniform(60.0, 400.0), reserve_pct=25.0,
+                        committed_m=rng.choice([0.0, 150.0]))
+            for i in range(n)]
+
+
 def passes(rng: random.Random, m: int, grid_m: float = 10.0, size_m: float = 600.0,
            points: float = 0.2) -> list[Waypoint]:
     """Random work: passes along either axis on the grid (5-120 m, so ends often tie and

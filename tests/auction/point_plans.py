@@ -23,7 +23,7 @@ from auction.model import AuctionId, Participant, Waypoint
 from auction.registry import COSTS, PLUGINS
 from auction.scope import plan_reauction
 from auction.spec import default_origin, prepare
-from tests.auction.instances import drones, offset, waypoints
+from tests.auction.instances import drones, tired, waypoints
 
 PINNED = Path(__file__).with_name("point_plans.json")
 
@@ -32,14 +32,6 @@ def _start(wps: list[Waypoint], parts: list[Participant], plugin: str,
            cost: str = "euclidean") -> StartAuction:
     return StartAuction(auction=AuctionId(1, "d1"), plugin=plugin, cost=cost,
                         origin=default_origin(wps, parts), waypoints=wps, participants=parts)
-
-
-def _tired(rng: random.Random, n: int) -> list[Participant]:
-    return [Participant(f"d{i + 1}", *offset(rng.uniform(0, 900), rng.uniform(0, 900)), 0.0,
-                        battery_pct=rng.uniform(20.0, 100.0), speed_m_s=rng.uniform(4.0, 12.0),
-                        endurance_s=rng.uniform(60.0, 400.0), reserve_pct=25.0,
-                        committed_m=rng.choice([0.0, 150.0]))
-            for i in range(n)]
 
 
 def cases() -> Iterator[tuple[str, StartAuction]]:
@@ -57,7 +49,7 @@ def cases() -> Iterator[tuple[str, StartAuction]]:
             n, m = rng.randint(1, 6), rng.randint(0, 50)
             wps = waypoints(rng, m, size_m=900.0)
             cost = "energy" if plugin == "sga" else "euclidean"
-            yield f"{plugin}/tired/{seed}", _start(wps, _tired(rng, n), plugin, cost)
+            yield f"{plugin}/tired/{seed}", _start(wps, tired(rng, n), plugin, cost)
         big = ((20, 400, 2),) if plugin == "minmax" else ()
         for n, m, seed in ((5, 30, 1), (6, 108, 0), (10, 200, 3), *big):
             wps = [p.to_auction(20.0) for p in pv_plant_layout(m, seed=seed)]

@@ -22,7 +22,7 @@ from auction.passes import SECOND, pass_directions
 from auction.registry import COSTS, PLUGINS
 from auction.scope import plan_reauction
 from auction.spec import Spec, default_origin, prepare
-from tests.auction.instances import ORIGIN, offset, passes
+from tests.auction.instances import ORIGIN, offset, passes, tired
 from tests.auction.passes_reference import Item, fly, rdist
 
 
@@ -54,20 +54,12 @@ def _flown(spec: Spec, d: str, route: list[int]) -> tuple[int, int]:
     return length, rdist(end, drone.home)
 
 
-def _tired(rng: random.Random, n: int) -> list[Participant]:
-    return [Participant(f"d{i + 1}", *offset(rng.uniform(0, 600), rng.uniform(0, 600)), 0.0,
-                        battery_pct=rng.uniform(30.0, 100.0), speed_m_s=rng.uniform(4.0, 12.0),
-                        endurance_s=rng.uniform(100.0, 500.0), reserve_pct=25.0,
-                        committed_m=rng.choice([0.0, 200.0]))
-            for i in range(n)]
-
-
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(1, 6), st.integers(0, 45), st.integers(0, 2**32 - 1))
 def test_minmax_gives_every_pass_once_within_every_battery_or_leaves_it_out(
         n: int, m: int, seed: int) -> None:
     rng = random.Random(seed)
-    spec, routes, unassigned = allocate(passes(rng, m), _tired(rng, n))
+    spec, routes, unassigned = allocate(passes(rng, m), tired(rng, n))
     assert sorted([i for r in routes.values() for i in r] + unassigned) == list(range(m))
     for d, r in routes.items():
         if r:
@@ -85,7 +77,7 @@ def test_minmax_gives_every_pass_once_within_every_battery_or_leaves_it_out(
 def test_the_papers_rule_gives_every_pass_once_and_declines_what_it_cannot_fly_home_from(
         n: int, m: int, seed: int) -> None:
     rng = random.Random(seed)
-    drones = _tired(rng, n)
+    drones = tired(rng, n)
     spec, routes, unassigned = allocate(passes(rng, m), drones, "sga", "energy")
     assert sorted([i for r in routes.values() for i in r] + unassigned) == list(range(m))
     slack = 0.05  # metres: the rule decides in centimetres, the energy check in metres
@@ -104,7 +96,7 @@ def test_the_executor_is_told_the_directions_the_auction_priced(
         n: int, m: int, seed: int, spread: bool) -> None:
     rng = random.Random(seed)
     wps = passes(rng, m)
-    drones = _tired(rng, n) if spread else [Participant(f"d{i + 1}", *ORIGIN, 0.0)
+    drones = tired(rng, n) if spread else [Participant(f"d{i + 1}", *ORIGIN, 0.0)
                                              for i in range(n)]
     spec, routes, _ = allocate(wps, drones)
     fleet = Fleet.of(to_cm(spec.ends), [_drone(spec, d) for d in spec.participants])
