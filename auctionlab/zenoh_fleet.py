@@ -46,6 +46,7 @@ from fleetsim.ports import free_loopback_ports
 
 _READY_TIMEOUT_S = 60.0
 _EXIT_TIMEOUT_S = 10.0
+_LINE_LIMIT_BYTES = 16 * 2**20  # one JSON line per command or event: a plant's passes and routes
 
 
 class Go(msgspec.Struct, frozen=True, kw_only=True, tag_field="cmd", tag="go"):
@@ -146,7 +147,7 @@ class ZenohLabFleet:
             self.procs[d] = await asyncio.create_subprocess_exec(
                 sys.executable, "-m", "auctionlab.zenoh_fleet", str(path),
                 stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE, stderr=log,
-                start_new_session=True,
+                start_new_session=True, limit=_LINE_LIMIT_BYTES,
             )
             self._readers.append(asyncio.get_running_loop().create_task(self._read(d)))
         deadline = time.monotonic() + _READY_TIMEOUT_S
@@ -290,7 +291,7 @@ async def _worker(job: dict[str, Any]) -> None:
             except (AuctionFailed, ValueError) as exc:
                 _emit(Failed(drone=drone, t=time.monotonic(), error=str(exc)))
 
-        reader = asyncio.StreamReader()
+        reader = asyncio.StreamReader(limit=_LINE_LIMIT_BYTES)
         await loop.connect_read_pipe(functools.partial(asyncio.StreamReaderProtocol, reader),
                                      sys.stdin)
         while line := await reader.readline():
