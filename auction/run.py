@@ -25,12 +25,15 @@ Phase = Literal["bidding", "agreeing", "agreed", "failed"]
 @dataclass(frozen=True)
 class CoreConfig:
     """Timeouts (seconds) and bounds. A stalled round or digest wait nudges peers every
-    `nudge_s`; after `round_timeout_s` the silent members are excluded; a member unreachable
-    when the auction opened is excluded after `absent_grace_s` unless it shows up; the whole
-    auction fails after `auction_timeout_s`."""
+    `nudge_s`; after `round_timeout_s`, plus `round_timeout_per_1000_s` per 1000 waypoints
+    (a member computes its bid for that long: plant-scale auctions of 3000 passes take about a
+    second per round on a desktop core, a few on a companion computer), the silent members are
+    excluded; a member unreachable when the auction opened is excluded after `absent_grace_s`
+    unless it shows up; the whole auction fails after `auction_timeout_s`."""
 
     nudge_s: float = 1.0
     round_timeout_s: float = 5.0
+    round_timeout_per_1000_s: float = 5.0
     absent_grace_s: float = 3.0
     auction_timeout_s: float = 120.0
     max_mismatch_retries: int = 2
@@ -60,8 +63,11 @@ class AuctionRun:
         self.excluded: frozenset[str] = frozenset()
         self.members: tuple[str, ...] = spec.participants
         self.heard_from: set[str] = set()
+        self._spec_pushed: set[str] = set()
         self.assignment: Assignment | None = None
         self._participant_set = frozenset(spec.participants)
+        self._round_timeout_s = (config.round_timeout_s + config.round_timeout_per_1000_s
+                                 * len(spec.waypoint_ids) / 1000)
         self._absent = {p: now for p in spec.participants if p != self_id and p not in reachable}
         self._bids: dict[int, dict[str, Bid]] = {}
         self._digests: dict[str, AuctionDigest] = {}
@@ -110,7 +116,7 @@ class AuctionRun:
         if self._waiting():
             times.append(max(self._last_nudge, self._stage_since) + c.nudge_s)
             if self.is_member:
-                times.append(self._stage_since + c.round_timeout_s)
+                times.append(self._stage_since + self._round_timeout_s)
         if self.is_member:
             times.extend(since + c.absent_grace_s for p, since in self._absent.items()
                          if p in self.members)
@@ -354,7 +360,7 @@ class AuctionRun:
         if self.is_member:
             suspects = {p for p, since in self._absent.items()
                         if p in self.members and now >= since + c.absent_grace_s}
-            if waiting and now >= self._stage_since + c.round_timeout_s:
+            if waiting and now >= self._stage_since + self._round_timeout_s:
                 suspects |= waiting
             if suspects:
                 self.log.warning("auction_members_silent", suspects=sorted(suspects),
@@ -366,12 +372,16 @@ class AuctionRun:
         return []
 
     def _nudge(self, waiting: set[str]) -> list[RunOutput]:
-        """Ask everyone for what is missing (any peer may hold and relay it); give the spec and
-        this drone's bid to members that never spoke in this auction."""
+        """Ask everyone for what is missing (any peer may hold and relay it); give this
+        drone's bid to members that never spoke in this auction, and the spec once (it may be
+        a plant's worth of passes: a member that still lacks it asks for it when the note
+        below reaches it)."""
         out: list[RunOutput] = []
         mine = self._bids.get(self._round, {}).get(self.self_id)
         for q in sort_drones(waiting - self.heard_from - {self.self_id}):
-            out.append(Send(self.spec.start, frozenset({q})))
+            if q not in self._spec_pushed:
+                self._spec_pushed.add(q)
+                out.append(Send(self.spec.start, frozenset({q})))
             if mine is not None:
                 out.append(Send(mine, frozenset({q})))
         out.append(Send(self._note()))

@@ -95,6 +95,29 @@ def test_a_participant_that_missed_the_start_asks_a_peer_for_it() -> None:
     assert asks, "d3 should have asked for the StartAuction"
 
 
+def test_a_member_cut_off_for_a_while_is_pushed_the_start_once_and_still_takes_part() -> None:
+    """The StartAuction may carry a plant's passes: stalled peers push it to a silent member
+    once, not at every nudge; the member asks for it when their notes reach it."""
+    net, start = fleet(3, 10, config=CoreConfig(nudge_s=0.5))
+    net.start("d1", start)
+    blackout_s = 3.0
+
+    def cut_d3(net: SimNet) -> None:
+        if net.now < blackout_s:
+            for src in ("d1", "d2"):
+                net.queued(src, "d3").clear()
+
+    net.run(before_step=cut_d3)
+    final = agreed(net)
+    assert final.members == ("d1", "d2", "d3")
+    for src in ("d1", "d2"):
+        pushed = [t for t, o in net.logs[src].outputs if t < blackout_s and isinstance(o, Send)
+                  and isinstance(o.message, StartAuction) and o.to == frozenset({"d3"})]
+        nudges = [t for t, o in net.logs[src].outputs if t < blackout_s and isinstance(o, Send)
+                  and isinstance(o.message, AuctionQuery) and o.to is None]
+        assert len(nudges) >= 3 and len(pushed) <= 1, (src, pushed, nudges)
+
+
 def test_a_late_joiner_is_sent_the_auction_and_takes_part() -> None:
     rng = random.Random(4)
     wps, parts = waypoints(rng, 12), drones(rng, 3, spread=True)
@@ -119,7 +142,8 @@ def test_an_unreachable_participant_is_excluded_after_the_grace_and_the_auction_
 
 
 def test_a_silent_member_is_excluded_after_the_round_timeout() -> None:
-    net, start = fleet(3, 8, config=CoreConfig(round_timeout_s=4.0, nudge_s=1.0))
+    net, start = fleet(3, 8, config=CoreConfig(round_timeout_s=4.0, round_timeout_per_1000_s=0.0,
+                                               nudge_s=1.0))
     net.start("d1", start)
     net.step_until(bid_queued("d2", "d1", 3))
     frozen = "d3"
