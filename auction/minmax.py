@@ -43,6 +43,16 @@ with guided local search given 60 s per instance, 300 s at M=1000):
 * convergence over Zenoh on loopback (2 cores): N=20/M=1000 in about 1 s with ~135 messages
   (N per round: O(N) per auction, against sga's N*M).
 
+Passes (bench sections 8-10: fixed-tilt and tracker plants, one line per row cut at the
+roads, OR-Tools with each pass as two alternative directed nodes, free to pick directions the
+fleet's rule would not): every step enters a pass by the direction rule (`auction.passes`), so
+the routes the members agree on are the ones the executors fly. Makespan 0.94-1.00x OR-Tools on
+100-1000 passes with 2-20 drones, common and spread launches (1.02-1.17x the lower bound), 1.07x
+and 1.02x the bound at N=20/3000 passes. At that size the StartAuction is 193 kB and the largest
+bid 6.2 kB, 4 rounds, at most 0.5-1.5 s of one member's CPU on a desktop core (1.2 s with
+batteries that bind and 1800 of the 3000 passes left out), 8-9 s over Zenoh with 20 processes
+on 2 cores.
+
 Energy: a route is only kept if its drone can fly it and get home with its reserve; a
 waypoint that fits nowhere is left unassigned. Decisions use integer centimetres and ticks
 (`auction.exact`), so members on different CPUs agree bit for bit; the digest check

@@ -40,6 +40,7 @@ CASES = ((5, 30, 1), (6, 108, 0), (10, 200, 1), (20, 1000, 1))
 LAUNCHES = ("common", "spread")
 GOAL_RATIO = 1.10
 GOAL_WALL_S = 2.0
+WEAK_REFERENCE = 1.5  # a reference this far above the lower bound judges nothing
 
 
 def makespan_limit_s(m: int) -> float:
@@ -51,7 +52,7 @@ def makespan_limit_s(m: int) -> float:
 class Row:
     inst: Instance
     lb: float
-    ref: Reference
+    ref: Reference | None
     sga_span: float
     sga_total: float
     mm: RunResult
@@ -59,63 +60,76 @@ class Row:
     same_routes: bool
 
 
-def _central(inst: Instance, plugin: str) -> tuple[dict[str, list[str]], float]:
+def central(inst: Instance, plugin: str) -> tuple[dict[str, list[str]], float]:
+    """`plugin`'s routes computed in one process, and the seconds it took."""
     start = StartAuction(auction=AuctionId(1, "x"), plugin=plugin,
                          origin=default_origin(inst.waypoints, inst.drones),
                          waypoints=list(inst.waypoints), participants=list(inst.drones))
     began = time.perf_counter()
     spec = prepare(start, "x", None, PLUGINS, COSTS)
     if plugin == "sga":
-        alloc = greedy_reference(spec.states, spec.enu, spec.cost)
+        alloc = greedy_reference(spec.states, spec.ends, spec.cost)
     else:
         alloc = run_lockstep(PLUGINS[plugin], spec).allocation
     took = time.perf_counter() - began
     return {d: [spec.waypoint_ids[i] for i in r] for d, r in alloc.routes.items()}, took
 
 
-def measure(inst: Instance) -> Row:
-    ref = ortools_reference(inst, makespan_limit_s(inst.m))
-    sga_routes, _ = _central(inst, "sga")
+def measure(inst: Instance, limit_s: float | None) -> Row:
+    """sga computed centrally, minmax over Zenoh and centrally, OR-Tools given `limit_s`
+    (None: no reference) and the lower bound, on one instance."""
+    ref = ortools_reference(inst, limit_s) if limit_s is not None else None
+    sga_routes, _ = central(inst, "sga")
     sga = route_lengths(sga_routes, inst.waypoints, {d.id: d for d in inst.drones})
-    central, took = _central(inst, "minmax")
+    here, took = central(inst, "minmax")
     mm = asyncio.run(run_auction_offline(RunRequest(inst.waypoints, inst.drones,
                                                     plugin="minmax", timeout_s=300.0), "zenoh"))
-    same = mm.routes == central
+    same = mm.routes == here
     return Row(inst, makespan_lower_bound(inst), ref, max(sga.values()), sum(sga.values()), mm,
                took, same)
 
 
-def quality_table(rows: list[Row]) -> None:
-    print("\n[4] mission time: makespan and total distance as ratios to OR-Tools min-max routing "
-          f"(guided local search; {makespan_limit_s(30):.0f} s per instance, "
-          f"{makespan_limit_s(1000):.0f} s at M=1000; cached in bench/.cache)")
-    print(f"{'instance':<17} {'LB m':>7} {'OR-T m':>8} {'sga':>6} {'minmax':>7} {'mm/LB':>6} "
-          f"{'OR-T tot':>9} {'sga':>6} {'minmax':>7} {'busy':>6}  goal <= {GOAL_RATIO:.2f}")
-    met = 0
+def quality_table(rows: list[Row], title: str, width: int = 17) -> None:
+    """Makespan and total distance of sga and minmax as ratios to OR-Tools (to the lower
+    bound where there is no reference)."""
+    print(title)
+    print(f"{'instance':<{width}} {'LB m':>7} {'OR-T m':>8} {'sga':>6} {'minmax':>7} "
+          f"{'mm/LB':>6} {'OR-T tot':>9} {'sga':>6} {'minmax':>7} {'busy':>6}  "
+          f"goal <= {GOAL_RATIO:.2f}")
+    met = judged = 0
     for r in rows:
+        busy = sum(1 for x in r.mm.routes.values() if x)
+        if r.ref is None:
+            print(f"{r.inst.label:<{width}} {r.lb:>7.1f} {'-':>8} {r.sga_span / r.lb:>6.2f} "
+                  f"{r.mm.makespan_m / r.lb:>7.2f} {r.mm.makespan_m / r.lb:>6.2f} {'-':>9} "
+                  f"{'-':>6} {'-':>7} {busy:>3}/{r.inst.n:<2}  (no reference: ratios to LB)")
+            continue
         o_span, o_total = r.ref.makespan_m, r.ref.total_m
         ratio = r.mm.makespan_m / o_span
+        weak = o_span > WEAK_REFERENCE * r.lb
         ok = ratio <= GOAL_RATIO and r.mm.converged
-        met += ok
-        busy = sum(1 for x in r.mm.routes.values() if x)
-        print(f"{r.inst.label:<17} {r.lb:>7.1f} {o_span:>8.1f} {r.sga_span / o_span:>6.2f} "
+        if not weak:
+            met += ok
+            judged += 1
+        verdict = (f"weak reference ({o_span / r.lb:.1f}x LB): not judged" if weak
+                   else "met" if ok else "MISSED")
+        print(f"{r.inst.label:<{width}} {r.lb:>7.1f} {o_span:>8.1f} {r.sga_span / o_span:>6.2f} "
               f"{ratio:>7.2f} {r.mm.makespan_m / r.lb:>6.2f} {o_total:>9.1f} "
               f"{r.sga_total / o_total:>6.2f} {r.mm.total_distance_m / o_total:>7.2f} "
-              f"{busy:>3}/{r.inst.n:<2}  {'met' if ok else 'MISSED'}"
+              f"{busy:>3}/{r.inst.n:<2}  {verdict}"
               f"{'' if r.ref.cached else ' (OR-Tools solved now)'}")
-    print(f"    minmax within {GOAL_RATIO:.2f}x of OR-Tools on {met}/{len(rows)} instances")
+    print(f"    minmax within {GOAL_RATIO:.2f}x of OR-Tools on {met}/{judged} instances")
 
 
-def convergence_table(rows: list[Row]) -> None:
-    print("\n[5] minmax convergence over real Zenoh (one process per drone, loopback); baseline: "
-          "the same plugin computed in one process")
-    print(f"{'instance':<17} {'zenoh s':>8} {'central s':>9} {'messages':>9} {'msg/(N*M)':>9} "
-          f"{'rounds':>6}  converged, agreed, routes == central")
+def convergence_table(rows: list[Row], title: str, width: int = 17) -> None:
+    print(title)
+    print(f"{'instance':<{width}} {'zenoh s':>8} {'central s':>9} {'messages':>9} "
+          f"{'msg/(N*M)':>9} {'rounds':>6}  converged, agreed, routes == central")
     for r in rows:
         n, m = r.inst.n, r.inst.m
-        print(f"{r.inst.label:<17} {r.mm.wall_s:>8.3f} {r.central_s:>9.3f} {r.mm.messages:>9} "
-              f"{r.mm.messages / (n * m):>9.3f} {r.mm.rounds:>6}  {r.mm.converged}, "
-              f"{r.mm.agreed}, {r.same_routes}")
+        print(f"{r.inst.label:<{width}} {r.mm.wall_s:>8.3f} {r.central_s:>9.3f} "
+              f"{r.mm.messages:>9} {r.mm.messages / (n * m):>9.3f} {r.mm.rounds:>6}  "
+              f"{r.mm.converged}, {r.mm.agreed}, {r.same_routes}")
     big = [r for r in rows if r.inst.n == 20 and r.inst.m == 1000]
     for r in big:
         verdict = "met" if r.mm.wall_s <= GOAL_WALL_S else "MISSED"
@@ -125,6 +139,7 @@ def convergence_table(rows: list[Row]) -> None:
 def cli_check(rows: list[Row]) -> None:
     print("\n[6] the CLI: pvswarm auction run --random 108 --drones 6 --json (in-process)")
     ref = next(r.ref for r in rows if r.inst.label == "6/108 common")
+    assert ref is not None
     out = subprocess.run(
         [sys.executable, "-m", "pvswarm", "auction", "run", "--random", "108",
          "--drones", "6", "--json"], capture_output=True, text=True, timeout=300, check=False)
@@ -140,9 +155,12 @@ def cli_check(rows: list[Row]) -> None:
 
 
 def main() -> list[Row]:
-    rows = [measure(pv_instance(n, m, seed, launch)) for n, m, seed in CASES
+    rows = [measure(pv_instance(n, m, seed, launch), makespan_limit_s(m)) for n, m, seed in CASES
             for launch in LAUNCHES]
-    quality_table(rows)
-    convergence_table(rows)
+    quality_table(rows, "\n[4] mission time: makespan and total distance as ratios to OR-Tools "
+                  f"min-max routing (guided local search; {makespan_limit_s(30):.0f} s per "
+                  f"instance, {makespan_limit_s(1000):.0f} s at M=1000; cached in bench/.cache)")
+    convergence_table(rows, "\n[5] minmax convergence over real Zenoh (one process per drone, "
+                      "loopback); baseline: the same plugin computed in one process")
     cli_check(rows)
     return rows

@@ -17,6 +17,8 @@ and which re-auction scope gives the shorter mission. All baselines are measured
 4-6. The makespan-aware default (`minmax`) against sga and OR-Tools min-max routing, its
    convergence over Zenoh, and the CLI (see `bench.auction_makespan`).
 7. Scope again, with minmax allocating and re-auctioning.
+8-10. Pass plans: minmax against OR-Tools and the lower bound, its convergence over Zenoh,
+   and what a plant-scale auction costs each member (see `bench.auction_passes`).
 
 OR-Tools results are cached per instance under bench/.cache/ (see `bench.auction_reference`).
 """
@@ -106,7 +108,7 @@ def centralized(wps: Sequence[Waypoint], drones: Sequence[Participant]) -> tuple
                          waypoints=list(wps), participants=list(drones))
     began = time.perf_counter()
     spec = prepare(start, "x", None, PLUGINS, COSTS)
-    alloc = greedy_reference(spec.states, spec.enu, EuclideanCost())
+    alloc = greedy_reference(spec.states, spec.ends, EuclideanCost())
     took = time.perf_counter() - began
     return {d: [spec.waypoint_ids[i] for i in r] for d, r in alloc.routes.items()}, took
 
@@ -233,7 +235,7 @@ def main() -> None:
     import structlog
 
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING))
-    from bench import auction_makespan
+    from bench import auction_makespan, auction_passes
 
     started = time.perf_counter()
     results = convergence()
@@ -241,6 +243,7 @@ def main() -> None:
     scope_comparison("sga", 3)
     auction_makespan.main()
     scope_comparison("minmax", 7)
+    auction_passes.main()
     print(f"\nbench_auction total {time.perf_counter() - started:.0f} s")
 
 

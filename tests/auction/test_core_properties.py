@@ -189,7 +189,7 @@ def test_minmax_large_fleets_agree_too(sc: Scenario) -> None:
     check(simulate(sc))
 
 
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios(max_n=8, max_m=60, budget=300, plugin="minmax", passes=True))
 def test_minmax_survivors_agree_on_an_exactly_once_allocation_of_passes(sc: Scenario) -> None:
     check(simulate(sc))

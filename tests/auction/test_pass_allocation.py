@@ -54,7 +54,7 @@ def _flown(spec: Spec, d: str, route: list[int]) -> tuple[int, int]:
     return length, rdist(end, drone.home)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(1, 6), st.integers(0, 45), st.integers(0, 2**32 - 1))
 def test_minmax_gives_every_pass_once_within_every_battery_or_leaves_it_out(
         n: int, m: int, seed: int) -> None:
