@@ -16,13 +16,13 @@ from pathlib import Path
 
 import msgspec
 
-from agent.pv_layout import pv_plant_layout
 from auction.lockstep import run_lockstep
 from auction.messages import StartAuction
 from auction.model import AuctionId, Participant, Waypoint
 from auction.registry import COSTS, PLUGINS
 from auction.scope import plan_reauction
 from auction.spec import default_origin, prepare
+from ground.pv_layout import pv_plant_layout
 from tests.auction.instances import drones, tired, waypoints
 
 PINNED = Path(__file__).with_name("point_plans.json")
