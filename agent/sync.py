@@ -17,7 +17,7 @@ from collections.abc import Iterator
 import msgspec
 import structlog
 
-from agent.kb.facts import Facts
+from agent.kb.facts import FACT_KINDS, Facts
 from agent.kb.store import KnowledgeBase
 from agent.messages import FactsReply, FactsRequest, FactsUpdate, MissionStart, StateDigest
 from swarmlink import MembershipEvent, SwarmLinkClient
@@ -26,21 +26,20 @@ log = structlog.get_logger(__name__)
 
 FACTS_PER_MESSAGE = 150
 REQUEST_BACKOFF_S = 1.0
-FACT_KINDS = ("assignments", "inspections", "rejections", "failures", "auctions", "drones")
 
 
 def split_facts(facts: Facts, per_message: int = FACTS_PER_MESSAGE) -> Iterator[Facts]:
     """Cut a batch into messages of at most `per_message` facts (the spec travels first)."""
-    items = [(kind, fact) for kind in FACT_KINDS for fact in getattr(facts, kind)]
+    items = [(kind, fact) for kind in FACT_KINDS for fact in facts.of_kind(kind)]
     if facts.spec is not None:
         yield Facts(mission_id=facts.mission_id, spec=facts.spec)
     for start in range(0, len(items), per_message):
         chunk: dict[str, list[msgspec.Struct]] = {kind: [] for kind in FACT_KINDS}
         for kind, fact in items[start:start + per_message]:
             chunk[kind].append(fact)
-        yield msgspec.structs.replace(
-            Facts(mission_id=facts.mission_id), **{k: tuple(v) for k, v in chunk.items()}
-        )
+        fields: dict[str, object] = {k: tuple(v) for k, v in chunk.items()}
+        fields["coverage"] = fields["coverage"] or msgspec.UNSET
+        yield msgspec.structs.replace(Facts(mission_id=facts.mission_id), **fields)
 
 
 class MissionSync:

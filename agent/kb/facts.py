@@ -1,4 +1,11 @@
-"""The facts a knowledge base is made of; each is immutable, hashable and sent as-is to peers."""
+"""The facts a knowledge base is made of; each is immutable, hashable and sent as-is to peers.
+
+A mission's work items are points (`Target`) and, in a coverage mission, passes: a Target
+(its position is the pass's start, `alt_m` its altitude) with a `PassSpec` of the same id in
+`MissionSpec.coverage`. Fields added for coverage are `msgspec.UNSET` when absent and UNSET
+fields are not encoded, so a point mission's spec and facts are the same bytes as before
+passes existed (same mission id, same digests, decodable by drones that predate them).
+"""
 
 from __future__ import annotations
 
@@ -6,9 +13,11 @@ import functools
 import hashlib
 import math
 from collections.abc import Collection
-from typing import Annotated
+from typing import Annotated, Literal
 
 import msgspec
+import pymap3d
+from msgspec import UNSET, UnsetType
 
 from auction.model import Assignment, Waypoint, drone_order_key
 
@@ -16,6 +25,16 @@ Id = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
 Latitude = Annotated[float, msgspec.Meta(ge=-90.0, le=90.0)]
 UNREACHABLE = "no drone can reach it and return with the battery reserve"
 Longitude = Annotated[float, msgspec.Meta(ge=-180.0, le=180.0)]
+Positive = Annotated[float, msgspec.Meta(gt=0.0, le=1e6)]
+Offset = Annotated[float, msgspec.Meta(ge=-1e4, le=1e4)]
+Heading = Annotated[float, msgspec.Meta(ge=0.0, lt=360.0)]
+Speed = Annotated[float, msgspec.Meta(gt=0.0, le=25.0)]
+MAX_PASS_CAPTURES = 100_000
+MAX_ALTITUDE_M = 120.0
+PASS_LENGTH_TOLERANCE_M = 0.5
+"""How far a pass's ends may disagree with its captures and spacing (the plan file rounds
+positions to the millimetre; this leaves room for any frame's rounding)."""
+MAX_CELL_RANGES = 4096
 
 
 class Fact(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -37,8 +56,73 @@ class Target(Fact, frozen=True):
                                self.alt_m if self.alt_m is not None else default_alt_m)
 
 
+class PassSpec(Fact, frozen=True, array_like=True):
+    """How to fly and judge one pass (the work item `id`, which starts at that Target's
+    position at its `alt_m`): its other end, the speed along it, the constant compass
+    heading it is flown at whichever way (start to end), a capture every
+    `capture_spacing_m` from the start (`captures` of them, the last one at the end), and
+    the ground each capture answers for (`band_m` across, left of start to end positive;
+    `reach_m` beyond the end captures), as in the plan file (`survey.passes.Pass`)."""
+
+    id: Id
+    end_lat: Latitude
+    end_lon: Longitude
+    speed_m_s: Speed
+    heading_deg: Heading
+    capture_spacing_m: Positive
+    captures: Annotated[int, msgspec.Meta(ge=1, le=MAX_PASS_CAPTURES)]
+    band_m: tuple[Annotated[float, msgspec.Meta(ge=-1e4, le=0.0)],
+                  Annotated[float, msgspec.Meta(ge=0.0, le=1e4)]]
+    reach_m: tuple[Annotated[float, msgspec.Meta(ge=0.0, le=1e4)],
+                   Annotated[float, msgspec.Meta(ge=0.0, le=1e4)]]
+
+
+class CameraSpec(Fact, frozen=True, array_like=True):
+    """The camera the plan was made for (`survey.camera.CameraModel`'s keys)."""
+
+    name: Annotated[str, msgspec.Meta(max_length=64)]
+    kind: Literal["rgb", "thermal"]
+    width_px: Annotated[int, msgspec.Meta(ge=16, le=20_000)]
+    height_px: Annotated[int, msgspec.Meta(ge=16, le=20_000)]
+    pixel_pitch_um: Annotated[float, msgspec.Meta(ge=0.5, le=100.0)]
+    focal_mm: Annotated[float, msgspec.Meta(ge=1.0, le=1000.0)]
+    exposure_ms: Annotated[float, msgspec.Meta(ge=0.01, le=100.0)]
+
+
+class CoverageSpec(Fact, frozen=True):
+    """A coverage mission's passes, the camera and ground resolution they were planned for,
+    and `origin` [lon, lat] of the local frame the plan was laid in (the passes' cells are
+    computed in it, by every drone alike)."""
+
+    origin: tuple[Longitude, Latitude]
+    gsd_cm: Positive
+    camera: CameraSpec
+    passes: tuple[PassSpec, ...]
+
+    def check(self, targets: dict[str, Target]) -> None:
+        """Raise ValueError for passes no drone should fly (`targets`: the spec's items)."""
+        seen: set[str] = set()
+        for p in self.passes:
+            if p.id in seen:
+                raise ValueError(f"pass {p.id} appears twice")
+            seen.add(p.id)
+            start = targets.get(p.id)
+            if start is None:
+                raise ValueError(f"pass {p.id} is not one of the mission's waypoints")
+            if start.alt_m is None:
+                raise ValueError(f"pass {p.id}: its waypoint has no altitude")
+            e, n, _ = pymap3d.geodetic2enu(p.end_lat, p.end_lon, 0.0, start.lat, start.lon, 0.0)
+            length = math.hypot(float(e), float(n))
+            planned = (p.captures - 1) * p.capture_spacing_m
+            if abs(length - planned) > PASS_LENGTH_TOLERANCE_M:
+                raise ValueError(f"pass {p.id}: its ends are {length:.2f} m apart, not the "
+                                 f"{planned:.2f} m of {p.captures} captures "
+                                 f"{p.capture_spacing_m:g} m apart")
+
+
 class MissionSpec(Fact, frozen=True):
-    """What the operator asked for; `mission_id` is a digest of everything else."""
+    """What the operator asked for; `mission_id` is a digest of everything else. A coverage
+    mission also carries its passes (`coverage`; UNSET, and not encoded, for points)."""
 
     mission_id: Id
     fleet_id: Id
@@ -46,15 +130,24 @@ class MissionSpec(Fact, frozen=True):
     issued_at: float
     altitude_m: float
     waypoints: tuple[Target, ...]
+    coverage: CoverageSpec | UnsetType = UNSET
 
     @staticmethod
     def create(
         fleet_id: str, name: str, issued_at: float, altitude_m: float,
-        waypoints: tuple[Target, ...],
+        waypoints: tuple[Target, ...], *, coverage: CoverageSpec | None = None,
     ) -> MissionSpec:
-        body = msgspec.msgpack.encode((fleet_id, name, issued_at, altitude_m, waypoints))
-        mission_id = hashlib.sha256(body).hexdigest()[:16]
-        return MissionSpec(mission_id, fleet_id, name, issued_at, altitude_m, waypoints)
+        plan: CoverageSpec | UnsetType = UNSET if coverage is None else coverage
+        return MissionSpec(_mission_id(fleet_id, name, issued_at, altitude_m, waypoints,
+                                       coverage=plan),
+                           fleet_id, name, issued_at, altitude_m, waypoints, plan)
+
+    @property
+    def passes(self) -> dict[str, PassSpec]:
+        """The coverage mission's passes by id (empty for a point mission)."""
+        if isinstance(self.coverage, UnsetType):
+            return {}
+        return {p.id: p for p in self.coverage.passes}
 
     def is_newer_than(self, other: MissionSpec | None) -> bool:
         if other is None:
@@ -63,18 +156,32 @@ class MissionSpec(Fact, frozen=True):
 
     def check(self) -> None:
         """Raise ValueError for a spec no drone should fly."""
-        if self.mission_id != MissionSpec.create(
-            self.fleet_id, self.name, self.issued_at, self.altitude_m, self.waypoints
-        ).mission_id:
+        if self.mission_id != _mission_id(self.fleet_id, self.name, self.issued_at,
+                                          self.altitude_m, self.waypoints,
+                                          coverage=self.coverage):
             raise ValueError("mission_id does not match the mission's content")
         ids = [w.id for w in self.waypoints]
         if len(set(ids)) != len(ids):
             raise ValueError("waypoint ids are not unique")
-        if not math.isfinite(self.altitude_m) or not 0 < self.altitude_m <= 120:
-            raise ValueError(f"altitude_m {self.altitude_m} outside (0, 120]")
+        if not math.isfinite(self.altitude_m) or not 0 < self.altitude_m <= MAX_ALTITUDE_M:
+            raise ValueError(f"altitude_m {self.altitude_m} outside (0, {MAX_ALTITUDE_M:g}]")
         for w in self.waypoints:
-            if w.alt_m is not None and not (math.isfinite(w.alt_m) and 0 < w.alt_m <= 120):
-                raise ValueError(f"waypoint {w.id}: alt_m {w.alt_m} outside (0, 120]")
+            if w.alt_m is not None and not (math.isfinite(w.alt_m)
+                                            and 0 < w.alt_m <= MAX_ALTITUDE_M):
+                raise ValueError(f"waypoint {w.id}: alt_m {w.alt_m} outside "
+                                 f"(0, {MAX_ALTITUDE_M:g}]")
+        if not isinstance(self.coverage, UnsetType):
+            self.coverage.check({w.id: w for w in self.waypoints})
+
+
+def _mission_id(fleet_id: str, name: str, issued_at: float, altitude_m: float,
+                waypoints: tuple[Target, ...], *, coverage: CoverageSpec | UnsetType) -> str:
+    """The digest that names a mission: of the same tuple as before passes existed for a
+    point mission, with the coverage appended for a coverage mission."""
+    content: tuple[object, ...] = (fleet_id, name, issued_at, altitude_m, waypoints)
+    if not isinstance(coverage, UnsetType):
+        content = (*content, coverage)
+    return hashlib.sha256(msgspec.msgpack.encode(content)).hexdigest()[:16]
 
 
 @functools.total_ordering
@@ -144,6 +251,33 @@ class RejectionFact(Fact, frozen=True):
     reasons: tuple[str, ...] = ()
 
 
+CellRange = tuple[Annotated[int, msgspec.Meta(ge=0, lt=MAX_PASS_CAPTURES)],
+                  Annotated[int, msgspec.Meta(ge=0, lt=MAX_PASS_CAPTURES)]]
+
+
+class CoverageFact(Fact, frozen=True):
+    """What one flight of a pass (`flight`, by `drone_id`) has covered so far: the pass's
+    capture cells inside the union of its accepted frames' footprints (`cells`), and the
+    capture points it shot an accepted frame at (`shots`), each as inclusive index ranges.
+    A flight restates its whole coverage each time (every few frames and at its end) with a
+    higher `seq`; the highest per (pass, drone, flight) is current (`MissionState`), so the
+    knowledge base holds one fact per flight, not one per frame."""
+
+    waypoint_id: Id
+    drone_id: Id
+    flight: Id
+    seq: Annotated[int, msgspec.Meta(ge=0)]
+    at: float
+    cells: Annotated[tuple[CellRange, ...], msgspec.Meta(max_length=MAX_CELL_RANGES)] = ()
+    shots: Annotated[tuple[CellRange, ...], msgspec.Meta(max_length=MAX_CELL_RANGES)] = ()
+
+    def key(self) -> tuple[str, str, str]:
+        return (self.waypoint_id, self.drone_id, self.flight)
+
+    def version(self) -> tuple[int, bytes]:
+        return (self.seq, msgspec.msgpack.encode(self))
+
+
 class FailureFact(Fact, frozen=True):
     """The waypoint is given up on (attempts exhausted, unreachable...), with why."""
 
@@ -173,6 +307,11 @@ class DroneFact(Fact, frozen=True):
     retired: str = ""
 
 
+FACT_KINDS = ("assignments", "inspections", "rejections", "failures", "auctions", "drones",
+              "coverage")
+"""The kinds of facts a batch holds, in the order they are stored and sent."""
+
+
 class Facts(Fact, frozen=True):
     """A batch of facts about one mission: the unit of merge, persistence and anti-entropy."""
 
@@ -184,11 +323,22 @@ class Facts(Fact, frozen=True):
     failures: tuple[FailureFact, ...] = ()
     auctions: tuple[AuctionRecord, ...] = ()
     drones: tuple[DroneFact, ...] = ()
+    coverage: tuple[CoverageFact, ...] | UnsetType = UNSET
+
+    @property
+    def covered(self) -> tuple[CoverageFact, ...]:
+        """The coverage facts (none when the field is unset)."""
+        return () if isinstance(self.coverage, UnsetType) else self.coverage
+
+    def of_kind(self, kind: str) -> tuple[Fact, ...]:
+        """The facts of one of FACT_KINDS."""
+        facts: tuple[Fact, ...] = self.covered if kind == "coverage" else getattr(self, kind)
+        return facts
 
     def is_empty(self) -> bool:
         return self.spec is None and not any(
             (self.assignments, self.inspections, self.rejections, self.failures,
-             self.auctions, self.drones)
+             self.auctions, self.drones, self.covered)
         )
 
     def check(self) -> None:
@@ -199,6 +349,11 @@ class Facts(Fact, frozen=True):
             self.spec.check()
         times = [f.at for f in self.inspections] + [f.at for f in self.rejections]
         times += [f.at for f in self.failures] + [a.at for a in self.auctions]
+        times += [c.at for c in self.covered]
+        for fact in self.covered:
+            for first, last in (*fact.cells, *fact.shots):
+                if first > last:
+                    raise ValueError(f"coverage of {fact.waypoint_id}: range {first}..{last}")
         if not all(math.isfinite(t) for t in times):
             raise ValueError("a fact carries a non-finite time")
         for insp in self.inspections:

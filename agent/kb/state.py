@@ -3,9 +3,16 @@
 The state is a set of immutable facts (agent/kb/facts.py) under one mission.
 Inspections, rejections, failures, auction records and drone incarnations are
 grow-only sets; an assignment is a register per waypoint where the highest
-version wins. The join is therefore commutative, associative and idempotent,
-and nothing a drone learned — above all an accepted capture — is ever undone.
-A newer mission spec (operator re-issue) supersedes the older mission whole.
+version wins, and so is a pass flight's coverage (per pass, drone and flight:
+each restates all it covered, so the highest holds the rest). The join is
+therefore commutative, associative and idempotent, and nothing a drone learned —
+above all an accepted capture — is ever undone. A newer mission spec (operator
+re-issue) supersedes the older mission whole.
+
+A pass is inspected when the union of its flights' covered cells is every cell;
+until then its remaining work is the stretch from its first to its last uncovered
+cell (`remaining_stretch`), derived from the merged facts alone, so every drone
+agrees on it while assignments stay keyed by the pass.
 
 Everything here is pure: no clock, no I/O. `merge` returns exactly the facts
 that were new, so callers persist and broadcast only what changed.
@@ -21,16 +28,19 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 import msgspec
+from msgspec import UNSET
 
 from agent.kb.facts import (
     AssignmentFact,
     AuctionOrder,
     AuctionRecord,
+    CoverageFact,
     DroneFact,
     Facts,
     FailureFact,
     InspectionFact,
     MissionSpec,
+    PassSpec,
     RejectionFact,
     Target,
 )
@@ -58,6 +68,8 @@ class WaypointStatus:
     inspected_by: tuple[str, ...] = ()
     rejections: int = 0
     reasons: tuple[str, ...] = ()
+    cells: int = 0
+    cells_covered: int = 0
 
 
 def bucket_of(waypoint_id: str) -> str:
@@ -73,7 +85,10 @@ class MissionState:
     def _reset(self, spec: MissionSpec | None) -> None:
         self.spec = spec
         self.waypoints: dict[str, Target] = {w.id: w for w in spec.waypoints} if spec else {}
+        self.passes: dict[str, PassSpec] = spec.passes if spec else {}
         self._assignments: dict[str, AssignmentFact] = {}
+        self._coverage: dict[str, dict[tuple[str, str, str], CoverageFact]] = {}
+        self._covered: dict[str, frozenset[int]] = {}
         self._inspections: dict[str, set[InspectionFact]] = {}
         self._rejections: dict[str, set[RejectionFact]] = {}
         self._failures: dict[str, set[FailureFact]] = {}
@@ -111,11 +126,13 @@ class MissionState:
         ]
         auctions = [a for a in facts.auctions if _add_to_set(self._auctions, a)]
         drones = [d for d in facts.drones if _add_to_set(self._drones, d)]
+        coverage = [c for c in facts.covered if c.waypoint_id in self.passes and self._cover(c)]
         changed = Facts(
             mission_id=self.mission_id, spec=new_spec,
             assignments=tuple(assignments), inspections=tuple(inspections),
             rejections=tuple(rejections), failures=tuple(failures),
             auctions=tuple(auctions), drones=tuple(drones),
+            coverage=tuple(coverage) if coverage else UNSET,
         )
         if not changed.is_empty():
             self._digests = None
@@ -126,6 +143,18 @@ class MissionState:
         if current is not None and current.version() >= fact.version():
             return False
         self._assignments[fact.waypoint_id] = fact
+        return True
+
+    def _cover(self, fact: CoverageFact) -> bool:
+        flights = self._coverage.setdefault(fact.waypoint_id, {})
+        current = flights.get(fact.key())
+        if current is not None and current.version() >= fact.version():
+            return False
+        flights[fact.key()] = fact
+        captures = self.passes[fact.waypoint_id].captures
+        self._covered[fact.waypoint_id] = frozenset(
+            k for f in flights.values() for first, last in f.cells
+            for k in range(first, min(last, captures - 1) + 1))
         return True
 
     # -- reading it back --------------------------------------------------------------------
@@ -148,7 +177,11 @@ class MissionState:
             failures=_sorted_values(self._failures, keep),
             auctions=tuple(sorted(self._auctions, key=_canon)) if meta else (),
             drones=tuple(sorted(self._drones, key=_canon)) if meta else (),
+            coverage=_sorted_values(self._coverage_sets(), keep) or UNSET,
         )
+
+    def _coverage_sets(self) -> dict[str, set[CoverageFact]]:
+        return {w: set(flights.values()) for w, flights in self._coverage.items()}
 
     def digest(self) -> str:
         """A digest of the whole state: equal digests mean equal knowledge."""
@@ -176,7 +209,9 @@ class MissionState:
         rejections = self._rejections.get(waypoint_id, set())
         failures = self._failures.get(waypoint_id, set())
         assignment = self._assignments.get(waypoint_id)
-        if inspections:
+        planned = self.passes.get(waypoint_id)
+        covered = len(self._covered.get(waypoint_id, ())) if planned else 0
+        if inspections or (planned is not None and covered >= planned.captures):
             state = WaypointState.INSPECTED
         elif failures or len(rejections) >= max_attempts:
             state = WaypointState.FAILED
@@ -190,9 +225,12 @@ class MissionState:
             state=state,
             drone_id=assignment.drone_id if assignment else None,
             auction_id=assignment.auction_id if assignment else None,
-            inspected_by=tuple(sorted({i.drone_id for i in inspections})),
+            inspected_by=tuple(sorted({i.drone_id for i in inspections} | {
+                f.drone_id for f in self._coverage.get(waypoint_id, {}).values() if f.cells})),
             rejections=len(rejections),
             reasons=tuple(sorted(reasons)),
+            cells=planned.captures if planned else 0,
+            cells_covered=covered,
         )
 
     def statuses(self, max_attempts: int) -> list[WaypointStatus]:
@@ -233,6 +271,24 @@ class MissionState:
         for a in todo:
             routes.setdefault(a.drone_id, []).append(a.waypoint_id)
         return routes
+
+    def covered_cells(self, waypoint_id: str) -> frozenset[int]:
+        """The cells of a pass its flights' accepted frames cover (empty for a point)."""
+        return self._covered.get(waypoint_id, frozenset())
+
+    def remaining_stretch(self, waypoint_id: str) -> tuple[int, int] | None:
+        """(first, last) uncovered cell of a pass: the stretch still to fly; None when the
+        pass is covered, or for a point."""
+        planned = self.passes.get(waypoint_id)
+        if planned is None:
+            return None
+        covered = self.covered_cells(waypoint_id)
+        missing = [k for k in range(planned.captures) if k not in covered]
+        return (missing[0], missing[-1]) if missing else None
+
+    def coverage(self, waypoint_id: str) -> tuple[CoverageFact, ...]:
+        """The current coverage fact of each flight of a pass, in canonical order."""
+        return tuple(sorted(self._coverage.get(waypoint_id, {}).values(), key=_canon))
 
     def inspections(self, waypoint_id: str) -> frozenset[InspectionFact]:
         return frozenset(self._inspections.get(waypoint_id, ()))

@@ -18,8 +18,10 @@ import msgspec
 import structlog
 
 from agent.kb.facts import (
+    FACT_KINDS,
     AssignmentFact,
     AuctionRecord,
+    CoverageFact,
     DroneFact,
     Facts,
     FailureFact,
@@ -37,7 +39,6 @@ CREATE TABLE IF NOT EXISTS facts (
 );
 CREATE TABLE IF NOT EXISTS local (key TEXT PRIMARY KEY, value BLOB NOT NULL);
 """
-FACT_KINDS = ("assignments", "inspections", "rejections", "failures", "auctions", "drones")
 
 
 class KnowledgeBase:
@@ -64,7 +65,8 @@ class KnowledgeBase:
         for kind, body in self._db.execute("SELECT kind, body FROM facts"):
             if kind in batches:
                 batches[kind].append(body)
-        decoded = {kind: self._decode_rows(kind, bodies) for kind, bodies in batches.items()}
+        decoded: dict[str, object] = {kind: self._decode_rows(kind, bodies)
+                                      for kind, bodies in batches.items()}
         self.state.merge(msgspec.structs.replace(spec_facts, **decoded))
         log.info("kb_loaded", mission_id=self.state.mission_id, path=str(self.path))
 
@@ -102,10 +104,9 @@ class KnowledgeBase:
                 )
             rows = []
             for kind in FACT_KINDS:
-                for fact in getattr(new, kind):
+                for fact in new.of_kind(kind):
                     body = msgspec.msgpack.encode(fact)
-                    key = fact.waypoint_id if kind == "assignments" else _digest(body)
-                    rows.append((kind, key, body))
+                    rows.append((kind, _row_key(fact, body), body))
             self._db.executemany(
                 "INSERT OR REPLACE INTO facts (kind, key, body) VALUES (?, ?, ?)", rows
             )
@@ -136,6 +137,16 @@ def _digest(body: bytes) -> str:
     return hashlib.sha256(body).hexdigest()[:24]
 
 
+def _row_key(fact: msgspec.Struct, body: bytes) -> str:
+    """A register's row is replaced by its newer value: an assignment per waypoint, a pass
+    flight's coverage per (pass, drone, flight); every other fact is a row of its own."""
+    if isinstance(fact, AssignmentFact):
+        return fact.waypoint_id
+    if isinstance(fact, CoverageFact):
+        return "/".join(fact.key())
+    return _digest(body)
+
+
 _FACT_TYPES: dict[str, type[msgspec.Struct]] = {
     "assignments": AssignmentFact,
     "inspections": InspectionFact,
@@ -143,4 +154,5 @@ _FACT_TYPES: dict[str, type[msgspec.Struct]] = {
     "failures": FailureFact,
     "auctions": AuctionRecord,
     "drones": DroneFact,
+    "coverage": CoverageFact,
 }
