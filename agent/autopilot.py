@@ -35,6 +35,7 @@ log = structlog.get_logger(__name__)
 RETRYABLE = {ActionResult.TIMEOUT, ActionResult.BUSY, ActionResult.CONNECTION_ERROR,
              ActionResult.UNKNOWN}
 RETRY_BACKOFF_S = 0.2  # times the attempt number
+ATTITUDE_RATE_HZ = 20.0  # heading and tilt at each capture; the position stream is faster
 
 
 def route_mavsdk_logs() -> None:
@@ -104,7 +105,16 @@ class Autopilot:
         self._own(self._follow(telemetry.subscribe_armed(), self._on_armed))
         self._own(self._follow(telemetry.subscribe_flight_mode(), self._on_flight_mode))
         self._own(self._follow(telemetry.subscribe_health_all_ok(), self._on_health))
+        self._own(self._follow(telemetry.subscribe_attitude_euler(), self._on_attitude))
+        self._own(self._attitude_rate(telemetry))
         self._log.info("autopilot_connected")
+
+    async def _attitude_rate(self, telemetry: TelemetryAsync) -> None:
+        """The attitude is needed per capture, not at the autopilot's 100 Hz."""
+        try:
+            await telemetry.set_rate_attitude_euler(ATTITUDE_RATE_HZ)
+        except Exception as exc:  # an autopilot that keeps its own rate is fine as it is
+            self._log.info("attitude_rate_kept", error=str(exc))
 
     async def close(self) -> None:
         for task in self._tasks:
@@ -149,10 +159,17 @@ class Autopilot:
         await self._command("set_takeoff_altitude", lambda a: a.set_takeoff_altitude(rel_alt_m))
         await self._command("takeoff", lambda a: a.takeoff())
 
-    async def goto(self, lat: float, lon: float, rel_alt_m: float) -> None:
-        """Fly to a point at `rel_alt_m` above home (MAVSDK wants AMSL; home gives the offset)."""
+    async def goto(self, lat: float, lon: float, rel_alt_m: float,
+                   heading_deg: float | None = None) -> None:
+        """Fly to a point at `rel_alt_m` above home (MAVSDK wants AMSL; home gives the offset),
+        holding the compass `heading_deg` (None: the autopilot faces where it flies)."""
         amsl = self.telemetry.home_abs_alt_m + rel_alt_m
-        await self._command("goto", lambda a: a.goto_location(lat, lon, amsl, math.nan))
+        yaw = math.nan if heading_deg is None else heading_deg
+        await self._command("goto", lambda a: a.goto_location(lat, lon, amsl, yaw))
+
+    async def set_speed(self, speed_m_s: float) -> None:
+        """The ground speed of the leg being flown (MAV_CMD_DO_CHANGE_SPEED)."""
+        await self._command("set_speed", lambda a: a.set_current_speed(speed_m_s))
 
     async def hold(self) -> None:
         await self._command("hold", lambda a: a.hold())
@@ -232,3 +249,8 @@ class Autopilot:
 
     def _on_health(self, ok: bool) -> None:
         self.telemetry.health_ok = bool(ok)
+
+    def _on_attitude(self, a: Any) -> None:
+        t = self.telemetry
+        t.heading_deg = float(a.yaw_deg) % 360.0
+        t.pitch_deg, t.roll_deg = float(a.pitch_deg), float(a.roll_deg)

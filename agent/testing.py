@@ -29,7 +29,7 @@ from agent.vehicle import AutopilotError, Telemetry
 from auction.geo import LocalFrame
 
 EPOCH_OFFSET_S = 1_700_000_000.0  # ManualClock.time() = this + monotonic(): a plausible date
-IDLE_TURNS = 10  # event-loop turns with no work in threads before time may move on
+IDLE_TURNS = 30  # event-loop turns with no work in threads before time may move on
 THREAD_POLL_S = 0.0005  # how often a step looks again at work in threads (SQLite, OpenCV)
 
 
@@ -145,21 +145,28 @@ class ManualClock:
 
 
 class FakeVehicle:
-    """A vehicle that flies straight lines at constant speed on a ManualClock.
+    """A vehicle that flies straight lines at constant speed on a ManualClock, turning to a
+    goto's heading at `yaw_rate_deg_s` (without one it faces where it flies).
 
     Commands are recorded in `commands`; `fail_next(name, why)` makes the next such command
     raise AutopilotError. The battery drains at `drain_pct_per_s` while in the air;
-    `set_battery`, `lose_link` and `failsafe` change the state as a real vehicle would.
+    `set_battery`, `lose_link`, `failsafe` and `push` change the state as a real vehicle
+    would.
     """
 
     def __init__(self, clock: ManualClock, *, home: tuple[float, float],
                  speed_m_s: float = 8.0, climb_m_s: float = 3.0, battery_pct: float = 100.0,
-                 drain_pct_per_s: float = 0.0) -> None:
+                 drain_pct_per_s: float = 0.0, yaw_rate_deg_s: float = 60.0,
+                 telemetry_hz: float = 10.0) -> None:
         self.clock = clock
         self.frame = LocalFrame(home[0], home[1], 0.0)
         self.speed_m_s = speed_m_s
         self.climb_m_s = climb_m_s
         self.drain_pct_per_s = drain_pct_per_s
+        self.yaw_rate_deg_s = yaw_rate_deg_s
+        self.telemetry_period_s = 1.0 / telemetry_hz
+        self._tick: object | None = None
+        self._heading_target: float | None = None
         self.commands: list[str] = []
         self._failing: dict[str, str] = {}
         self._position = np.zeros(3)  # east, north, up of home
@@ -171,6 +178,7 @@ class FakeVehicle:
         self._telemetry = Telemetry(
             connected=True, home_lat=home[0], home_lon=home[1], home_abs_alt_m=0.0,
             battery_pct=battery_pct, battery_v=16.0, health_ok=True, flight_mode="HOLD",
+            heading_deg=0.0, pitch_deg=0.0, roll_deg=0.0,
         )
         self._publish()
         clock.on_advance(self._step)
@@ -198,6 +206,15 @@ class FakeVehicle:
         self._fly_home()
         self._telemetry.flight_mode = mode
 
+    def push(self, east_m: float, north_m: float) -> None:
+        """A gust: the leg being flown ends up this far off where it was told to go."""
+        if self._target is not None:
+            self._step(self.clock.monotonic())
+            self._target = self._target + np.array([east_m, north_m, 0.0])
+            self._position = self._position + np.array([east_m, north_m, 0.0])
+            self._schedule_arrival()
+            self._publish()
+
     # -- the Vehicle protocol --------------------------------------------------------------
 
     async def arm(self) -> None:
@@ -211,12 +228,21 @@ class FakeVehicle:
         self._set_target(np.array([self._position[0], self._position[1], rel_alt_m]),
                          "TAKEOFF")
 
-    async def goto(self, lat: float, lon: float, rel_alt_m: float) -> None:
-        self._command(f"goto {lat:.6f} {lon:.6f} {rel_alt_m:g}", "goto")
+    async def goto(self, lat: float, lon: float, rel_alt_m: float,
+                   heading_deg: float | None = None) -> None:
+        yaw = "" if heading_deg is None else f" yaw {heading_deg:g}"
+        self._command(f"goto {lat:.6f} {lon:.6f} {rel_alt_m:g}{yaw}", "goto")
         if not self._telemetry.in_air:
             raise AutopilotError("goto: not flying")
         east, north, _ = self.frame.to_enu([lat], [lon], [0.0])[0]
+        self._heading_target = heading_deg
         self._set_target(np.array([east, north, rel_alt_m]), "HOLD")
+
+    async def set_speed(self, speed_m_s: float) -> None:
+        self._command(f"speed {speed_m_s:g}", "speed")
+        self._step(self.clock.monotonic())
+        self.speed_m_s = speed_m_s
+        self._schedule_arrival()
 
     async def return_to_launch(self) -> None:
         self._command("return_to_launch")
@@ -273,6 +299,17 @@ class FakeVehicle:
         if self._target is not None:
             at = self.clock.monotonic() + self._travel_time(self._target)
             self._arrival = self.clock.call_at(at, lambda: None)
+            if self._tick is None:
+                self._next_tick()
+
+    def _next_tick(self) -> None:
+        """While moving, telemetry comes `telemetry_hz` times a second (the clock stops
+        there, so a wait on the position sees it as a real stream's)."""
+        if self._target is None or np.allclose(self._position, self._target):
+            self._tick = None
+            return
+        self._tick = self.clock.call_at(self.clock.monotonic() + self.telemetry_period_s,
+                                        self._next_tick)
 
     def _step(self, now: float) -> None:
         dt, self._last = now - self._last, now
@@ -282,6 +319,7 @@ class FakeVehicle:
             self._telemetry.battery_pct = max(0.0, self._telemetry.battery_pct
                                               - self.drain_pct_per_s * dt)
         total = self._travel_time(self._target)
+        self._turn(dt)
         if total <= dt:
             self._position = self._target.copy()
         else:
@@ -294,6 +332,20 @@ class FakeVehicle:
             self._target = None
             self._landing = False
         self._publish()
+
+    def _turn(self, dt: float) -> None:
+        """Turn toward the goto's heading (or the direction of travel) at the yaw rate."""
+        assert self._target is not None
+        want = self._heading_target
+        if want is None:
+            east, north = (self._target - self._position)[:2]
+            if math.hypot(east, north) < 1e-6:
+                return
+            want = math.degrees(math.atan2(east, north)) % 360.0
+        heading = self._telemetry.heading_deg
+        error = (want - heading + 180.0) % 360.0 - 180.0
+        step = max(-self.yaw_rate_deg_s * dt, min(self.yaw_rate_deg_s * dt, error))
+        self._telemetry.heading_deg = (heading + step) % 360.0
 
     def _publish(self) -> None:
         if not self._telemetry.connected:

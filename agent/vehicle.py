@@ -42,6 +42,10 @@ class Telemetry:
     flight_mode: str = "UNKNOWN"
     health_ok: bool = False
     updated_at: float = field(default_factory=time.monotonic)
+    heading_deg: float = math.nan
+    pitch_deg: float = math.nan
+    roll_deg: float = math.nan
+    """The vehicle's attitude: compass heading (yaw, [0, 360)), pitch and roll, degrees."""
 
     @property
     def has_position(self) -> bool:
@@ -63,7 +67,10 @@ class Vehicle(Protocol):
     """A drone the agent flies: commands raise AutopilotError when not carried out.
 
     Altitudes are metres above home. `goto` takes effect at once, mid-leg included, so a
-    new route re-targets the vehicle without a mission upload.
+    new route re-targets the vehicle without a mission upload; with `heading_deg` (compass)
+    the vehicle turns to it and holds it along the leg (None: it faces where it flies).
+    `set_speed` sets the ground speed of the leg being flown (send it after the goto: a
+    goto may reset the speed to the autopilot's cruise speed).
     """
 
     @property
@@ -73,7 +80,10 @@ class Vehicle(Protocol):
 
     async def takeoff(self, rel_alt_m: float) -> None: ...
 
-    async def goto(self, lat: float, lon: float, rel_alt_m: float) -> None: ...
+    async def goto(self, lat: float, lon: float, rel_alt_m: float,
+                   heading_deg: float | None = None) -> None: ...
+
+    async def set_speed(self, speed_m_s: float) -> None: ...
 
     async def return_to_launch(self) -> None: ...
 
