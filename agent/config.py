@@ -26,6 +26,7 @@ from bounded import (
     parse_toml,
     read_bytes,
 )
+from survey.camera import PRESETS, CameraModel, camera_from_mapping, camera_preset
 from swarmlink.config import MIN_SECRET_BYTES, Role, SwarmLinkConfig
 
 DroneId = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,31}$")]
@@ -38,6 +39,9 @@ CONFIG_LIMITS = Limits(max_bytes=2**20, max_depth=8, max_containers=10_000,
                        max_values=100_000, max_number_chars=40)
 MAX_SECRET_FILE_BYTES = 4096
 SECRET_LIMITS = Limits(max_bytes=MAX_SECRET_FILE_BYTES)
+
+
+CAMERA_MODEL_KEYS = ("width_px", "height_px", "pixel_pitch_um", "focal_mm", "exposure_ms")
 
 
 class ConfigError(ValueError):
@@ -67,12 +71,46 @@ class FlightConfig(_Table):
 
 
 class CameraConfig(_Table):
+    """Where frames come from, and the camera model (`preset`, or the keys `width_px`,
+    `height_px`, `pixel_pitch_um`, `focal_mm`, `exposure_ms` with `kind`, as
+    `survey.camera` takes them): with a model, each capture records its ground footprint
+    and GSD, `kind` and the sim's frame size follow the model. `gimbal_pitch_deg` is the
+    camera's pitch (-90 = nadir) until a gimbal reports its own."""
+
     source: Literal["sim", "dir", "opencv"] = "sim"
     kind: Literal["rgb", "thermal"] = "rgb"
     path: str = ""
     width: Annotated[int, msgspec.Meta(ge=32, le=10_000)] = 640
     height: Annotated[int, msgspec.Meta(ge=32, le=10_000)] = 512
     timeout_s: PositiveFloat = 10.0
+    preset: str = ""
+    width_px: Annotated[int, msgspec.Meta(ge=0, le=20_000)] = 0
+    height_px: Annotated[int, msgspec.Meta(ge=0, le=20_000)] = 0
+    pixel_pitch_um: Annotated[float, msgspec.Meta(ge=0.0, le=100.0)] = 0.0
+    focal_mm: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)] = 0.0
+    exposure_ms: Annotated[float, msgspec.Meta(ge=0.0, le=100.0)] = 0.0
+    gimbal_pitch_deg: Annotated[float, msgspec.Meta(ge=-90.0, le=0.0)] = -90.0
+
+    def model(self) -> CameraModel | None:
+        """The camera model, or None when neither a preset nor the keys are given;
+        ValueError names the key that is wrong."""
+        keys = {k: getattr(self, k) for k in CAMERA_MODEL_KEYS}
+        given = [k for k, v in keys.items() if v]
+        if self.preset:
+            if given:
+                raise ValueError(f"camera.{given[0]}: a camera given by preset takes no "
+                                 "model keys")
+            if self.preset not in PRESETS:
+                raise ValueError(f"camera.preset: {self.preset!r} is not a camera preset "
+                                 f"({', '.join(PRESETS)})")
+            return camera_preset(self.preset)
+        if not given:
+            return None
+        missing = [k for k, v in keys.items() if not v]
+        if missing:
+            raise ValueError(f"camera.{missing[0]}: required with the other camera model keys "
+                             f"({', '.join(CAMERA_MODEL_KEYS)})")
+        return camera_from_mapping({"kind": self.kind, **keys}, name="camera")
 
 
 class AuctionSettings(_Table):
@@ -107,6 +145,10 @@ class AgentConfig(_Table):
     auction: AuctionSettings = msgspec.field(default_factory=AuctionSettings)
     mission: MissionSettings = msgspec.field(default_factory=MissionSettings)
     service: ServiceSettings = msgspec.field(default_factory=ServiceSettings)
+
+    def camera_model(self) -> CameraModel | None:
+        """The drone's camera model (see CameraConfig), checked when the config loads."""
+        return self.camera.model()
 
     def swarmlink_config(self, fleet_secret: bytes, role: Role = "drone") -> SwarmLinkConfig:
         """The SwarmLink node settings from the `[swarmlink]` table (ValueError names the key)."""
@@ -191,6 +233,7 @@ def _check_semantics(cfg: AgentConfig) -> None:
         cfg.swarmlink_config(b"\0" * MIN_SECRET_BYTES)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
+    _check_camera_model(cfg)
     if cfg.camera.source in ("dir", "opencv") and not cfg.camera.path:
         raise ConfigError(f"camera.path: required when camera.source = {cfg.camera.source!r}")
     from auction.registry import PLUGINS
@@ -211,6 +254,27 @@ def _finite(data: dict[str, Any]) -> None:
     if key is not None:
         raise ConfigError(f"{clip(key)[1:-1]}: not a finite number (inf and nan are not values "
                           "a setting may take)")
+
+
+def _check_camera_model(cfg: AgentConfig) -> None:
+    try:
+        cfg.camera_model()
+    except ValueError as exc:
+        text = str(exc)
+        raise ConfigError(text if text.startswith("camera.") else f"camera.{text}") from None
+
+
+def _with_camera_model(cfg: AgentConfig) -> AgentConfig:
+    """A camera model decides the frames' kind and the sim's frame size."""
+    try:
+        model = cfg.camera_model()
+    except ValueError:
+        return cfg  # reported by _check_camera_model
+    if model is None:
+        return cfg
+    camera = msgspec.structs.replace(cfg.camera, kind=model.kind, width=model.width_px,
+                                     height=model.height_px)
+    return msgspec.structs.replace(cfg, camera=camera)
 
 
 def parse_config(data: dict[str, Any], *, base_dir: Path | None = None) -> AgentConfig:
@@ -243,7 +307,7 @@ def parse_config(data: dict[str, Any], *, base_dir: Path | None = None) -> Agent
             swarmlink=swarmlink, camera=camera,
         )
     _check_semantics(cfg)
-    return cfg
+    return _with_camera_model(cfg)
 
 
 def read_toml(path: Path, content: bytes | None = None) -> dict[str, Any]:
