@@ -1,6 +1,6 @@
 """Where frames come from: a simulated camera, a folder a camera tool writes to, or OpenCV.
 
-Every source is asked for one frame per waypoint with `grab(shot)`; blocking work
+Every source is asked for one frame per shot with `grab(shot)`; blocking work
 (rendering, reading files, talking to a device) runs in the executor it is given,
 never on the event loop.
 """
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 import zlib
 from concurrent.futures import Executor
@@ -20,8 +21,12 @@ import numpy as np
 import structlog
 from numpy.typing import NDArray
 
+from agent.vehicle import Telemetry
 from quality import Kind
-from quality.synth import Defects, Glare, render
+from quality.synth import Defects, Glare, render, render_view
+from survey.camera import CameraModel
+from survey.geo import EnuFrame
+from survey.projection import NADIR_DEG, Pose, ground_to_image
 
 log = structlog.get_logger(__name__)
 Frame = NDArray[np.uint8 | np.uint16]
@@ -34,13 +39,36 @@ class CameraError(RuntimeError):
 
 @dataclass(frozen=True)
 class Shot:
-    """What a capture is for: the waypoint and where the drone was when it was triggered."""
+    """What a capture is for (the waypoint, and the capture's index along a pass) and the
+    pose when it was triggered: position, the vehicle's attitude (compass yaw, NaN when
+    unknown) and the camera's pitch (-90 = nadir; the camera keeps the vehicle's heading)."""
 
     waypoint_id: str
     lat: float
     lon: float
     rel_alt_m: float
     at: float
+    abs_alt_m: float = math.nan
+    yaw_deg: float = math.nan
+    pitch_deg: float = math.nan
+    roll_deg: float = math.nan
+    gimbal_pitch_deg: float = NADIR_DEG
+    shot: int | None = None
+
+    @classmethod
+    def of(cls, waypoint_id: str, t: Telemetry, at: float, *, shot: int | None = None,
+           gimbal_pitch_deg: float = NADIR_DEG) -> Shot:
+        """A shot at the vehicle's current telemetry."""
+        return cls(waypoint_id, t.lat, t.lon, t.rel_alt_m, at, t.abs_alt_m, t.heading_deg,
+                   t.pitch_deg, t.roll_deg, gimbal_pitch_deg, shot)
+
+    def pose(self, frame: EnuFrame) -> Pose | None:
+        """The camera's pose in `frame` (flat ground at height 0), None without a heading."""
+        if not (math.isfinite(self.yaw_deg) and math.isfinite(self.rel_alt_m)):
+            return None
+        east, north = frame.to_enu(np.array([[self.lon, self.lat]]))[0]
+        return Pose(float(east), float(north), self.rel_alt_m, self.yaw_deg,
+                    self.gimbal_pitch_deg, 0.0)
 
 
 class Camera(Protocol):
@@ -52,6 +80,45 @@ class Camera(Protocol):
 
 
 SIM_FAULT_FILE = "sim-camera.json"  # in the agent's data dir
+SIM_PLANT_FILE = "sim-plant.json"  # in the agent's data dir: the tables the sim camera sees
+THERMAL_GLARE_SATURATION = 0.08  # a thermal frame's "glare": sun reflection saturating pixels
+
+
+def write_sim_plant(data_dir: Path, origin: tuple[float, float],
+                    tables: list[list[tuple[float, float]]]) -> None:
+    """Give the simulated camera of the agent using `data_dir` a plant to look at: table
+    outlines as (east, north) metres around `origin` (lon, lat). Simulation only: the
+    drone's camera sees the plant; the mission never carries it."""
+    path = data_dir / SIM_PLANT_FILE
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"origin": list(origin),
+                               "tables": [[list(p) for p in t] for t in tables]}))
+    tmp.replace(path)
+
+
+@dataclass(frozen=True)
+class SimPlant:
+    """The tables a simulated camera draws, in the ENU frame of `frame`."""
+
+    frame: EnuFrame
+    tables: tuple[NDArray[np.float64], ...]
+
+
+def read_sim_plant(path: Path) -> SimPlant | None:
+    """The plant file, or None when there is none; a broken one is logged and ignored."""
+    try:
+        doc = json.loads(path.read_text())
+        frame = EnuFrame(float(doc["origin"][0]), float(doc["origin"][1]))
+        tables = tuple(np.asarray(t, dtype=np.float64) for t in doc["tables"])
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+        log.warning("sim_plant_unreadable", path=str(path), error=str(exc))
+        return None
+    if any(t.ndim != 2 or t.shape[1] != 2 or len(t) < 3 for t in tables):
+        log.warning("sim_plant_unreadable", path=str(path), error="a table is not N x 2")
+        return None
+    return SimPlant(frame, tables)
 
 
 def schedule_sim_camera_fault(data_dir: Path, kind: str, from_shot: int) -> None:
@@ -66,22 +133,32 @@ def schedule_sim_camera_fault(data_dir: Path, kind: str, from_shot: int) -> None
 
 
 class SimCamera:
-    """Renders a synthetic PV frame for each shot, drawn from the waypoint, the shot count and
-    the camera's `viewpoint` (its drone): two drones over one waypoint see different frames,
-    as their real cameras would, so one drone's unlucky frame is not every drone's.
+    """Renders a synthetic PV frame for each shot. With a plant file (`SIM_PLANT_FILE`,
+    written by the fleet simulation) and a camera model, it draws what the camera sees of
+    the plant's real tables at the shot's pose (`quality.synth.render_view` through the
+    ground-to-image homography, `survey.projection`): a frame shot off the line shows the
+    tables off, so coverage and quality are judged on the same frame. Otherwise it draws a
+    random plant view from the waypoint, the shot count and the camera's `viewpoint`.
+    Either way the frame's own randomness (noise) depends on the viewpoint (its drone):
+    one drone's unlucky frame is not every drone's.
 
     Defects come from a JSON fault file the fleet simulation writes, read at each shot:
-    {"blur": N} for motion blur and {"glare": N} for sun glare on the panels, each from the
-    N-th shot of this camera on (N = 0: at once).
+    {"blur": N} for motion blur and {"glare": N} for sun glare on the panels (a thermal
+    camera: reflections saturating part of the frame), each from the N-th shot of this
+    camera on (N = 0: at once).
     """
 
     def __init__(self, kind: Kind, width: int, height: int, executor: Executor,
-                 *, fault_file: Path | None = None, viewpoint: str = "") -> None:
+                 *, fault_file: Path | None = None, viewpoint: str = "",
+                 model: CameraModel | None = None, plant_file: Path | None = None) -> None:
         self.kind = kind
         self._viewpoint = viewpoint
         self.width, self.height = width, height
         self._executor = executor
         self._fault_file = fault_file
+        self._model = model
+        self._plant_file = plant_file
+        self._plant: tuple[float, SimPlant | None] | None = None
         self._shots = 0
 
     def _defects(self, shots: int) -> Defects:
@@ -98,10 +175,41 @@ class SimCamera:
             return isinstance(start, int) and not isinstance(start, bool) and shots >= start
 
         motion = 16.0 if active("blur") else 0.0
-        glare = (Glare(x=0.45, y=0.5, radius=0.045, intensity=4.0),) if active("glare") else ()
         if self.kind == "thermal":
-            glare = ()
+            saturated = THERMAL_GLARE_SATURATION if active("glare") else 0.0
+            return Defects(motion_px=motion, motion_angle_deg=25.0, saturated=saturated)
+        glare = (Glare(x=0.45, y=0.5, radius=0.045, intensity=4.0),) if active("glare") else ()
         return Defects(motion_px=motion, motion_angle_deg=25.0, glare=glare)
+
+    def _current_plant(self) -> SimPlant | None:
+        """The plant file's tables, read again only when the file changes (blocking)."""
+        if self._plant_file is None:
+            return None
+        try:
+            stamp = self._plant_file.stat().st_mtime
+        except OSError:
+            return None
+        if self._plant is None or self._plant[0] != stamp:
+            self._plant = (stamp, read_sim_plant(self._plant_file))
+        return self._plant[1]
+
+    def _view(self, shot: Shot, defects: Defects, seed: int) -> Frame | None:
+        """What the camera sees of the plant at the shot's pose, or None without a plant,
+        a camera model or a pose (blocking)."""
+        plant = self._current_plant()
+        if plant is None or self._model is None:
+            return None
+        pose = shot.pose(plant.frame)
+        if pose is None or pose.up_m <= 0:
+            return None
+        model = self._model
+        try:
+            frame: Frame = render_view(ground_to_image(model, pose),
+                                       (model.width_px, model.height_px), plant.tables,
+                                       self.kind, defects, seed=seed)
+        except ValueError as exc:
+            raise CameraError(f"sim camera: {exc}") from None
+        return frame
 
     async def grab(self, shot: Shot) -> Frame:
         earlier = self._shots
@@ -110,6 +218,9 @@ class SimCamera:
 
         def shoot() -> Frame:
             defects = self._defects(earlier)
+            seen = self._view(shot, defects, seed)
+            if seen is not None:
+                return seen
             return render(self.kind, self.width, self.height, seed=seed, defects=defects)
 
         frame: Frame = await asyncio.get_running_loop().run_in_executor(self._executor, shoot)
