@@ -1,5 +1,6 @@
-"""The mission executor: flies this drone's route, captures and scores at each waypoint, reports
-every outcome to the fleet as facts, and returns and lands when it has nothing left to do.
+"""The mission executor: flies this drone's route, captures and scores at each point and along
+each pass, reports every outcome to the fleet as facts, and returns and lands when it has
+nothing left to do.
 
 The route is read from the knowledge base at every step (`MissionState.route_of`), so a new
 assignment takes effect at once, even mid-leg: any change of the knowledge base wakes the
@@ -8,6 +9,14 @@ capturing, the executor checks again that the waypoint is still its own and not 
 already, so a hand-over never flies twice. Outcomes leave as facts only (an inspection, a
 rejection, this drone retiring); the coordinator reads them from the knowledge base like
 every other fact, so nothing here calls it.
+
+A pass (`agent.pass_flight`) is flown for the stretch still to do, entered by the end the
+auction's rule gives from where the drone is: to a run-up point at cruise speed, then along
+the line at the pass's speed and constant heading, a capture each time the distance flown
+along it reaches a planned capture, each frame scored off the loop while the drone flies on.
+Its coverage is published every few frames and at its end; a flight that ends with cells
+still uncovered is a rejection of the pass (an attempt), with the frames' reasons. A route
+change mid-pass re-targets at once; what the flight covered so far stays covered.
 
 It flies any `agent.vehicle.Vehicle` and keeps time on an `agent.clock.Clock`, so its tests
 run on `agent.testing` in milliseconds. Durations in the config are the vehicle's seconds;
@@ -28,9 +37,10 @@ from agent.clock import SYSTEM_CLOCK, Clock, first_of, wait_event
 from agent.config import AgentConfig
 from agent.kb.facts import DroneFact, Facts
 from agent.kb.store import KnowledgeBase
+from agent.pass_pilot import PassPilot
 from agent.sync import MissionSync
 from agent.vehicle import AutopilotError, Vehicle
-from auction.geo import LocalFrame, path_length
+from agent.work import route_seconds
 
 log = structlog.get_logger(__name__)
 
@@ -78,17 +88,21 @@ class MissionExecutor:
         self.state = "idle"
         self.inspected = 0
         self.rejected = 0
+        self.frames_shot = 0
         self._consecutive_rejections = 0
+        self._speed: float | None = None  # the ground speed last set (None: the autopilot's)
         self._failed_here: dict[str, object] = {}
         self._aborted: set[str] = set()
-        self._changed = asyncio.Event()
+        self.changed = asyncio.Event()
+        """Set by every change of the knowledge base (a leg in progress re-reads its route)."""
         self._commanded_return = False
         self._log = log.bind(drone_id=self.drone_id)
-        kb.on_change(lambda _new: self._changed.set())
+        self.pilot = PassPilot(self)
+        kb.on_change(lambda _new: self.changed.set())
 
     # -- helpers ----------------------------------------------------------------------------
 
-    def _wall(self, vehicle_s: float) -> float:
+    def wall(self, vehicle_s: float) -> float:
         return vehicle_s / self.config.time_scale
 
     def _set_state(self, state: str) -> None:
@@ -100,7 +114,7 @@ class MissionExecutor:
     def abort(self, mission_id: str) -> None:
         """The operator aborted the mission: return and land."""
         self._aborted.add(mission_id)
-        self._changed.set()
+        self.changed.set()
 
     def route(self) -> list[str]:
         state = self.kb.state
@@ -130,15 +144,15 @@ class MissionExecutor:
         ))
 
     async def _wait_change(self, timeout_s: float) -> None:
-        self._changed.clear()
-        await wait_event(self.clock, self._changed, timeout_s)
+        self.changed.clear()
+        await wait_event(self.clock, self.changed, timeout_s)
 
     async def _vehicle_or_change(self, condition: Callable[[], bool]) -> None:
         """Wait (at most VEHICLE_POLL_S) until the vehicle meets `condition` or the knowledge
         base changes, whichever comes first."""
-        self._changed.clear()
+        self.changed.clear()
         await first_of(self.vehicle.wait_for(lambda _t: condition(), VEHICLE_POLL_S),
-                       self._changed.wait())
+                       self.changed.wait())
 
     # -- the loop ---------------------------------------------------------------------------
 
@@ -153,7 +167,7 @@ class MissionExecutor:
             except AutopilotError as exc:
                 self._log.error("autopilot_command_failed", error=str(exc))
                 await self.retire(f"autopilot: {exc}")
-                await self._wait_change(self._wall(AFTER_FAILURE_S))
+                await self._wait_change(self.wall(AFTER_FAILURE_S))
 
     async def _step(self) -> None:
         route = self.route()
@@ -163,13 +177,18 @@ class MissionExecutor:
                 await self._return_and_land()
             else:
                 self._set_state(self._resting_state())
-            await self._wait_change(self._wall(IDLE_RECHECK_S))
+            await self._wait_change(self.wall(IDLE_RECHECK_S))
             return
         target = route[0]
         if not telemetry.in_air:
             await self._take_off()
             return
-        if await self._fly_to(target):
+        if target in self.kb.state.passes:
+            self._set_state(self._progress_text())
+            await self.pilot.fly(target)
+            if self.camera_looks_bad():
+                await self._retire_bad_camera()
+        elif await self._fly_to(target):
             await self._inspect(target)
 
     def _resting_state(self) -> str:
@@ -190,73 +209,118 @@ class MissionExecutor:
         altitude = self.kb.state.spec.altitude_m if self.kb.state.spec else DEFAULT_ALTITUDE_M
         done_at = TAKEOFF_DONE_FRACTION * altitude
         self._commanded_return = False
+        self._speed = None
         await self.vehicle.arm()
         await self.vehicle.takeoff(altitude)
         ok = await self.vehicle.wait_for(
             lambda t: t.in_air and t.rel_alt_m > done_at,
-            self._wall(TAKEOFF_S) + TAKEOFF_MARGIN_S,
+            self.wall(TAKEOFF_S) + TAKEOFF_MARGIN_S,
         )
         if not ok:
             raise AutopilotError(f"takeoff: did not reach {done_at:.0f} m")
 
     async def _fly_to(self, target: str) -> bool:
-        """Fly to `target`; False when the route changed on the way (the caller re-plans)."""
+        """Fly to point `target`; False when the route changed on the way (the caller
+        re-plans)."""
         state = self.kb.state
         assert state.spec is not None
         waypoint = state.waypoints[target]
         altitude = waypoint.alt_m if waypoint.alt_m is not None else state.spec.altitude_m
         self._set_state(self._progress_text())
-        await self.vehicle.goto(waypoint.lat, waypoint.lon, altitude)
+        speed = self.config.flight.cruise_speed_m_s if self._speed is not None else None
+        return await self.go(target, waypoint.lat, waypoint.lon, altitude, speed=speed)
+
+    async def go(self, target: str, lat: float, lon: float, altitude: float, *,
+                  heading: float | None = None, speed: float | None = None) -> bool:
+        """Fly to a point (holding `heading`, at `speed`) for work item `target`; False when
+        the route no longer starts with `target` on the way."""
+        await self.vehicle.goto(lat, lon, altitude, heading)
+        if speed is not None:
+            await self.set_speed(speed)
         if self._commanded_return:  # leaving our own return: RTL from now on is a failsafe
             await self.vehicle.wait_for(lambda t: t.flight_mode not in FAILSAFE_MODES,
                                         FAILSAFE_CLEAR_S)
             self._commanded_return = False
         telemetry = self.vehicle.telemetry
-        distance = telemetry.distance_to(waypoint.lat, waypoint.lon)
-        speed = self.config.flight.cruise_speed_m_s
-        deadline = (self.clock.monotonic()
-                    + self._wall(LEG_TIME_FACTOR * distance / speed + LEG_SLACK_S) + LEG_MARGIN_S)
+        distance = telemetry.distance_to(lat, lon)
+        deadline = (self.clock.monotonic() + self.wall(
+            LEG_TIME_FACTOR * distance / (speed or self.config.flight.cruise_speed_m_s)
+            + LEG_SLACK_S) + LEG_MARGIN_S)
         radius = self.config.flight.acceptance_radius_m
 
         def arrived() -> bool:
-            return (telemetry.distance_to(waypoint.lat, waypoint.lon) <= radius
+            return (telemetry.distance_to(lat, lon) <= radius
                     and abs(telemetry.rel_alt_m - altitude) < ARRIVAL_ALTITUDE_TOLERANCE_M)
 
         while not arrived():
             if self.clock.monotonic() > deadline:
                 raise AutopilotError(f"did not reach waypoint {target}")
             await self._vehicle_or_change(arrived)
-            route = self.route()
-            if not route or route[0] != target:
-                self._log.info("route_changed_mid_leg", was=target, now=route[:1])
+            if not self.still_first(target):
                 return False
         return True
 
+    async def set_speed(self, speed: float) -> None:
+        await self.vehicle.set_speed(speed)
+        self._speed = speed
+
+    def still_first(self, target: str) -> bool:
+        route = self.route()
+        if route and route[0] == target:
+            return True
+        self._log.info("route_changed_mid_leg", was=target, now=route[:1])
+        return False
+
     async def _inspect(self, target: str) -> None:
-        await self.clock.sleep(self._wall(self.config.flight.capture_hover_s))
+        await self.clock.sleep(self.wall(self.config.flight.capture_hover_s))
         state = self.kb.state
         route = self.route()
         if not route or route[0] != target:
             return  # handed over, or inspected by someone else, while we got here
-        t = self.vehicle.telemetry
-        shot = Shot(target, t.lat, t.lon, t.rel_alt_m, self.clock.time())
+        shot = Shot.of(target, self.vehicle.telemetry, self.clock.time(),
+                       gimbal_pitch_deg=self.config.camera.gimbal_pitch_deg)
         outcome = await self.capture.capture(state.mission_id, shot)
+        self.note_frame(outcome.ok)
         if outcome.ok:
             self.inspected += 1
-            self._consecutive_rejections = 0
             await self.sync.publish(Facts(state.mission_id, inspections=(outcome.fact,)))  # type: ignore[arg-type]
+        else:
+            self.wait_for_reassignment(target)
+            await self.sync.publish(Facts(state.mission_id, rejections=(outcome.fact,)))  # type: ignore[arg-type]
+            if self.camera_looks_bad():
+                await self._retire_bad_camera()
+        self._set_state(self._progress_text())
+
+    def note_frame(self, ok: bool) -> None:
+        """Count a scored frame: rejections in a row make the camera look bad."""
+        if ok:
+            self._consecutive_rejections = 0
         else:
             self.rejected += 1
             self._consecutive_rejections += 1
-            assignment = state.assignment(target)
-            if assignment is not None:
-                self._failed_here[target] = assignment.version()
-            await self.sync.publish(Facts(state.mission_id, rejections=(outcome.fact,)))  # type: ignore[arg-type]
-            if self._consecutive_rejections >= self.config.mission.bad_camera_after:
-                await self.retire(
-                    f"bad camera: {self._consecutive_rejections} captures in a row rejected"
-                )
-        self._set_state(self._progress_text())
+
+    def camera_looks_bad(self) -> bool:
+        return self._consecutive_rejections >= self.config.mission.bad_camera_after
+
+    async def _retire_bad_camera(self) -> None:
+        await self.retire(f"bad camera: {self._consecutive_rejections} captures in a row "
+                          "rejected")
+
+    def wait_for_reassignment(self, target: str) -> None:
+        """`target` failed here: skip it until an auction gives it out again."""
+        assignment = self.kb.state.assignment(target)
+        if assignment is not None:
+            self._failed_here[target] = assignment.version()
+
+    def frames_left(self) -> int:
+        """Captures still to shoot on this drone's passes (its progress on a coverage plan)."""
+        state = self.kb.state
+        left = 0
+        for item in self.route():
+            stretch = state.remaining_stretch(item)
+            if stretch is not None:
+                left += stretch[1] - stretch[0] + 1
+        return left
 
     def _progress_text(self) -> str:
         done = self.inspected
@@ -267,7 +331,7 @@ class MissionExecutor:
         self._set_state("returning")
         self._commanded_return = True
         await self.vehicle.return_to_launch()
-        deadline = self.clock.monotonic() + self._wall(RETURN_S) + RETURN_MARGIN_S
+        deadline = self.clock.monotonic() + self.wall(RETURN_S) + RETURN_MARGIN_S
         telemetry = self.vehicle.telemetry
         while telemetry.in_air:
             route = self.route()
@@ -283,7 +347,7 @@ class MissionExecutor:
 
     async def _watch_vehicle(self) -> None:
         """Hand off when the vehicle cannot finish: low battery, lost link, autopilot failsafe."""
-        interval = self._wall(self.config.flight.battery_check_interval_s)
+        interval = self.wall(self.config.flight.battery_check_interval_s)
         link_lost_at: float | None = None
         while True:
             await self.clock.sleep(interval)
@@ -303,17 +367,14 @@ class MissionExecutor:
                 await self.retire(f"low battery: {t.battery_pct:.0f} %")
 
     def _battery_short(self) -> bool:
-        """Is the battery below what the rest of the route and the way home need, plus reserve?"""
+        """Is the battery below what the rest of the route and the way home need, plus reserve?
+        Legs are flown at cruise speed, passes at their own (`agent.work.route_seconds`)."""
         t = self.vehicle.telemetry
-        state = self.kb.state
         if not math.isfinite(t.battery_pct) or not t.has_home:
             return False
-        stops = [state.waypoints[w] for w in self.route()]
-        lats = [t.lat, *(w.lat for w in stops), t.home_lat]
-        lons = [t.lon, *(w.lon for w in stops), t.home_lon]
-        metres = path_length(LocalFrame(t.lat, t.lon).to_enu(lats, lons, [0.0] * len(lats)))
         flight = self.config.flight
-        seconds = (metres / flight.cruise_speed_m_s + len(stops) * flight.capture_hover_s
-                   + BATTERY_LANDING_MARGIN_S)
+        seconds = route_seconds(self.kb.state, (t.lat, t.lon), self.route(),
+                                (t.home_lat, t.home_lon), cruise_m_s=flight.cruise_speed_m_s,
+                                hover_s=flight.capture_hover_s) + BATTERY_LANDING_MARGIN_S
         needed_pct = 100.0 * seconds / flight.endurance_s
         return t.battery_pct - needed_pct < flight.battery_reserve_pct

@@ -56,9 +56,11 @@ class DroneStatus(Message, frozen=True):
     """What a drone is doing now; positions are WGS84, altitude relative to home.
 
     `stranded` counts remaining work no live drone can take (its `state` says why and what
-    would unblock it). Fields added later carry defaults, so older senders still decode.
-    `heading_deg` (compass, None: unknown) and `work` (the waypoint or pass it works on or
-    heads for next, empty: none) likewise.
+    would unblock it). `heading_deg` (compass, None: unknown) and `work` (the waypoint or pass
+    it works on or heads for next, empty: none). On a coverage plan `frames_shot` and
+    `frames_left` count the captures the drone has shot and still has to shoot on its passes
+    (`inspected` and `assigned` count passes). Fields added later carry defaults, so older
+    senders still decode.
     """
 
     TYPE = "mission.status"
@@ -81,6 +83,8 @@ class DroneStatus(Message, frozen=True):
     stranded: int = 0
     heading_deg: Annotated[float, msgspec.Meta(ge=0.0, le=360.0)] | None = None
     work: Annotated[str, msgspec.Meta(max_length=64)] = ""
+    frames_shot: int = 0
+    frames_left: int = 0
 
 
 THUMBNAIL_MAX_BYTES = 12 * 1024

@@ -63,7 +63,8 @@ class Presence:
             digest=state.digest() if state.spec else "", sent_at=time.time(),
             stranded=self.stranded(),
             heading_deg=t.heading_deg % 360.0 if math.isfinite(t.heading_deg) else None,
-            work=route[0] if route else "",
+            work=route[0] if route else "", frames_shot=executor.frames_shot,
+            frames_left=executor.frames_left() if state.passes else 0,
         )
 
     async def run_status(self) -> None:

@@ -22,6 +22,7 @@ from agent.autopilot import Autopilot, route_mavsdk_logs
 from agent.capture.pipeline import CapturePipeline
 from agent.capture.sources import (
     SIM_FAULT_FILE,
+    SIM_PLANT_FILE,
     Camera,
     DirectoryCamera,
     OpenCVCamera,
@@ -55,7 +56,8 @@ def build_camera(config: AgentConfig, executor: ThreadPoolExecutor) -> Camera:
     if cam.source == "sim":
         return SimCamera(cam.kind, cam.width, cam.height, executor,
                          fault_file=Path(config.data_dir) / SIM_FAULT_FILE,
-                         viewpoint=config.drone_id)
+                         viewpoint=config.drone_id, model=config.camera_model(),
+                         plant_file=Path(config.data_dir) / SIM_PLANT_FILE)
     if cam.source == "dir":
         return DirectoryCamera(cam.kind, Path(cam.path), executor, cam.timeout_s)
     return OpenCVCamera(cam.kind, cam.path, executor)
@@ -142,8 +144,9 @@ class Behaviours:
         settings = PolicySettings.from_config(config)
 
         def me() -> Participant | None:
-            return policy.participant_from_telemetry(config.drone_id, autopilot.telemetry,
-                                                     settings)
+            return policy.participant_from_telemetry(
+                config.drone_id, autopilot.telemetry, settings,
+                policy.participant_speed(kb.state, settings))
 
         self.behaviour = AuctionBehaviour(node.client(), min_epoch=kb.state.max_epoch(),
                                           my_state=me)
@@ -153,7 +156,7 @@ class Behaviours:
         )
         pipeline = CapturePipeline(
             config.drone_id, agent.camera, CaptureStore(agent.data_dir / "captures"),
-            agent.thresholds, agent.capture_pool,
+            agent.thresholds, agent.capture_pool, model=config.camera_model(),
             thumbnails=RejectThumbnails(node.client(), agent.capture_pool),
         )
         self.executor = MissionExecutor(
