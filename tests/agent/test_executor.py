@@ -1,35 +1,21 @@
-"""The mission executor on a fake vehicle and a manual clock (agent.testing): minutes of flight in
-milliseconds, with the real knowledge base, mission sync and capture pipeline (real scoring
-with OpenCV, real files). Frames are rendered once per defect and served again, since
-rendering is the one slow part and not what is tested here."""
+"""The mission executor on points, on a fake vehicle and a manual clock (`executor_rig`):
+minutes of flight in milliseconds, with the real knowledge base, mission sync and capture
+pipeline."""
 
 from __future__ import annotations
 
-import asyncio
 from collections.abc import AsyncIterator
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-import quality
-from agent.capture.pipeline import CapturePipeline
-from agent.capture.sources import Frame, Shot
-from agent.capture.store import CaptureStore
-from agent.config import parse_config
-from agent.executor import MissionExecutor
-from agent.kb.facts import AssignmentFact, Facts, MissionSpec, Target
-from agent.kb.store import KnowledgeBase
-from agent.sync import MissionSync
-from agent.testing import FakeVehicle, ManualClock, distance_m
+from agent.kb.facts import Facts, MissionSpec, Target
 from auction.geo import LocalFrame
-from quality.synth import Defects, Glare, render
-from swarmlink import InProcNetwork
+from tests.agent.executor_rig import ME, Rig, executor_rig
+from tests.agent.executor_rig import assign as assign_in
 
 HOME = (37.4400, -5.9900)
-ME = "1"
 
 
 def targets(*east_north: tuple[float, float]) -> tuple[Target, ...]:
@@ -48,99 +34,14 @@ SPEC = MissionSpec.create("fleet", "executor test", 1.0, 20.0,
 def assign(route: list[str], drone: str = ME, epoch: int = 1,
            others: dict[str, list[str]] | None = None) -> Facts:
     """An auction of `epoch` giving `route` to `drone` (and `others` their routes)."""
-    routes = {drone: route, **(others or {})}
-    return Facts(SPEC.mission_id, assignments=tuple(
-        AssignmentFact(w, d, f"{epoch}/1/0", epoch, "1", 0, seq)
-        for d, r in routes.items() for seq, w in enumerate(r)))
-
-
-FRAMES: dict[str, Frame] = {}
-DEFECTS = {
-    "clean": Defects(),
-    "blur": Defects(motion_px=16.0, motion_angle_deg=25.0),
-    "glare": Defects(glare=(Glare(x=0.45, y=0.5, radius=0.045, intensity=4.0),)),
-}
-
-
-class StillCamera:
-    """Serves one rendered frame per defect; `defect` says which one the next shots get."""
-
-    kind = "rgb"
-
-    def __init__(self) -> None:
-        self.defect = "clean"
-
-    async def grab(self, shot: Shot) -> Frame:
-        if self.defect not in FRAMES:
-            FRAMES[self.defect] = render("rgb", 640, 512, seed=7, defects=DEFECTS[self.defect])
-        return FRAMES[self.defect]
-
-    async def close(self) -> None:
-        return None
-
-
-@dataclass
-class Rig:
-    clock: ManualClock
-    vehicle: FakeVehicle
-    kb: KnowledgeBase
-    executor: MissionExecutor
-    camera: StillCamera
-    states: list[str]
-
-    def route(self) -> list[str]:
-        return self.executor.route()
-
-    def inspected_here(self) -> set[str]:
-        state = self.kb.state
-        return {w for w in state.waypoints
-                if any(i.drone_id == ME for i in state.inspections(w))}
-
-    def rejected_here(self) -> list[str]:
-        state = self.kb.state
-        return [w for w in state.waypoints for r in state.rejections(w) if r.drone_id == ME]
-
-    def at(self, target_id: str) -> bool:
-        w = self.kb.state.waypoints[target_id]
-        t = self.vehicle.telemetry
-        return distance_m((t.lat, t.lon), (w.lat, w.lon)) < 1.0
-
-    def landed(self) -> bool:
-        return not self.vehicle.telemetry.in_air and self.vehicle.commands[-1:] != ["arm"]
+    return assign_in(SPEC, route, drone, epoch, others)
 
 
 @pytest.fixture
 async def rig(tmp_path: Path) -> AsyncIterator[Rig]:
-    config = parse_config({
-        "drone_id": ME, "fleet_id": "fleet", "fleet_secret_file": "x",
-        "data_dir": str(tmp_path),
-        "mission": {"bad_camera_after": 2},
-    })
-    network = InProcNetwork()
-    node = network.node(ME)
-    await node.start()
-    kb = KnowledgeBase(tmp_path / "kb.sqlite")
-    sync = MissionSync(node.client(), kb)
-    pool = ThreadPoolExecutor(max_workers=1)
-    camera = StillCamera()
-    pipeline = CapturePipeline(ME, camera, CaptureStore(tmp_path / "captures"),
-                               quality.defaults("rgb"), pool)
-    clock = ManualClock()
-    vehicle = FakeVehicle(clock, home=HOME, speed_m_s=config.flight.cruise_speed_m_s)
-    states: list[str] = []
-    executor = MissionExecutor(config=config, vehicle=vehicle, kb=kb, sync=sync,
-                               capture=pipeline, incarnation=0, on_state=states.append,
-                               clock=clock)
-    await kb.apply(Facts(SPEC.mission_id, spec=SPEC))
-    task = asyncio.create_task(executor.run())
-    try:
-        yield Rig(clock, vehicle, kb, executor, camera, states)
-    finally:
-        task.cancel()
-        await asyncio.gather(task, return_exceptions=True)
-        await node.stop()
-        kb.close()
-        pool.shutdown()
+    async with executor_rig(tmp_path, SPEC, HOME,
+                            config={"mission": {"bad_camera_after": 2}}) as running:
+        yield running
 
 
 async def test_flies_its_route_captures_each_target_and_lands(rig: Rig) -> None:
