@@ -21,6 +21,7 @@ from pathlib import Path
 import structlog
 
 from fleetsim.ports import free_loopback_port
+from survey.camera import PRESETS, CameraModel
 
 log = structlog.get_logger(__name__)
 
@@ -74,6 +75,19 @@ class AgentSettings:
     plugin: str = ""
     objective: str = "makespan"
     on_stranded: str = "wait"
+    camera_model: CameraModel | None = None
+    """The drones' camera (a coverage plan's); None: frames of `camera_kind`, no footprints."""
+
+    def camera_toml(self) -> str:
+        """The `[camera]` table's lines after `source`."""
+        model = self.camera_model
+        if model is None:
+            return f'kind = "{self.camera_kind}"\nwidth = 640\nheight = 512\n'
+        if PRESETS.get(model.name) == model:
+            return f'preset = "{model.name}"\n'
+        return (f'kind = "{model.kind}"\nwidth_px = {model.width_px}\n'
+                f"height_px = {model.height_px}\npixel_pitch_um = {model.pixel_pitch_um}\n"
+                f"focal_mm = {model.focal_mm}\nexposure_ms = {model.exposure_ms}\n")
 
 
 @dataclass(frozen=True)
@@ -145,10 +159,7 @@ lease_ms = 1000
 
 [camera]
 source = "sim"
-kind = "{a.camera_kind}"
-width = 640
-height = 512
-
+{a.camera_toml()}
 [auction]
 scope = "{a.scope}"
 plugin = "{a.plugin}"

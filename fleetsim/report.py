@@ -9,6 +9,15 @@ the part of it the conservative partition policy held the rows on purpose.
 (the rest is listed in `stranded`, with why and what would unblock it), `timed out`, or
 `error: ...` (the harness itself failed; the rest of the summary is what it saw until then).
 
+A coverage plan's run counts passes where a point plan counts waypoints (`waypoints_*`;
+`passes_total` is the plan's number of passes) and adds the report's coverage keys,
+recomputed from the captures' sidecars (`coverage_fraction`, `uncovered_m2`, `gsd_cm_max`,
+`refly_segments`: stretches still to re-fly at the end, ...), `captures_accepted` and
+`captures_rejected` (frames), `pass_attempts_failed` (flights of a pass that ended with
+cells uncovered) and `refly_flown` (flights of a pass after its first: a gap re-flown, a
+lost or handed-off drone's stretch taken over). A pass is duplicated when two flights shot
+an accepted frame at the same planned capture.
+
 Partitions: `waypoints_duplicated` counts waypoints with more than one accepted capture in
 the merged knowledge, whatever caused them; `merge_conflicts` counts waypoints that two
 sides of a partition each held for one of their own drones at once (fleetsim/sides.py
@@ -26,6 +35,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from agent.coverage import from_ranges
 from agent.kb.state import MissionState, WaypointState
 from agent.track import read_track
 from fleetsim.runner import MAX_ATTEMPTS, SimRun
@@ -78,12 +88,35 @@ def outcome(run: SimRun) -> str:
     return "timed out"
 
 
+def shot_twice(state: MissionState, pass_id: str) -> bool:
+    """Did two flights of the pass shoot an accepted frame at the same planned capture?"""
+    seen: set[int] = set()
+    for fact in state.coverage(pass_id):
+        shots = from_ranges(fact.shots)
+        if shots & seen:
+            return True
+        seen |= shots
+    return False
+
+
+def pass_keys(state: MissionState) -> dict[str, Any]:
+    """What a coverage plan's run adds from the merged knowledge (see the module docstring)."""
+    flights = {w: len(state.coverage(w)) for w in state.passes}
+    return {
+        "passes_total": len(state.passes),
+        "pass_attempts_failed": sum(len(state.rejections(w)) for w in state.passes),
+        "refly_flown": sum(max(0, n - 1) for n in flights.values()),
+        "pass_flights": sum(flights.values()),
+    }
+
+
 def summarise(run: SimRun) -> dict[str, Any]:
     state = run.state
     assert state is not None
     statuses = state.statuses(MAX_ATTEMPTS)
     inspected = [s for s in statuses if s.state is WaypointState.INSPECTED]
-    duplicated = [s for s in inspected if len(state.inspections(s.waypoint_id)) > 1]
+    duplicated = [s for s in inspected if len(state.inspections(s.waypoint_id)) > 1
+                  or (s.waypoint_id in state.passes and shot_twice(state, s.waypoint_id))]
     failed = [s for s in statuses if s.state is WaypointState.FAILED]
     stranded = run.stranded
     agents = run.options.agents
@@ -136,6 +169,7 @@ def summarise(run: SimRun) -> dict[str, Any]:
         "merge_conflicts": sum(m["merge_conflicts"] for m in merges),
         "knowledge_bases_equal": len(digests) == 1,
         "kb_digest": next(iter(digests)) if len(digests) == 1 else None,
+        **(pass_keys(state) if state.passes else {}),
     }
 
 
@@ -159,6 +193,8 @@ def write_report(run: SimRun, plan: CoveragePlan | None = None,
                                   draw_map=False)
     if report.coverage is not None:
         summary.update(report.coverage.summary())
+        summary["captures_accepted"] = report.summary["captures_accepted"]
+        summary["captures_rejected"] = report.summary["captures_rejected"]
     summary["warnings"] = report.summary["warnings"]
     summary["report"] = str(out / "report.json")
     summary["map"] = str(draw_map(run, state, out / "map.png", report.coverage_layer()))
@@ -180,6 +216,7 @@ def draw_map(run: SimRun, state: MissionState, path: Path,
     return draw_routes(
         path, waypoints, run.planned_routes or {}, starts=starts, flown=flown, failed=failed,
         unassigned=unassigned, coverage=coverage,
-        title=f"{len(run.fleet.drones)} drones, {len(waypoints)} waypoints"
+        title=f"{len(run.fleet.drones)} drones, {len(waypoints)} "
+              f"{'passes' if state.passes else 'waypoints'}"
               + (f" — {', '.join(e.description for e in run.events)}" if run.events else ""),
     )

@@ -1,8 +1,13 @@
 """One simulated mission: start the fleet, hand it the mission as an operator would, inject
 the fault plan as each drone reaches its point (`fleetsim/schedule.py` says when,
-`fleetsim/inject.py` does it), and wait until the fleet is done: every row inspected or
-failed, or the rest stranded (no live drone can take it; the drones say so in their
-statuses), and every living drone on the ground.
+`fleetsim/inject.py` does it), and wait until the fleet is done: every row (or pass)
+inspected or failed, or the rest stranded (no live drone can take it; the drones say so in
+their statuses), and every living drone on the ground.
+
+On a coverage plan each drone's folder gets the plan's tables for its simulated camera to
+draw (`SIM_PLANT_FILE`, a simulation-only file: the mission carries passes, never the
+plant), every drone flies the plan's camera, and a drone's progress (when its faults fall
+due) is counted in captures: shot, and still to shoot on its passes.
 
 The launcher is only an operator and a fault injector: allocation, recovery and reporting
 happen in the agents, exactly as in the field. Whatever goes wrong in the harness itself is
@@ -25,8 +30,9 @@ import numpy as np
 import structlog
 
 from agent import policy
+from agent.capture.sources import write_sim_plant
 from agent.config import load_operator_config
-from agent.kb.facts import Facts, MissionSpec, Target
+from agent.kb.facts import CoverageSpec, Facts, MissionSpec, Target
 from agent.kb.state import MissionState, WaypointState
 from agent.messages import DroneStatus, FactsReply, FactsUpdate
 from auction.geo import LocalFrame, south_west_corner
@@ -38,6 +44,7 @@ from fleetsim.recovery import RecoveryWatch
 from fleetsim.schedule import DroneProgress, FaultSchedule, Skip
 from fleetsim.sides import PartitionLedger
 from ground.operator_link import OperatorLink
+from survey.planner import CoveragePlan
 
 log = structlog.get_logger(__name__)
 
@@ -62,6 +69,9 @@ class SimOptions:
     autopilots: tuple[str, ...] = ()
     agents: AgentSettings = field(default_factory=AgentSettings)
     name: str = "simulated mission"
+    coverage: CoverageSpec | None = None
+    plan: CoveragePlan | None = None
+    """A coverage plan's passes (the mission's) and the plan (its tables, for the cameras)."""
 
 
 @dataclass
@@ -131,8 +141,12 @@ async def run_simulation(
         d.drone_id: d.zenoh_port for d in sorted(fleet.drones.values(), key=lambda d: d.instance)
     }) if options.partitions else None
     fleet.write_configs(switch.connect_map() if switch else None)
+    if options.plan is not None:
+        tables = table_outlines(options.plan)
+        for drone in fleet.drones.values():
+            write_sim_plant(drone.folder, options.plan.frame.origin, tables)
     spec = MissionSpec.create("sim", options.name, time.time(), options.altitude_m,
-                              options.waypoints)
+                              options.waypoints, coverage=options.coverage)
     run = SimRun(options, fleet, spec, launch)
     run.state = MissionState()
     run.state.merge(Facts(spec.mission_id, spec=spec))
@@ -175,6 +189,16 @@ async def run_simulation(
             if switch is not None:
                 await switch.stop()
     return run
+
+
+def table_outlines(plan: CoveragePlan) -> list[list[tuple[float, float]]]:
+    """Each table's outline (every part of a multi-part target) in the plan's ENU metres."""
+    outlines: list[list[tuple[float, float]]] = []
+    for target in plan.targets:
+        parts = target.enu.geoms if target.enu.geom_type == "MultiPolygon" else [target.enu]
+        outlines.extend([(float(x), float(y)) for x, y in part.exterior.coords[:-1]]
+                        for part in parts)
+    return outlines
 
 
 def _clear_previous_run(out: Path) -> None:
@@ -230,10 +254,13 @@ async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
 
 
 def _progress(run: SimRun, op: OperatorLink) -> dict[str, DroneProgress]:
+    """Each drone's progress: work items done and left, or captures on a coverage plan."""
+    frames = run.options.coverage is not None
     return {
         d: DroneProgress(up=drone.alive and d in op.statuses,
                          on_mission=s is not None and s.mission_id == run.spec.mission_id,
-                         inspected=s.inspected if s else 0, assigned=s.assigned if s else 0)
+                         inspected=(s.frames_shot if frames else s.inspected) if s else 0,
+                         assigned=(s.frames_left if frames else s.assigned) if s else 0)
         for d, drone in run.fleet.drones.items()
         for s in [op.statuses.get(d)]
     }

@@ -25,11 +25,14 @@ def add_parser(subparsers: Any) -> None:
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--waypoints", type=int, metavar="M",
                         help="a generated PV-plant layout of M row waypoints")
-    source.add_argument("--plan", type=Path, help="a plan file (GeoJSON, CSV, QGC .plan)")
+    source.add_argument("--plan", type=Path,
+                        help="a plan file: a coverage plan (pvswarm plan), GeoJSON points or "
+                             "rows, CSV, QGC .plan")
     p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
     p.add_argument("--speedup", type=float, default=10.0,
                    help="simulated time runs this many times faster (default 10)")
-    p.add_argument("--altitude", type=float, default=20.0, help="inspection altitude, m")
+    p.add_argument("--altitude", type=float, default=20.0,
+                   help="inspection altitude, m (a coverage plan flies its own)")
     p.add_argument("--kill", action="append", default=[], metavar="ID@F", help=FAULT_HELP)
     p.add_argument("--restart", action="append", default=[], metavar="ID@F",
                    help="ID's agent is SIGKILLed and restarted (its vehicle keeps flying)")
@@ -53,7 +56,8 @@ def add_parser(subparsers: Any) -> None:
                    help="what a re-auction covers")
     p.add_argument("--plugin", default="", help="auction plugin (default: the agent's)")
     p.add_argument("--objective", choices=["makespan", "total-distance"], default="makespan")
-    p.add_argument("--camera", choices=["rgb", "thermal"], default="rgb")
+    p.add_argument("--camera", choices=["rgb", "thermal"], default="rgb",
+                   help="frame kind of a point mission (a coverage plan's drones fly its camera)")
     p.add_argument("--autopilot", action="append", default=[], metavar="URL",
                    help="use running vehicles (one URL per drone) instead of stubs")
     p.add_argument("--timeout", type=float, default=600.0, help="give up after S wall seconds")
@@ -74,7 +78,8 @@ def _options(args: argparse.Namespace) -> Any:
     from agent.kb.facts import MissionSpec
     from fleetsim.fleet import AgentSettings
     from fleetsim.runner import SimOptions
-    from ground.plan_file import PlanError, check_sendable, read_plan
+    from ground.mission_plan import MissionPlan, read_mission_plan
+    from ground.plan_file import PlanError, check_sendable
     from ground.pv_layout import pv_plant_layout
     from swarmlink.config import DEFAULT_MAX_PAYLOAD
 
@@ -91,28 +96,32 @@ def _options(args: argparse.Namespace) -> Any:
         raise ValueError("--battery needs stub autopilots (not --autopilot)")
     partitions = [parse_partition(text, ids) for text in args.partition]
     try:
-        points = read_plan(args.plan) if args.plan else pv_plant_layout(args.waypoints, args.seed)
+        work = (read_mission_plan(args.plan) if args.plan
+                else MissionPlan(tuple(pv_plant_layout(args.waypoints, args.seed))))
     except PlanError as exc:
         raise ValueError(str(exc)) from None
-    if not points:
+    if not work.targets:
         raise ValueError("the mission has no waypoints")
-    waypoints = tuple(points)
     try:
-        check_sendable(MissionSpec.create("sim", "check", 0.0, args.altitude, waypoints),
+        check_sendable(MissionSpec.create("sim", "check", 0.0, work.altitude_m or args.altitude,
+                                          work.targets, coverage=work.coverage),
                        DEFAULT_MAX_PAYLOAD)
     except PlanError as exc:
         raise ValueError(f"{args.plan or 'the generated plant'}: {exc}") from None
     out = (args.out or Path(tempfile.mkdtemp(prefix="pvswarm-sim-"))).resolve()
     return SimOptions(
-        drones=args.drones, waypoints=waypoints, out=out, speedup=args.speedup,
-        altitude_m=args.altitude, faults=tuple(faults), partitions=tuple(partitions),
-        timeout_s=args.timeout, autopilots=tuple(args.autopilot),
+        drones=args.drones, waypoints=work.targets, out=out, speedup=args.speedup,
+        altitude_m=work.altitude_m or args.altitude, faults=tuple(faults),
+        partitions=tuple(partitions), timeout_s=args.timeout,
+        autopilots=tuple(args.autopilot),
         agents=AgentSettings(
             camera_kind=args.camera, partition_policy=args.partition_policy,
             partition_grace_s=args.partition_grace, scope=args.scope, plugin=args.plugin,
             objective=args.objective, on_stranded=args.on_stranded,
+            camera_model=work.plan.camera if work.plan is not None else None,
         ),
         name=str(args.plan.name) if args.plan else f"generated plant, seed {args.seed}",
+        coverage=work.coverage, plan=work.plan,
     )
 
 
@@ -164,7 +173,7 @@ async def _run(options: Any, as_json: bool, view: Any, web: Any = None) -> int:
     finally:
         if web is not None:
             await web.stop()
-    summary = write_report(sim)
+    summary = write_report(sim, plan=options.plan)
     if as_json:
         print(json.dumps(summary, sort_keys=True))
     else:

@@ -1,0 +1,96 @@
+"""A plan file as a mission's work: a coverage plan written by `pvswarm plan` (its passes, with
+everything a drone needs to fly and judge them) or any other plan file (`ground.plan_file`:
+points). `pvswarm mission start`, `pvswarm sim --plan` and `pvswarm auction run --plan` read
+plans through here.
+
+A coverage plan becomes one work item per pass: a `Target` at the pass's start and altitude,
+and a `PassSpec` of the same id (other end, speed, heading, capture spacing and count, band,
+reach) in the spec's `CoverageSpec`, with the plan's camera, GSD and frame origin. The target
+tables stay on the ground side (the report judges coverage from them); a drone judges its
+frames against the passes' cells.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from agent.kb.facts import CameraSpec, CoverageSpec, PassSpec, Target
+from ground.plan_file import PlanError, read_plan
+from survey.files import FileProblem
+from survey.files import read_plan as read_coverage_plan
+from survey.plan_doc import PLAN_MEMBER
+from survey.planner import CoveragePlan
+
+COVERAGE_SUFFIXES = (".geojson", ".json")
+SNIFF_BYTES = 4096
+"""`pvswarm plan` writes its member before the features: it is in the first few KiB."""
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    """The work of a mission: its items, and for a coverage plan its passes and the plan."""
+
+    targets: tuple[Target, ...]
+    coverage: CoverageSpec | None = None
+    plan: CoveragePlan | None = None
+
+    @property
+    def altitude_m(self) -> float | None:
+        """The coverage plan's altitude (None for points, which take the mission's)."""
+        return None if self.plan is None else self.plan.altitude_m
+
+
+def coverage_work(plan: CoveragePlan) -> MissionPlan:
+    """The mission work of a coverage plan (see the module docstring)."""
+    targets, passes = [], []
+    for p in plan.passes:
+        (lon0, lat0), (lon1, lat1) = plan.pass_ends_lonlat(p)
+        targets.append(Target(p.id, lat0, lon0, p.altitude_m))
+        passes.append(PassSpec(p.id, lat1, lon1, p.speed_m_s, p.heading_deg % 360.0,
+                               p.capture_spacing_m, p.captures, p.band_m, p.reach_m))
+    camera = plan.camera
+    coverage = CoverageSpec(
+        origin=plan.frame.origin, gsd_cm=plan.settings.gsd_m * 100,
+        camera=CameraSpec(camera.name, camera.kind, camera.width_px, camera.height_px,
+                          camera.pixel_pitch_um, camera.focal_mm, camera.exposure_ms),
+        passes=tuple(passes))
+    return MissionPlan(tuple(targets), coverage, plan)
+
+
+def is_coverage_plan(path: Path) -> bool:
+    """A GeoJSON file whose start holds the coverage plan's member."""
+    if path.suffix.lower() not in COVERAGE_SUFFIXES:
+        return False
+    try:
+        with path.open("rb") as handle:
+            head = handle.read(SNIFF_BYTES)
+    except OSError:
+        return False
+    return f'"{PLAN_MEMBER}"'.encode() in head
+
+
+def read_mission_plan(path: str | Path) -> MissionPlan:
+    """The work of the plan file at `path`; PlanError names the file and what is wrong."""
+    p = Path(path)
+    if not is_coverage_plan(p):
+        return MissionPlan(tuple(read_plan(p)))
+    try:
+        plan = read_coverage_plan(p)
+    except FileProblem as exc:
+        raise PlanError(str(exc)) from None
+    work = coverage_work(plan)
+    spec_problem = _problem(work)
+    if spec_problem:
+        raise PlanError(f"{p}: {spec_problem}")
+    return work
+
+
+def _problem(work: MissionPlan) -> str:
+    """Why the fleet would refuse these passes ('' when it would not)."""
+    assert work.coverage is not None
+    try:
+        work.coverage.check({t.id: t for t in work.targets})
+    except ValueError as exc:
+        return str(exc)
+    return ""
