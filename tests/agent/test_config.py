@@ -46,6 +46,12 @@ def test_minimal_config_loads_with_defaults_and_resolved_paths(tmp_path: Path) -
         ('[mission]\npartition_policy = "yolo"', "mission.partition_policy"),
         ('[auction]\nplugin = "cbba"', "auction.plugin"),
         ('[auction]\nobjective = "fastest"', "auction.objective"),
+        ('[camera]\npreset = "thermal-9000"', "camera.preset"),
+        ('[camera]\npreset = "thermal-640"\nfocal_mm = 13.0', "camera.focal_mm"),
+        ("[camera]\nfocal_mm = 13.0\npixel_pitch_um = 12.0", "camera.width_px"),
+        ("[camera]\nwidth_px = 8\nheight_px = 512\npixel_pitch_um = 12.0\nfocal_mm = 13.0\n"
+         "exposure_ms = 8.0", "camera.width_px"),
+        ("[camera]\ngimbal_pitch_deg = 45.0", "camera.gimbal_pitch_deg"),
     ],
 )
 def test_mistakes_are_named_by_key(tmp_path: Path, extra: str, message: str) -> None:
@@ -181,3 +187,20 @@ def test_the_agent_and_mission_commands_exit_78_on_a_broken_config(
         main(["mission", "status", "--config", str(path), "--once"])
     assert exited.value.code == 78
     assert "not UTF-8 text" in capsys.readouterr().err
+
+
+def test_the_camera_model_is_a_preset_or_the_camera_keys(tmp_path: Path) -> None:
+    from survey.camera import PRESETS
+
+    assert load_config(write(tmp_path, MINIMAL)).camera_model() is None
+    preset = load_config(write(tmp_path, MINIMAL + '[camera]\npreset = "thermal-640"\n'))
+    assert preset.camera_model() == PRESETS["thermal-640"]
+    assert (preset.camera.kind, preset.camera.width, preset.camera.height) == (
+        "thermal", 640, 512)  # the frames follow the model
+    keys = load_config(write(tmp_path, MINIMAL + (
+        '[camera]\nkind = "thermal"\nwidth_px = 320\nheight_px = 256\n'
+        "pixel_pitch_um = 17.0\nfocal_mm = 9.0\nexposure_ms = 10.0\n"
+        "gimbal_pitch_deg = -80.0\n")))
+    model = keys.camera_model()
+    assert model is not None and (model.width_px, model.focal_mm) == (320, 9.0)
+    assert keys.camera.gimbal_pitch_deg == -80.0
