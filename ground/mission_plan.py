@@ -15,7 +15,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from agent.kb.facts import CameraSpec, CoverageSpec, PassSpec, Target
+from agent.kb.facts import CameraSpec, CoverageSpec, Facts, MissionSpec, PassSpec, Target
+from agent.kb.state import MissionState
+from agent.work import work_items
+from auction.model import Waypoint
 from ground.plan_file import PlanError, read_plan
 from survey.files import FileProblem
 from survey.files import read_plan as read_coverage_plan
@@ -39,6 +42,17 @@ class MissionPlan:
     def altitude_m(self) -> float | None:
         """The coverage plan's altitude (None for points, which take the mission's)."""
         return None if self.plan is None else self.plan.altitude_m
+
+    def auction_items(self, default_alt_m: float) -> tuple[Waypoint, ...]:
+        """The work as the fleet's auction sees it: points at their altitude (else
+        `default_alt_m`), passes with both ends (`agent.work`)."""
+        if self.coverage is None:
+            return tuple(t.to_auction(default_alt_m) for t in self.targets)
+        spec = MissionSpec.create("lab", "auction", 0.0, self.altitude_m or default_alt_m,
+                                  self.targets, coverage=self.coverage)
+        state = MissionState()
+        state.merge(Facts(spec.mission_id, spec=spec))
+        return tuple(work_items(state, [t.id for t in self.targets]))
 
 
 def coverage_work(plan: CoveragePlan) -> MissionPlan:

@@ -84,7 +84,8 @@ def _run(args: argparse.Namespace) -> int:
     from auction.registry import COSTS, PLUGINS, plugin_for_objective
     from auctionlab.request import RunRequest, fleet_at, fleet_spread
     from auctionlab.runner import run_auction_offline
-    from ground.plan_file import PlanError, read_plan
+    from ground.mission_plan import MissionPlan, read_mission_plan
+    from ground.plan_file import PlanError
     from ground.pv_layout import pv_plant_layout
 
     if not 1 <= args.drones <= 256:
@@ -96,15 +97,15 @@ def _run(args: argparse.Namespace) -> int:
         return _fail(f"unknown cost {args.cost!r}; known: {', '.join(sorted(COSTS))}")
     try:
         if args.plan:
-            points = read_plan(args.plan)
+            work = read_mission_plan(args.plan)
         else:
             if not 0 <= args.random <= 1500:
                 return _fail("--random must be in 0..1500")
-            points = pv_plant_layout(args.random, seed=args.seed)
+            work = MissionPlan(tuple(pv_plant_layout(args.random, seed=args.seed)))
         kills = _parse_kills(args.kill, args.drones)
     except (PlanError, ValueError) as exc:
         return _fail(str(exc))
-    waypoints = tuple(p.to_auction(args.alt) for p in points)
+    waypoints = work.auction_items(args.alt)
     if args.launch:
         try:
             lat_text, lon_text = args.launch.split(",")

@@ -31,10 +31,12 @@ def add_parser(subparsers: Any) -> None:
                        help="seconds to wait for drones to answer (default 10)")
 
     start = sub.add_parser("start", help="hand a plan to every reachable drone")
-    start.add_argument("plan", type=Path, help="GeoJSON (points or panel-row lines), "
-                                               "QGroundControl .plan, or CSV id,lat,lon[,alt_m]")
+    start.add_argument("plan", type=Path,
+                       help="a coverage plan (pvswarm plan), GeoJSON (points or panel-row "
+                            "lines), QGroundControl .plan, or CSV id,lat,lon[,alt_m]")
     start.add_argument("--altitude", type=float, default=20.0,
-                       help="inspection altitude above home for waypoints without one, m")
+                       help="inspection altitude above home for waypoints without one, m "
+                            "(a coverage plan flies its own)")
     start.add_argument("--name", default=None, help="mission name (default: the file name)")
     common(start)
     start.set_defaults(handler=run_start)
@@ -86,17 +88,19 @@ def _fail(message: str, code: int = 2) -> NoReturn:
 
 def run_start(args: argparse.Namespace) -> int:
     from agent.kb.facts import MissionSpec
-    from ground.plan_file import PlanError, check_sendable, read_plan
+    from ground.mission_plan import read_mission_plan
+    from ground.plan_file import PlanError, check_sendable
 
     try:
-        waypoints = tuple(read_plan(args.plan))
+        work = read_mission_plan(args.plan)
     except PlanError as exc:
         _fail(f"{exc}; nothing was sent")
     if not 0 < args.altitude <= 120:
         _fail("--altitude must be within (0, 120] m")
     link = _operator(args)
     spec = MissionSpec.create(link.fleet_id, args.name or args.plan.name, time.time(),
-                              args.altitude, waypoints)
+                              work.altitude_m or args.altitude, work.targets,
+                              coverage=work.coverage)
     try:
         check_sendable(spec, link.max_payload)
     except PlanError as exc:
@@ -121,7 +125,8 @@ async def _start(link: Any, spec: Any, wait_s: float) -> int:
             await op.wait_until(lambda: accepted() >= set(op.drones), 2.0)
             op.resend_mission()
         got = sorted(accepted())
-        print(f"mission {spec.mission_id} ({len(spec.waypoints)} waypoints) sent to fleet "
+        items = f"{len(spec.passes)} passes" if spec.passes else f"{len(spec.waypoints)} waypoints"
+        print(f"mission {spec.mission_id} ({items}) sent to fleet "
               f"{link.fleet_id}: accepted by {len(got)} drone(s): {', '.join(got) or 'none'}")
         missing = sorted(set(op.drones) - set(got))
         if missing:
