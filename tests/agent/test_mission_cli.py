@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 
 from fleetsim.fleet import FleetOptions, SimFleet
+from survey.files import write_plan
+from tests.agent.plans import small_plan
 from tests.support import eventually
 
 pytestmark = pytest.mark.slow
@@ -81,6 +83,13 @@ async def test_start_status_and_abort_a_mission(
     code, out, err = await pvswarm("mission", "abort", "--config", str(operator), "--wait", "30")
     assert code == 0, err[-2000:]
     assert "abort of mission" in out
+
+    coverage = small_plan(rows=3)  # a coverage plan replaces the mission: its passes are the work
+    write_plan(tmp_path / "plan.geojson", coverage)
+    code, out, err = await pvswarm("mission", "start", str(tmp_path / "plan.geojson"),
+                                   "--config", str(operator), "--wait", "30")
+    assert code == 0, err[-2000:]
+    assert f"({len(coverage.passes)} passes)" in out and "accepted by 2 drone(s)" in out
 
 
 async def test_a_bad_plan_sends_nothing(fleet: tuple[SimFleet, Path], tmp_path: Path) -> None:
