@@ -22,7 +22,12 @@ $(BENCH_STAMP): $(STAMP)
 	@touch $@
 
 demo: $(STAMP)
-	$(BIN)/pvswarm sim --drones 5 --waypoints 30 --kill 2@0.4 --out $(DEMO_OUT)
+	@mkdir -p $(DEMO_OUT)
+	$(BIN)/pvswarm plant example fixed-tilt --out $(DEMO_OUT)/plant.geojson
+	$(BIN)/pvswarm plan $(DEMO_OUT)/plant.geojson --camera thermal-640 --gsd-cm 5 \
+		--out $(DEMO_OUT)/plan.geojson
+	$(BIN)/pvswarm sim --drones 5 --plan $(DEMO_OUT)/plan.geojson --kill 2@0.4 --blur 3@0.3 \
+		--out $(DEMO_OUT)
 
 test: $(STAMP) lint
 	@tests/system-deps.sh

@@ -40,7 +40,7 @@ from agent.kb.store import KnowledgeBase
 from agent.pass_pilot import PassPilot
 from agent.sync import MissionSync
 from agent.vehicle import AutopilotError, Vehicle
-from agent.work import route_seconds
+from agent.work import BATTERY_LANDING_MARGIN_S, route_seconds
 
 log = structlog.get_logger(__name__)
 
@@ -65,7 +65,6 @@ FAILSAFE_CLEAR_S = 3.0  # wait for the vehicle to leave our own RTL when new wor
 IDLE_RECHECK_S = 5.0  # with nothing to fly, look again at least this often (vehicle)
 AFTER_FAILURE_S = 5.0  # after a failed command, wait this long before trying again (vehicle)
 LINK_LOSS_HAND_OFF_S = 5.0  # autopilot link down this long: hand the route off (wall)
-BATTERY_LANDING_MARGIN_S = 60.0  # flight time kept for descent and landing (vehicle)
 
 
 class MissionExecutor:

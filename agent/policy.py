@@ -33,7 +33,7 @@ from agent.kb.facts import Facts
 from agent.kb.state import MissionState
 from agent.messages import DroneStatus
 from agent.vehicle import Telemetry
-from agent.work import work_items, work_speed_m_s
+from agent.work import promise_reserve_pct, work_items, work_speed_m_s
 from auction.model import Assignment, Participant, drone_order_key, sort_drones
 from auction.scope import ReauctionPlan, Scope, plan_reauction
 
@@ -193,41 +193,51 @@ def orphans(state: MissionState, fleet: FleetSnapshot, settings: PolicySettings)
 # -- participants -----------------------------------------------------------------------------
 
 
-def participant_speed(state: MissionState, settings: PolicySettings) -> float:
-    """The speed a participant states for the mission's remaining work: the cruise speed for
-    points, lower for passes (flown at their own speed; `agent.work.work_speed_m_s`)."""
+@dataclass(frozen=True)
+class Terms:
+    """What a participant states for the work: one speed and the reserve it keeps."""
+
+    speed_m_s: float
+    reserve_pct: float
+
+
+def participant_terms(state: MissionState, settings: PolicySettings) -> Terms:
+    """The cruise speed and the configured reserve for points; for passes the slowest pass
+    speed and the reserve plus the executor's landing margin (`agent.work`), so that a route
+    the auction deems within the battery is one the executor keeps instead of handing off."""
     if not state.passes:
-        return settings.speed_m_s
-    return work_speed_m_s(state, state.remaining(settings.max_attempts), settings.speed_m_s)
+        return Terms(settings.speed_m_s, settings.reserve_pct)
+    speed = work_speed_m_s(state, state.remaining(settings.max_attempts), settings.speed_m_s)
+    return Terms(speed, promise_reserve_pct(settings.reserve_pct, settings.endurance_s))
 
 
 def participant_from_telemetry(drone_id: str, t: Telemetry, settings: PolicySettings,
-                               speed_m_s: float | None = None) -> Participant | None:
-    """This drone as an auction participant (at `speed_m_s`, default the cruise speed), or
-    None while it cannot fly."""
+                               terms: Terms | None = None) -> Participant | None:
+    """This drone as an auction participant (on `terms`, default the cruise speed and the
+    configured reserve), or None while it cannot fly."""
     if not (t.connected and t.has_position and math.isfinite(t.battery_pct)):
         return None
+    terms = terms or Terms(settings.speed_m_s, settings.reserve_pct)
     home = (t.home_lat, t.home_lon, 0.0) if t.has_home else None
-    return Participant(drone_id, t.lat, t.lon, 0.0, _percent(t.battery_pct),
-                       speed_m_s or settings.speed_m_s, settings.endurance_s,
-                       settings.reserve_pct, home)
+    return Participant(drone_id, t.lat, t.lon, 0.0, _percent(t.battery_pct), terms.speed_m_s,
+                       settings.endurance_s, terms.reserve_pct, home)
 
 
 def participant_of(drone: str, fleet: FleetSnapshot, settings: PolicySettings,
-                   speed_m_s: float | None = None) -> Participant | None:
+                   terms: Terms | None = None) -> Participant | None:
     """A drone as an auction participant: this one as it is, a peer as it last reported (not
     heard from yet: at this drone's position; it states its own when it bids)."""
     me = fleet.me
-    speed = speed_m_s or settings.speed_m_s
+    terms = terms or Terms(settings.speed_m_s, settings.reserve_pct)
     if drone == settings.drone_id:
         return me
     status = fleet.reported.get(drone)
     if status is not None:
         return Participant(drone, status.lat, status.lon, 0.0, _percent(status.battery_pct),
-                           speed, settings.endurance_s, settings.reserve_pct)
+                           terms.speed_m_s, settings.endurance_s, terms.reserve_pct)
     if me is not None:
-        return Participant(drone, me.lat, me.lon, 0.0, 100.0, speed,
-                           settings.endurance_s, settings.reserve_pct)
+        return Participant(drone, me.lat, me.lon, 0.0, 100.0, terms.speed_m_s,
+                           settings.endurance_s, terms.reserve_pct)
     return None
 
 
@@ -318,9 +328,9 @@ def plan_auction(state: MissionState, fleet: FleetSnapshot, settings: PolicySett
     held = held_in_grace(state, fleet, settings)
     held_work = {w for d in held for w in state.route_of(d, max_attempts)}
     remaining = work_items(state, [w for w in left if w in wanted and w not in held_work])
-    speed = participant_speed(state, settings)
+    terms = participant_terms(state, settings)
     participants = [p for d in active
-                    if (p := participant_of(d, fleet, settings, speed)) is not None]
+                    if (p := participant_of(d, fleet, settings, terms)) is not None]
     if not remaining or not participants:
         return None
     routes = {d: [w for w in state.route_of(d, max_attempts) if w not in rejected]

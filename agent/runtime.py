@@ -146,7 +146,7 @@ class Behaviours:
         def me() -> Participant | None:
             return policy.participant_from_telemetry(
                 config.drone_id, autopilot.telemetry, settings,
-                policy.participant_speed(kb.state, settings))
+                policy.participant_terms(kb.state, settings))
 
         self.behaviour = AuctionBehaviour(node.client(), min_epoch=kb.state.max_epoch(),
                                           my_state=me)

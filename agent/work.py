@@ -2,17 +2,23 @@
 
 Each work item is an auction `Waypoint`: a point as it is; a pass as the stretch still to
 fly, from its first to its last uncovered capture (`MissionState.remaining_stretch`), so a
-partly done pass is priced and flown for what is left of it. Which way a pass is flown is
+partly done pass is priced and flown for what is left of it, each end moved out along the
+line by the run-up (`RUN_UP_M`): the item's ends are where the drone starts its run-up, so
+what the auction prices is what the drone flies. Which way a pass is flown is
 `auction.passes.pass_directions`, the rule the auction prices: the executor asks it from
-where the drone is. A route's time counts legs at the cruise speed and passes at their own
-(slower) speed, with the run-up before each pass; `work_speed_m_s` is the one speed an
-auction participant states for work of that mix (the auction prices distance at one speed
-per drone).
+where the drone is.
+
+A route's time counts legs at the cruise speed and passes at their own (slower) speed
+(`route_seconds`, the executor's battery check). The auction prices distance at one speed
+per drone: for pass work a participant states the slowest pass speed of the work
+(`work_speed_m_s`) and a reserve raised by the landing margin the executor keeps
+(`promise_reserve_pct`), so every route the auction deems within a battery is one the
+executor deems flyable: passes are priced as flown, legs and the way home at a speed
+slower than they are flown.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -28,7 +34,9 @@ RUN_UP_M = 6.0
 is at speed and on the line when it shoots."""
 RUN_OUT_M = 3.0
 """The pass's leg ends this far beyond its last capture, so that capture is passed at speed
-instead of while braking."""
+instead of while braking (within the item's end, RUN_UP_M beyond it)."""
+BATTERY_LANDING_MARGIN_S = 60.0
+"""Flight time the executor keeps for descent and landing (vehicle seconds)."""
 
 
 def work_item(state: MissionState, item: str) -> Waypoint:
@@ -41,8 +49,9 @@ def work_item(state: MissionState, item: str) -> Waypoint:
     first, last = state.remaining_stretch(item) or (0, planned.captures - 1)
     geometry = plan_geometry(state.spec)
     points = geometry.capture_points(item)
-    lat0, lon0 = geometry.lat_lon(points[first])
-    lat1, lon1 = geometry.lat_lon(points[last])
+    along = geometry.passes[item].direction * RUN_UP_M
+    lat0, lon0 = geometry.lat_lon(points[first] - along)
+    lat1, lon1 = geometry.lat_lon(points[last] + along)
     return Waypoint(item, lat0, lon0, 0.0, end=(lat1, lon1, 0.0))
 
 
@@ -60,9 +69,9 @@ def enters_by_end(state: MissionState, position: tuple[float, float],
 def route_seconds(state: MissionState, position: tuple[float, float], route: Sequence[str],
                   home: tuple[float, float] | None, *, cruise_m_s: float,
                   hover_s: float) -> float:
-    """Seconds to fly `route` from `position` (lat, lon) and then home: legs at the cruise
-    speed, each pass's stretch (with its run-up and run-out) at the pass's speed, a hover of
-    `hover_s` at each point."""
+    """Seconds to fly `route` from `position` (lat, lon) and then home: legs (to each pass's
+    run-up) at the cruise speed, each pass's stretch with its run-up and run-out at the
+    pass's speed, a hover of `hover_s` at each point."""
     items = work_items(state, route)
     start = (position[0], position[1], 0.0)
     frame = LocalFrame(*start)
@@ -74,7 +83,7 @@ def route_seconds(state: MissionState, position: tuple[float, float], route: Seq
             seconds += hover_s
             at += 1
             continue
-        along = float(np.linalg.norm(points[at + 1] - points[at])) + RUN_UP_M + RUN_OUT_M
+        along = float(np.linalg.norm(points[at + 1] - points[at])) - RUN_UP_M + RUN_OUT_M
         seconds += along / state.passes[item.id].speed_m_s
         at += 2
     if home is not None:
@@ -84,22 +93,14 @@ def route_seconds(state: MissionState, position: tuple[float, float], route: Seq
 
 
 def work_speed_m_s(state: MissionState, items: Sequence[str], cruise_m_s: float) -> float:
-    """The speed at which flying `items` takes as long as it does at its real speeds, for a
-    participant's one speed: passes at their own speed, with a band's width of transit (the
-    way to the next line over) and the run-up at cruise per pass; `cruise_m_s` when the
-    items are all points. Lower than cruise for pass work, so the range a participant states
-    in metres is the range its battery gives."""
-    along = transit = seconds = 0.0
-    for item in items:
-        planned = state.passes.get(item)
-        if planned is None:
-            continue
-        stretch = state.remaining_stretch(item) or (0, planned.captures - 1)
-        length = (stretch[1] - stretch[0]) * planned.capture_spacing_m + RUN_UP_M + RUN_OUT_M
-        hop = planned.band_m[1] - planned.band_m[0]
-        along += length
-        transit += hop
-        seconds += length / planned.speed_m_s + hop / cruise_m_s
-    if seconds <= 0.0 or not math.isfinite(seconds):
-        return cruise_m_s
-    return min(cruise_m_s, (along + transit) / seconds)
+    """The speed a participant states for `items`: the slowest pass's (passes are priced as
+    they are flown, the legs between them slower than they are flown), `cruise_m_s` when the
+    items are all points."""
+    speeds = [state.passes[w].speed_m_s for w in items if w in state.passes]
+    return min([cruise_m_s, *speeds]) if speeds else cruise_m_s
+
+
+def promise_reserve_pct(reserve_pct: float, endurance_s: float) -> float:
+    """The reserve a participant states for pass work: the config's plus the landing margin
+    the executor keeps (so a route the auction gives is one the executor keeps)."""
+    return min(100.0, reserve_pct + 100.0 * BATTERY_LANDING_MARGIN_S / endurance_s)

@@ -5,15 +5,17 @@ flown at, and the time a route takes counts passes at their own speed."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from agent import policy
 from agent.kb.facts import CoverageFact, DroneFact, Facts, RejectionFact, agreed_facts
 from agent.kb.state import MissionState
 from agent.policy import FleetSnapshot, PolicySettings
-from agent.work import route_seconds, work_item
+from agent.work import RUN_UP_M, route_seconds, work_item, work_items
+from auction.geo import LocalFrame
 from auction.model import Assignment, AuctionId, Participant
-from auction.passes import pass_directions
+from auction.passes import flown_path, pass_directions, route_length_m
 from tests.agent.plans import coverage_mission, small_plan
 
 PLAN = small_plan(rows=3)
@@ -52,6 +54,16 @@ def covered(pass_id: str, first: int, last: int, drone: str = "3") -> Facts:
         CoverageFact(pass_id, drone, "f", 1, 1.0, cells=((first, last),)),))
 
 
+def run_up_ends(first: int, last: int) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(lat, lon) of where the drone starts its run-up into captures first..last of SOUTH,
+    from either side."""
+    south = PLAN.passes[0]
+    points = south.capture_points()
+    ends = PLAN.frame.to_lonlat([points[first] - RUN_UP_M * south.direction,
+                                 points[last] + RUN_UP_M * south.direction])
+    return (float(ends[0, 1]), float(ends[0, 0])), (float(ends[1, 1]), float(ends[1, 0]))
+
+
 def test_an_auction_offers_each_pass_with_both_its_ends() -> None:
     state = state_with()
     plan = policy.plan_auction(state, FleetSnapshot(me(), frozenset({"2"})), settings())
@@ -59,9 +71,9 @@ def test_an_auction_offers_each_pass_with_both_its_ends() -> None:
     by_id = {w.id: w for w in plan.waypoints}
     assert set(by_id) == {SOUTH, NORTH}
     south = by_id[SOUTH]
-    (lon0, lat0), (lon1, lat1) = PLAN.pass_ends_lonlat(PLAN.passes[0])
-    assert (south.lat, south.lon) == pytest.approx((lat0, lon0), abs=1e-8)
-    assert south.end is not None and south.end[:2] == pytest.approx((lat1, lon1), abs=1e-8)
+    start, end = run_up_ends(0, CELLS - 1)
+    assert (south.lat, south.lon) == pytest.approx(start, abs=1e-8)
+    assert south.end is not None and south.end[:2] == pytest.approx(end, abs=1e-8)
 
 
 def test_a_lost_drones_partly_flown_pass_leaves_only_its_uncovered_stretch() -> None:
@@ -72,9 +84,8 @@ def test_a_lost_drones_partly_flown_pass_leaves_only_its_uncovered_stretch() -> 
     assert plan is not None
     south = next(w for w in plan.waypoints if w.id == SOUTH)
     assert south == work_item(state, SOUTH)
-    points = PLAN.passes[0].capture_points()
-    lat, lon = PLAN.frame.to_lonlat(points[7:8])[0][::-1]
-    assert (south.lat, south.lon) == pytest.approx((lat, lon), abs=1e-8)  # starts at cell 7
+    start, _ = run_up_ends(7, CELLS - 1)
+    assert (south.lat, south.lon) == pytest.approx(start, abs=1e-8)  # the run-up into cell 7
 
 
 def test_a_gap_left_by_a_failed_attempt_goes_to_another_drone() -> None:
@@ -90,14 +101,25 @@ def test_a_gap_left_by_a_failed_attempt_goes_to_another_drone() -> None:
     assert stretch.id == SOUTH and state.remaining_stretch(SOUTH) == (5, CELLS - 1)
 
 
-def test_participants_state_the_speed_pass_work_is_flown_at() -> None:
+def test_participants_promise_no_more_than_the_executor_flies() -> None:
     state = state_with()
-    speed = policy.participant_speed(state, settings())
-    pass_speed = SPEC.passes[SOUTH].speed_m_s
-    assert pass_speed < speed < CRUISE
+    terms = policy.participant_terms(state, settings())
+    assert terms.speed_m_s == SPEC.passes[SOUTH].speed_m_s  # passes priced as flown
+    assert terms.reserve_pct > settings().reserve_pct  # and the landing margin kept
     plan = policy.plan_auction(state, FleetSnapshot(me(), frozenset({"2"})), settings())
     assert plan is not None
-    assert {p.speed_m_s for p in plan.participants if p.id == "2"} == {speed}
+    two = next(p for p in plan.participants if p.id == "2")
+    assert (two.speed_m_s, two.reserve_pct) == (terms.speed_m_s, terms.reserve_pct)
+    home = (float(HOME[1]), float(HOME[0]))
+    for route in ([SOUTH], [SOUTH, NORTH], [NORTH, SOUTH]):
+        items = work_items(state, route)
+        start = (home[0], home[1], 0.0)
+        metres = route_length_m(LocalFrame(*start), start, items) + float(np.linalg.norm(
+            LocalFrame(*start).to_enu([home[0]], [home[1]], [0.0])[0]
+            - flown_path(LocalFrame(*start), start, items)[-1]))
+        promised_s = metres / terms.speed_m_s
+        flown_s = route_seconds(state, home, route, home, cruise_m_s=CRUISE, hover_s=1.0)
+        assert promised_s >= flown_s  # what the auction prices covers what is flown
 
 
 def test_a_route_takes_its_legs_at_cruise_and_its_passes_at_their_speed() -> None:
