@@ -27,6 +27,8 @@ from survey.footprints import polygon_from_ring
 
 PUBLISH_EVERY = 5
 """Frames scored between two restatements of a flight's coverage."""
+MAX_REASONS = 5
+"""Distinct reasons, and uncovered stretches, a failed attempt reports at most."""
 OFF_TRACK = "off track: an accepted frame does not cover its cell"
 NO_FRAME = "no frame: the capture was not taken or not scored"
 
@@ -119,7 +121,9 @@ class PassFlight:
                 if k in flown and k not in self.covered and k not in covered_elsewhere]
 
     def gap_reasons(self, gaps: Sequence[int]) -> tuple[str, ...]:
-        """Why each gap is one: its frame's rejection, off track, or no frame; and where."""
+        """Why the gaps are there (each frame's rejection, off track, or no frame, at most
+        MAX_REASONS of them), then where: each uncovered stretch's cells and the [lon, lat]
+        of its first and last capture."""
         reasons: dict[str, None] = {}
         for k in gaps:
             if k in self.rejected:
@@ -129,8 +133,15 @@ class PassFlight:
                 reasons[OFF_TRACK] = None
             else:
                 reasons[NO_FRAME] = None
-        spans = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in to_ranges(gaps))
-        return (*reasons, f"cells {spans} of {self.pass_id} not covered")
+        points = self.geometry.capture_points(self.pass_id)
+        where = []
+        for first, last in to_ranges(gaps)[:MAX_REASONS]:
+            (lat0, lon0), (lat1, lon1) = (self.geometry.lat_lon(points[first]),
+                                          self.geometry.lat_lon(points[last]))
+            cells = f"{first}" if first == last else f"{first}-{last}"
+            where.append(f"cells {cells} of {self.pass_id} not covered: "
+                         f"[{lon0:.7f}, {lat0:.7f}] to [{lon1:.7f}, {lat1:.7f}]")
+        return (*list(reasons)[:MAX_REASONS], *where)
 
 
 def heading_error_deg(a: float, b: float) -> float:

@@ -16,8 +16,8 @@ MIN_STEP_M = 0.5
 
 
 class TrackRecorder:
-    """Appends `time,lat,lon,rel_alt_m,in_air` rows to `<data_dir>/track.csv` while flying,
-    about once per simulated second."""
+    """Appends `time,lat,lon,rel_alt_m,in_air,heading_deg` rows to `<data_dir>/track.csv`
+    while flying, about once per simulated second (the heading shows a pass flown at one)."""
 
     def __init__(self, data_dir: Path, vehicle: Vehicle, time_scale: float = 1.0) -> None:
         self.path = data_dir / "track.csv"
@@ -31,7 +31,7 @@ class TrackRecorder:
         with self.path.open("a", newline="") as handle:
             writer = csv.writer(handle)
             if new:
-                writer.writerow(["time", "lat", "lon", "rel_alt_m", "in_air"])
+                writer.writerow(["time", "lat", "lon", "rel_alt_m", "in_air", "heading_deg"])
             while True:
                 await asyncio.sleep(self.interval_s)
                 t = self.vehicle.telemetry
@@ -44,8 +44,9 @@ class TrackRecorder:
                         continue
                     self.distance_m += step
                 self._last = (t.lat, t.lon)
+                heading = f"{t.heading_deg:.1f}" if math.isfinite(t.heading_deg) else ""
                 writer.writerow([f"{time.time():.2f}", f"{t.lat:.7f}", f"{t.lon:.7f}",
-                                 f"{t.rel_alt_m:.1f}", int(t.in_air)])
+                                 f"{t.rel_alt_m:.1f}", int(t.in_air), heading])
                 handle.flush()
 
 

@@ -158,7 +158,10 @@ async def test_blurred_frames_leave_a_gap_that_is_a_failed_attempt(rig: Rig) -> 
     assert any("blur" in reason for reason in rejection.reasons)
     rest = state.remaining_stretch(SOUTH)
     assert rest is not None and rest[1] == PASSES[SOUTH].captures - 1
-    assert f"cells {rest[0]}-{rest[1]} of {SOUTH} not covered" in rejection.reasons
+    (where,) = [r for r in rejection.reasons if r.startswith("cells ")]
+    assert where.startswith(f"cells {rest[0]}-{rest[1]} of {SOUTH} not covered: [")
+    lon, lat = PLAN.frame.to_lonlat(PASSES[SOUTH].capture_points()[rest[0]:rest[0] + 1])[0]
+    assert f"[{lon:.7f}, {lat:.7f}] to" in where
     assert rig.route() == []  # it waits for an auction to give the gap out again
 
 
