@@ -28,6 +28,7 @@ import numpy as np
 
 from agent import policy
 from agent.kb.state import MissionState
+from agent.logs import configure_logging
 from agent.work import route_seconds, work_items
 from auction.geo import LocalFrame
 from auction.passes import flown_path
@@ -144,6 +145,7 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} cores, load average {one:.1f} / {five:.1f} / "
           f"{fifteen:.1f}; {DRONES} drones at speed-up {SPEEDUP:g}, {THERMAL.name} at "
           f"{SETTINGS.gsd_m * 100:g} cm/px")
+    configure_logging("console", "ERROR")
     asyncio.run(run_all())
 
 
