@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from agent import policy
+from agent.kb.facts import Facts
 from agent.kb.state import MissionState
 from agent.logs import configure_logging
 from agent.work import route_seconds, work_items
@@ -65,10 +66,8 @@ def airborne_s(run: SimRun) -> dict[str, float]:
 def promises(run: SimRun) -> dict[str, tuple[float, float]]:
     """Per drone, for its first route: (seconds the auction's model gives it, seconds the
     executor's route model gives it), both from the launch point and back."""
-    state = run.state
-    assert state is not None
-    first = MissionState(run.spec)
-    first.merge(state.facts())
+    first = MissionState()  # the mission as the first auction saw it: nothing covered yet
+    first.merge(Facts(run.spec.mission_id, spec=run.spec))
     settings = policy.PolicySettings(drone_id="1", speed_m_s=CRUISE_M_S)
     terms = policy.participant_terms(first, settings)
     start = (run.launch[0], run.launch[1], 0.0)
