@@ -99,7 +99,6 @@ class Autopilot:
         self._own(self._follow(system.is_connected_state(), self._on_connected))
         self._own(self._follow(telemetry.subscribe_position(), self._on_position))
         self._own(self._follow(telemetry.subscribe_home(), self._on_home))
-        self._own(self._follow(telemetry.subscribe_heading(), self._on_heading))
         self._own(self._follow(telemetry.subscribe_battery(), self._on_battery))
         self._own(self._follow(telemetry.subscribe_in_air(), self._on_in_air))
         self._own(self._follow(telemetry.subscribe_armed(), self._on_armed))
@@ -224,9 +223,6 @@ class Autopilot:
         t = self.telemetry
         t.lat, t.lon = p.latitude_deg, p.longitude_deg
         t.abs_alt_m, t.rel_alt_m = p.absolute_altitude_m, p.relative_altitude_m
-
-    def _on_heading(self, h: Any) -> None:
-        self.telemetry.heading_deg = float(h.heading_deg)
 
     def _on_home(self, h: Any) -> None:
         t = self.telemetry

@@ -31,7 +31,6 @@ class Telemetry:
     lon: float = math.nan
     abs_alt_m: float = math.nan
     rel_alt_m: float = math.nan
-    heading_deg: float = math.nan
     home_lat: float = math.nan
     home_lon: float = math.nan
     home_abs_alt_m: float = math.nan
