@@ -193,7 +193,8 @@ def test_mission_start_refuses_a_mission_too_large_for_one_message(
     secret.write_text("s" * 32)
     secret.chmod(0o600)
     config = write(tmp_path, "operator.toml",
-                   f'fleet_id = "f"\nfleet_secret_file = "{secret}"\n')
+                   f'fleet_id = "f"\nfleet_secret_file = "{secret}"\n'
+                   "[swarmlink]\nmax_payload = 65536\n")  # a fleet configured for small frames
     rows = "".join(f"waypoint-{n:05d},47.{n:06d},8.{n:06d},30\n" for n in range(MAX_WAYPOINTS))
     with pytest.raises(SystemExit) as exited:
         main(["mission", "start", str(write(tmp_path, "big.csv", rows)),
