@@ -31,6 +31,9 @@ MIN_GAP_AREA_M2 = 0.01
 """Uncovered ground smaller than this in a capture's cell (a tenth of a module cell's area)
 is floating-point dust, not a gap."""
 
+GEOMETRY_COLLECTION = 7
+"""shapely's type id of a GeometryCollection."""
+
 
 @dataclass(frozen=True)
 class Coverage:
@@ -101,11 +104,23 @@ def _subtract(shapes: Any, prints: Any, target_index: Any, frame_index: Any) -> 
         active, pick = active[left], pick[left]
         if len(active) == 0:
             break
-        rest[active] = shapely.difference(rest[active], prints[frame_index[pick]],
-                                          grid_size=GRID_M)
+        rest[active] = _areas_only(shapely.difference(rest[active], prints[frame_index[pick]],
+                                                      grid_size=GRID_M))
         active = active[~shapely.is_empty(rest[active])]
         k += 1
     return rest
+
+
+def _areas_only(geoms: Any) -> Any:
+    """`geoms` with any slivers snapping to the grid left as lines or points dropped: a
+    difference may return a collection of mixed dimensions, which the next difference
+    refuses."""
+    mixed = np.flatnonzero(shapely.get_type_id(geoms) == GEOMETRY_COLLECTION)
+    for i in mixed:
+        parts = shapely.get_parts(geoms[i])
+        polygons = parts[shapely.get_dimensions(parts) == 2]
+        geoms[i] = shapely.union_all(polygons) if len(polygons) else shapely.Polygon()
+    return geoms
 
 
 @dataclass(frozen=True)

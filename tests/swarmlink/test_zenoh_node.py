@@ -12,6 +12,7 @@ import pytest
 import zenoh
 
 from swarmlink import MembershipEvent, SwarmLinkConfig, SwarmLinkNode
+from swarmlink.config import DEFAULT_MAX_PAYLOAD
 from tests.support import free_port
 from tests.swarmlink.fleet import SECRET
 from tests.swarmlink.msgs import Burst, Note
@@ -147,7 +148,7 @@ async def test_a_huge_raw_message_is_refused_and_the_node_carries_on(
         rogue = await open_rogue(b)
         try:
             rogue.put("pvswarm/testfleet/msg/a", b"\0" * (4 * 2**20))
-            rogue.put("pvswarm/testfleet/msg/a", b"\0" * 70_000)
+            rogue.put("pvswarm/testfleet/msg/a", b"\0" * (2 * DEFAULT_MAX_PAYLOAD))
             await until(lambda: b.metrics.dropped() >= 1)
         finally:
             await asyncio.to_thread(rogue.close)
