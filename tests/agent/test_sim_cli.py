@@ -152,8 +152,9 @@ def test_low_battery_hands_off_and_returns(procs: ProcessGroup, tmp_path: Path) 
 def test_an_agent_killed_and_restarted_resumes_from_its_knowledge_base(
     procs: ProcessGroup, tmp_path: Path,
 ) -> None:
-    # The grace (10 s wall here) must outlast the restart, however loaded the machine is.
-    summary = run_sim(procs, tmp_path, *small(tmp_path), "--restart", "2@0.4",
+    # The grace (10 s wall here) must outlast the restart, however loaded the machine is; at
+    # a fifth of the mission done drone 2 has rows of its cluster left to resume.
+    summary = run_sim(procs, tmp_path, *small(tmp_path), "--restart", "2@0.2",
                       "--partition-grace", "200")
     assert summary["completed"]
     assert summary["waypoints_inspected"] == 12
@@ -164,6 +165,8 @@ def test_an_agent_killed_and_restarted_resumes_from_its_knowledge_base(
     ready = [i for i, e in enumerate(events) if e.get("event") == "agent_ready"]
     assert len(ready) == 2
     after_restart = events[ready[1]:]
+    loaded = [e for e in events[:ready[1]] if e.get("event") == "kb_loaded"]
+    assert loaded and loaded[-1]["mission_id"]  # the restart began from the stored mission
     assert any(e.get("event") == "capture_scored" for e in after_restart)
     assert ready[1] > 0 and events[ready[1]].get("incarnation") == 1
 
