@@ -13,9 +13,18 @@ directional: motion along x removes x-detail and leaves y-edges sharp, and edges
 run along the motion are smooth in that direction, so they cannot fake sharpness (with
 isotropic derivatives they did). The frame is cut into tiles (4 across the short
 side); a tile scores its worse direction, and the frame scores the 25th percentile of
-the tiles that hold structure (coarse-scale energy, in either direction, at least 10 % of
-the strongest tile's in colour frames, 5 % in thermal ones), so a frame blurred over a
-quarter or more of its area is caught.
+the tiles that hold structure in colour frames, the 20th in thermal ones (coarse-scale
+energy, in either direction, at least 10 % of the strongest tile's in colour frames, 5 % in
+thermal ones), so a frame blurred over a quarter (a fifth) or more of its area is caught.
+
+Why the 20th percentile for thermal (with `min_sharpness` 0.44 instead of 0.45 at the 25th):
+on views rendered from generated plants through the 640×512 thermal camera, 19 of the 28
+missed degraded frames (of 1000) were smeared over part of the frame, 9–25 px, and scored
+0.50–0.82 at the 25th percentile. At the 20th with 0.44 the rendered set's recall is 0.956
+(was 0.946) with false rejects unchanged at 0.2 %; a second rendered set of other seeds
+gives 0.956 with none; the generated thermal set keeps 1.6 % false rejects and catches
+97.9 % (was 97.1 %); the real frames all pass as captured (lowest 0.638) and all fail
+blurred (highest 0.353).
 
 Why 10 % for colour (it was 5 %): a tile with little structure next to the frame's modules
 is judged by whatever little it holds, and on bare soil, a track's edge or a gravel path
@@ -74,7 +83,8 @@ from quality.scratch import buffer
 FINE_SIGMA = 1.0
 COARSE_SIGMA = 2.0
 TILES_SHORT_SIDE = 4
-TILE_QUANTILE = 0.25
+TILE_QUANTILE_RGB = 0.25
+TILE_QUANTILE_THERMAL = 0.20
 MIN_TILE_ENERGY_RGB = 0.10
 MIN_TILE_ENERGY_THERMAL = 0.05
 FORMER_MIN_TILE_ENERGY = 0.05  # RGB before the soft-ground fix (benchmarks compare both)
@@ -166,10 +176,11 @@ def tile_grid(height: int, width: int) -> tuple[int, int]:
 
 
 def measure(grey: Grey, smoothed: Grey | None = None,
-            min_tile_energy: float = MIN_TILE_ENERGY_RGB) -> Sharpness:
+            min_tile_energy: float = MIN_TILE_ENERGY_RGB,
+            tile_quantile: float = TILE_QUANTILE_RGB) -> Sharpness:
     """Sharpness of a working-resolution luminance image (see the module docstring);
     `min_tile_energy` is the structure a tile needs, relative to the strongest tile, to
-    vote."""
+    vote, and the frame scores the `tile_quantile` of the voting tiles."""
     fine = smooth(grey) if smoothed is None else smoothed
     rows, cols = tile_grid(*grey.shape)
     coarse = buffer("coarse", grey.shape)
@@ -189,7 +200,7 @@ def measure(grey: Grey, smoothed: Grey | None = None,
     scores = np.maximum((1.0 - ratio) / _IDEAL_EDGE, 0.0)[:, valid]
     tiles = scores.min(axis=0)
 
-    return Sharpness(score=quantile(tiles, TILE_QUANTILE),
-                     along_x=quantile(scores[0], TILE_QUANTILE),
-                     along_y=quantile(scores[1], TILE_QUANTILE),
+    return Sharpness(score=quantile(tiles, tile_quantile),
+                     along_x=quantile(scores[0], tile_quantile),
+                     along_y=quantile(scores[1], tile_quantile),
                      median_tile=quantile(tiles, 0.5))

@@ -12,7 +12,7 @@ against the real frames in `data/pv-images/`: all pass, and the same frames blur
 frames per kind they give precision/recall 0.97/0.96 (RGB) and 0.98/0.97 (thermal). On
 1000 views of generated plants rendered through 640×512 cameras (`quality.synth.viewset`)
 they reject 0.8 % of the clean RGB frames and 0.2 % of the thermal ones, and catch 96 %
-and 94 % of the degraded ones; `python -m bench bench_quality` prints the current figures.
+and 95.6 % of the degraded ones; `python -m bench bench_quality` prints the current figures.
 See each field's comment for what a value means.
 """
 
@@ -148,9 +148,9 @@ class ThermalThresholds(_Thresholds):
         Limit("max_clipped_low", "clipped_low", "max", 0.0, 1.0),
     )
 
-    #: sharpness at 640 px; thermal optics are softer (the real raw frames: 0.64, 0.86;
-    #: with 8 px of motion 0.22–0.36, with 4 px of defocus 0.25–0.30)
-    min_sharpness: float = 0.45
+    #: sharpness at 640 px (20th percentile of tiles); thermal optics are softer (the real
+    #: raw frames: 0.64, 0.83; with 8 px of motion 0.20–0.36, with 4 px of defocus 0.24–0.30)
+    min_sharpness: float = 0.44
     #: 1st-99th percentile span in noise sigmas; a lens cap or NUC shutter frame ~5
     min_dynamic_range: float = 12.0
     #: fraction of pixels piled up on the top count (saturated sensor)

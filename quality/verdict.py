@@ -35,7 +35,8 @@ def rgb_scores(w: Working) -> tuple[dict[str, float], sharpness.Sharpness]:
 def thermal_scores(w: Working) -> tuple[dict[str, float], sharpness.Sharpness]:
     assert w.raw is not None
     smoothed = sharpness.smooth(w.grey)
-    blur = sharpness.measure(w.grey, smoothed, sharpness.MIN_TILE_ENERGY_THERMAL)
+    blur = sharpness.measure(w.grey, smoothed, sharpness.MIN_TILE_ENERGY_THERMAL,
+                             sharpness.TILE_QUANTILE_THERMAL)
     signal = exposure.thermal_exposure(w.raw, w.grey, smoothed)
     scores = {
         "sharpness": blur.score,
