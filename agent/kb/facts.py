@@ -2,9 +2,10 @@
 
 A mission's work items are points (`Target`) and, in a coverage mission, passes: a Target
 (its position is the pass's start, `alt_m` its altitude) with a `PassSpec` of the same id in
-`MissionSpec.coverage`. Fields added for coverage are `msgspec.UNSET` when absent and UNSET
+`MissionSpec.coverage`. Fields added after the first release (coverage, a target's speed, a
+mission's safety volumes and site conditions) are `msgspec.UNSET` when absent and UNSET
 fields are not encoded, so a point mission's spec and facts are the same bytes as before
-passes existed (same mission id, same digests, decodable by drones that predate them).
+(same mission id, same digests, decodable by drones that predate them).
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import msgspec
 import pymap3d
 from msgspec import UNSET, UnsetType
 
+from agent.kb.conditions import SiteConditions
+from agent.kb.safety import SafetyVolumes
 from auction.model import Assignment, Waypoint, drone_order_key
 
 Id = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
@@ -28,9 +31,11 @@ Longitude = Annotated[float, msgspec.Meta(ge=-180.0, le=180.0)]
 Positive = Annotated[float, msgspec.Meta(gt=0.0, le=1e6)]
 Offset = Annotated[float, msgspec.Meta(ge=-1e4, le=1e4)]
 Heading = Annotated[float, msgspec.Meta(ge=0.0, lt=360.0)]
-Speed = Annotated[float, msgspec.Meta(gt=0.0, le=25.0)]
+MAX_SPEED_M_S = 25.0
+Speed = Annotated[float, msgspec.Meta(gt=0.0, le=MAX_SPEED_M_S)]
 MAX_PASS_CAPTURES = 100_000
 MAX_ALTITUDE_M = 120.0
+"""The ceiling every mission item is held under (usual legal limit above ground)."""
 PASS_LENGTH_TOLERANCE_M = 0.5
 """How far a pass's ends may disagree with its captures and spacing (the plan file rounds
 positions to the millimetre; this leaves room for any frame's rounding)."""
@@ -43,13 +48,15 @@ class Fact(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
 class Target(Fact, frozen=True):
     """One inspection target of a mission (a panel-row point; the auction sees it as a
-    `auction.model.Waypoint`); `alt_m` is metres above home, None = the mission's altitude."""
+    `auction.model.Waypoint`); `alt_m` is metres above home, None = the mission's altitude;
+    `speed_m_s` the ground speed of the leg flown to it (UNSET: the drone's cruise speed)."""
 
     id: Id
     lat: Latitude
     lon: Longitude
     alt_m: float | None = None
     row: str = ""
+    speed_m_s: Speed | UnsetType = UNSET
 
     def to_auction(self, default_alt_m: float = 0.0) -> Waypoint:
         return Waypoint(self.id, self.lat, self.lon,
@@ -122,7 +129,9 @@ class CoverageSpec(Fact, frozen=True):
 
 class MissionSpec(Fact, frozen=True):
     """What the operator asked for; `mission_id` is a digest of everything else. A coverage
-    mission also carries its passes (`coverage`; UNSET, and not encoded, for points)."""
+    mission also carries its passes (`coverage`), `safety` the geofence and rally points every
+    drone uploads before it flies, `conditions` what the operator measured on site (each
+    UNSET, and not encoded, when absent)."""
 
     mission_id: Id
     fleet_id: Id
@@ -131,16 +140,23 @@ class MissionSpec(Fact, frozen=True):
     altitude_m: float
     waypoints: tuple[Target, ...]
     coverage: CoverageSpec | UnsetType = UNSET
+    safety: SafetyVolumes | UnsetType = UNSET
+    conditions: SiteConditions | UnsetType = UNSET
 
     @staticmethod
     def create(
         fleet_id: str, name: str, issued_at: float, altitude_m: float,
         waypoints: tuple[Target, ...], *, coverage: CoverageSpec | None = None,
+        safety: SafetyVolumes | None = None, conditions: SiteConditions | None = None,
     ) -> MissionSpec:
         plan: CoverageSpec | UnsetType = UNSET if coverage is None else coverage
-        return MissionSpec(_mission_id(fleet_id, name, issued_at, altitude_m, waypoints,
-                                       coverage=plan),
-                           fleet_id, name, issued_at, altitude_m, waypoints, plan)
+        volumes: SafetyVolumes | UnsetType = UNSET if safety is None else safety
+        measured: SiteConditions | UnsetType = (
+            UNSET if conditions is None or not conditions.recorded else conditions)
+        return MissionSpec(
+            _mission_id(fleet_id, name, issued_at, altitude_m, waypoints, coverage=plan,
+                        extras={"safety": volumes, "conditions": measured}),
+            fleet_id, name, issued_at, altitude_m, waypoints, plan, volumes, measured)
 
     @property
     def passes(self) -> dict[str, PassSpec]:
@@ -149,6 +165,15 @@ class MissionSpec(Fact, frozen=True):
             return {}
         return {p.id: p for p in self.coverage.passes}
 
+    @property
+    def volumes(self) -> SafetyVolumes:
+        """The safety volumes (empty when the mission has none)."""
+        return SafetyVolumes() if isinstance(self.safety, UnsetType) else self.safety
+
+    @property
+    def site_conditions(self) -> SiteConditions | None:
+        return None if isinstance(self.conditions, UnsetType) else self.conditions
+
     def is_newer_than(self, other: MissionSpec | None) -> bool:
         if other is None:
             return True
@@ -156,9 +181,11 @@ class MissionSpec(Fact, frozen=True):
 
     def check(self) -> None:
         """Raise ValueError for a spec no drone should fly."""
-        if self.mission_id != _mission_id(self.fleet_id, self.name, self.issued_at,
-                                          self.altitude_m, self.waypoints,
-                                          coverage=self.coverage):
+        if self.mission_id != _mission_id(
+            self.fleet_id, self.name, self.issued_at, self.altitude_m, self.waypoints,
+            coverage=self.coverage,
+            extras={"safety": self.safety, "conditions": self.conditions},
+        ):
             raise ValueError("mission_id does not match the mission's content")
         ids = [w.id for w in self.waypoints]
         if len(set(ids)) != len(ids):
@@ -170,17 +197,28 @@ class MissionSpec(Fact, frozen=True):
                                             and 0 < w.alt_m <= MAX_ALTITUDE_M):
                 raise ValueError(f"waypoint {w.id}: alt_m {w.alt_m} outside "
                                  f"(0, {MAX_ALTITUDE_M:g}]")
+            speed = w.speed_m_s
+            if not isinstance(speed, UnsetType) and not (math.isfinite(speed)
+                                                         and 0 < speed <= MAX_SPEED_M_S):
+                raise ValueError(f"waypoint {w.id}: speed_m_s {speed} outside "
+                                 f"(0, {MAX_SPEED_M_S:g}]")
         if not isinstance(self.coverage, UnsetType):
             self.coverage.check({w.id: w for w in self.waypoints})
+        self.volumes.check()
 
 
 def _mission_id(fleet_id: str, name: str, issued_at: float, altitude_m: float,
-                waypoints: tuple[Target, ...], *, coverage: CoverageSpec | UnsetType) -> str:
-    """The digest that names a mission: of the same tuple as before passes existed for a
-    point mission, with the coverage appended for a coverage mission."""
+                waypoints: tuple[Target, ...], *, coverage: CoverageSpec | UnsetType,
+                extras: dict[str, object]) -> str:
+    """The digest that names a mission: of the first release's tuple for a point mission
+    without later fields, with the coverage appended for a coverage mission and each later
+    field that is set appended by name."""
     content: tuple[object, ...] = (fleet_id, name, issued_at, altitude_m, waypoints)
     if not isinstance(coverage, UnsetType):
         content = (*content, coverage)
+    for key, value in extras.items():
+        if not isinstance(value, UnsetType):
+            content = (*content, key, value)
     return hashlib.sha256(msgspec.msgpack.encode(content)).hexdigest()[:16]
 
 

@@ -9,13 +9,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-MIN_IRRADIANCE_W_M2 = 600.0
-"""IEC TS 62446-3: the least irradiance at which a thermographic inspection is valid."""
-LIMITS = {
-    "irradiance_w_m2": (0.0, 1500.0),
-    "ambient_temp_c": (-50.0, 70.0),
-    "wind_m_s": (0.0, 60.0),
-}
+from agent.kb.conditions import CONDITION_LIMITS as LIMITS
+from agent.kb.conditions import MIN_IRRADIANCE_W_M2, SiteConditions
+
 UNITS = {"irradiance_w_m2": "W/m²", "ambient_temp_c": "°C", "wind_m_s": "m/s"}
 LABELS = {"irradiance_w_m2": "irradiance", "ambient_temp_c": "ambient temperature",
           "wind_m_s": "wind"}
@@ -37,6 +33,13 @@ class Conditions:
             if (isinstance(value, bool) or not isinstance(value, int | float)
                     or not math.isfinite(value) or not low <= value <= high):
                 raise ValueError(f"{key}: {value!r} is not a number in {low:g}..{high:g}")
+
+    @classmethod
+    def of_mission(cls, site: SiteConditions | None) -> Conditions | None:
+        """The conditions a mission spec carries (None when it carries none)."""
+        if site is None:
+            return None
+        return cls(site.irradiance_w_m2, site.ambient_temp_c, site.wind_m_s)
 
     def to_dict(self) -> dict[str, float | None]:
         return {key: getattr(self, key) for key in LIMITS}
