@@ -26,6 +26,7 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.action import ActionError, ActionResult
 
 from agent.vehicle import AutopilotError, Telemetry
+from agent.vehicle_safety import VehicleSafety
 
 __all__ = ["Autopilot", "AutopilotError", "Telemetry", "route_mavsdk_logs"]
 
@@ -76,6 +77,7 @@ class Autopilot:
         self._mavsdk: Mavsdk | None = None
         self._action: ActionAsync | None = None
         self._telemetry: TelemetryAsync | None = None
+        self._safety: VehicleSafety | None = None
         self._tasks: set[asyncio.Task[None]] = set()
         self._changed = asyncio.Condition()
         self._listeners: list[Callable[[Telemetry], None]] = []
@@ -95,6 +97,7 @@ class Autopilot:
             raise AutopilotError(f"no autopilot answered on {self.url} within {timeout_s:.0f} s")
         self._action = ActionAsync(system)
         self._telemetry = telemetry = TelemetryAsync(system)
+        self._safety = VehicleSafety(system, sysid=self.sysid, compid=self.compid)
         self.telemetry.connected = True
         self._own(self._follow(system.is_connected_state(), self._on_connected))
         self._own(self._follow(telemetry.subscribe_position(), self._on_position))
@@ -122,10 +125,19 @@ class Autopilot:
         self._tasks.clear()
         # Plugins before the instance, one after the other on one thread: a plugin left to
         # the garbage collector can be destroyed while the instance is, which aborts.
-        doomed = [p for p in (self._telemetry, self._action, self._mavsdk) if p is not None]
-        self._telemetry = self._action = self._mavsdk = None
+        safety = self._safety.plugins() if self._safety is not None else []
+        doomed = [*safety, *(p for p in (self._telemetry, self._action, self._mavsdk)
+                             if p is not None)]
+        self._telemetry = self._action = self._mavsdk = self._safety = None
         if doomed:
             await asyncio.get_running_loop().run_in_executor(None, _destroy_in_order, doomed)
+
+    @property
+    def safety(self) -> VehicleSafety:
+        """Parameters, geofence and rally points (`agent.preflight.SafetyLink`)."""
+        if self._safety is None:
+            raise AutopilotError("autopilot not connected")
+        return self._safety
 
     def on_update(self, listener: Callable[[Telemetry], None]) -> None:
         """Call `listener` (on the event loop) after every telemetry update."""

@@ -131,6 +131,12 @@ class ServiceSettings(_Table):
     on_stop: Literal["land", "rtl", "hand-off"] = "land"
 
 
+class PreflightSettings(_Table):
+    """`accept`: failsafe parameters whose refusal the integrator takes on (a warning then)."""
+
+    accept: list[str] = msgspec.field(default_factory=list)
+
+
 class AgentConfig(_Table):
     drone_id: DroneId
     fleet_id: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")]
@@ -145,6 +151,7 @@ class AgentConfig(_Table):
     auction: AuctionSettings = msgspec.field(default_factory=AuctionSettings)
     mission: MissionSettings = msgspec.field(default_factory=MissionSettings)
     service: ServiceSettings = msgspec.field(default_factory=ServiceSettings)
+    preflight: PreflightSettings = msgspec.field(default_factory=PreflightSettings)
 
     def camera_model(self) -> CameraModel | None:
         """The drone's camera model (see CameraConfig), checked when the config loads."""
@@ -245,6 +252,12 @@ def _check_semantics(cfg: AgentConfig) -> None:
     if unknown_kinds:
         raise ConfigError(f"quality: unknown table(s) {clip(sorted(unknown_kinds))}; "
                           "use rgb or thermal")
+    from agent.failsafe_rules import FAILSAFE_PARAMS
+
+    unknown_params = [n for n in cfg.preflight.accept if n not in FAILSAFE_PARAMS]
+    if unknown_params:
+        raise ConfigError(f"preflight.accept: {clip(unknown_params[0])} is not a parameter the "
+                          f"pre-flight judges ({', '.join(FAILSAFE_PARAMS)})")
     _check_quality(cfg)
     _check_paths(cfg)
 

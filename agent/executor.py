@@ -38,6 +38,7 @@ from agent.config import AgentConfig
 from agent.kb.facts import DroneFact, Facts
 from agent.kb.store import KnowledgeBase
 from agent.pass_pilot import PassPilot
+from agent.preflight import Preflight, PreflightRefused
 from agent.sync import MissionSync
 from agent.vehicle import AutopilotError, Vehicle
 from agent.work import BATTERY_LANDING_MARGIN_S, route_seconds
@@ -74,6 +75,7 @@ class MissionExecutor:
         self, *, config: AgentConfig, vehicle: Vehicle, kb: KnowledgeBase,
         sync: MissionSync, capture: CapturePipeline, incarnation: int,
         on_state: Callable[[str], None], clock: Clock = SYSTEM_CLOCK,
+        preflight: Preflight | None = None,
     ) -> None:
         self.config = config
         self.drone_id = config.drone_id
@@ -84,6 +86,7 @@ class MissionExecutor:
         self.incarnation = incarnation
         self.on_state = on_state
         self.clock = clock
+        self.preflight = preflight
         self.state = "idle"
         self.inspected = 0
         self.rejected = 0
@@ -171,11 +174,14 @@ class MissionExecutor:
     async def _step(self) -> None:
         route = self.route()
         telemetry = self.vehicle.telemetry
+        if not await self._cleared(arming=bool(route) and not telemetry.in_air):
+            await self._wait_change(self.wall(IDLE_RECHECK_S))
+            return
         if not route:
             if telemetry.in_air:
                 await self._return_and_land()
             else:
-                self._set_state(self._resting_state())
+                self._set_state(self.resting_state())
             await self._wait_change(self.wall(IDLE_RECHECK_S))
             return
         target = route[0]
@@ -190,10 +196,27 @@ class MissionExecutor:
         elif await self._fly_to(target):
             await self._inspect(target)
 
-    def _resting_state(self) -> str:
+    async def _cleared(self, *, arming: bool) -> bool:
+        """The mission's geofence and rally points are on the vehicle and its failsafes do not
+        fight the agent (`agent.preflight`); else this drone hands its work off (False)."""
+        state = self.kb.state
+        if self.preflight is None or state.spec is None or state.retired(self.drone_id):
+            return True
+        try:
+            await self.preflight.prepare(state.spec, arming=arming)
+        except PreflightRefused as exc:
+            self._log.error("preflight_refused", reason=str(exc))
+            await self.retire(str(exc))
+            self._set_state(self.resting_state())
+            return False
+        return True
+
+    def resting_state(self) -> str:
+        """What the drone does while it flies nothing (a pre-flight refusal included)."""
         state = self.kb.state
         if state.spec is None:
-            return "idle"
+            refusal = self.preflight.refusal if self.preflight is not None else ""
+            return f"idle; refusing to fly: {refusal}" if refusal else "idle"
         reason = state.retired(self.drone_id)
         if reason:
             return f"retired: {reason}"
@@ -340,7 +363,7 @@ class MissionExecutor:
             if self.clock.monotonic() > deadline:
                 raise AutopilotError("return to launch: still in the air")
             await self._vehicle_or_change(lambda: not telemetry.in_air)
-        self._set_state(self._resting_state())
+        self._set_state(self.resting_state())
 
     # -- watching the vehicle ---------------------------------------------------------------
 

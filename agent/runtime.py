@@ -37,6 +37,7 @@ from agent.fleet import FleetView
 from agent.kb.store import KnowledgeBase
 from agent.messages import MissionAbort
 from agent.policy import PolicySettings, Stranded
+from agent.preflight import Preflight, PreflightRefused
 from agent.presence import Presence
 from agent.service.notify import SystemdNotifier
 from agent.sync import MissionSync
@@ -159,9 +160,12 @@ class Behaviours:
             agent.thresholds, agent.capture_pool, model=config.camera_model(),
             thumbnails=RejectThumbnails(node.client(), agent.capture_pool),
         )
+        self.preflight = Preflight(autopilot.safety, lambda: autopilot.telemetry,
+                                   accepted=config.preflight.accept, drone_id=config.drone_id)
         self.executor = MissionExecutor(
             config=config, vehicle=autopilot, kb=kb, sync=self.sync, capture=pipeline,
             incarnation=agent.incarnation, on_state=self._on_executor_state,
+            preflight=self.preflight,
         )
         self.track = TrackRecorder(agent.data_dir, autopilot, config.time_scale)
         self.presence = Presence(
@@ -185,8 +189,18 @@ class Behaviours:
     def _on_stranded(self, _stranded: Stranded | None) -> None:
         self.agent.on_state(self._describe())
 
+    async def _first_check(self) -> None:
+        """The failsafe parameters judged at start-up, so a crew sees a refusal before any
+        mission (the state line says it; every take-off checks again)."""
+        try:
+            await self.preflight.check(self.kb.state.spec)
+        except PreflightRefused as exc:
+            self.agent.log.error("preflight_unavailable", error=str(exc))
+        self.agent.on_state(self.executor.resting_state())
+
     async def run(self, stop: asyncio.Event) -> None:
         agent = self.agent
+        await self._first_check()
         await self.sync.start()
         await self.behaviour.start()
         executor = asyncio.create_task(self.executor.run(), name="executor")

@@ -18,13 +18,15 @@ import asyncio
 import heapq
 import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from agent.clock import wait_event
+from agent.failsafe_rules import RECOMMENDED
+from agent.kb.safety import SafetyVolumes
 from agent.vehicle import AutopilotError, Telemetry
 from auction.geo import LocalFrame
 
@@ -357,6 +359,39 @@ class FakeVehicle:
         t.abs_alt_m = t.home_abs_alt_m + t.rel_alt_m
         t.updated_at = self.clock.monotonic()
         self._changed.set()
+
+
+FAKE_PARAMS: dict[str, float] = {**RECOMMENDED, "GF_MAX_HOR_DIST": 0.0, "GF_MAX_VER_DIST": 0.0,
+                                  "COM_OF_LOSS_T": 1.0, "RTL_RETURN_ALT": 30.0}
+"""A complete failsafe set the pre-flight accepts (the recommended one)."""
+
+
+class FakeSafety:
+    """The safety side of a FakeVehicle (`agent.preflight.SafetyLink`): parameters from
+    `params` (a name missing reads as None), uploads recorded in the vehicle's `commands`
+    (`upload_fence N`, `upload_rally N`, N items) so a test sees their order against `arm`."""
+
+    def __init__(self, vehicle: FakeVehicle, params: dict[str, float] | None = None) -> None:
+        self.vehicle = vehicle
+        self.params = dict(FAKE_PARAMS if params is None else params)
+        self.fence = SafetyVolumes()
+        self.rally = SafetyVolumes()
+        self.reads = 0
+
+    async def read_parameters(self, types: Mapping[str, str]) -> dict[str, float | None]:
+        self.reads += 1
+        return {name: self.params.get(name) for name in types}
+
+    async def upload_fence(self, volumes: SafetyVolumes) -> None:
+        self.vehicle._command(f"upload_fence {volumes.fence_items}", "upload_fence")
+        self.fence = volumes
+
+    async def upload_rally(self, volumes: SafetyVolumes) -> None:
+        self.vehicle._command(f"upload_rally {len(volumes.rally)}", "upload_rally")
+        self.rally = volumes
+
+    async def fence_areas(self) -> int:
+        return len(self.fence.areas())
 
 
 def distance_m(a: tuple[float, float], b: tuple[float, float]) -> float:
