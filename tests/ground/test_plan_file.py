@@ -69,7 +69,7 @@ def test_qgroundcontrol_plan_waypoints(tmp_path: Path) -> None:
     got = read_plan(_write(tmp_path, "m.plan", plan))
     assert [(p.id, p.lat, p.lon, p.alt_m) for p in got] == [("wp2", 47.5, 8.5, 25.0)]
     items.append({"type": "ComplexItem", "complexItemType": "survey"})
-    with pytest.raises(PlanError, match="mission item 2: complex items"):
+    with pytest.raises(PlanError, match=r"mission item 2 \(survey\): has no Transect"):
         read_plan(_write(tmp_path, "m2.plan", plan))
 
 
