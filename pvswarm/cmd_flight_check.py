@@ -1,8 +1,12 @@
 """`pvswarm flight-check`: fly one vehicle through a short MAVSDK mission and report each step.
 
-Connect, wait for health, arm, take off, fly a 4-waypoint mission, land. With `--autopilot URL`
-it flies whatever answers there (PX4 SITL, a real drone: be careful); without, it starts a
-stub autopilot on free loopback ports with time acceleration and flies that.
+Connect, wait for health, read and judge the failsafe parameters a companion-led mission
+depends on (`agent.failsafe_rules`: one line per parameter; a set the agent would refuse to
+arm with fails the check before anything arms), arm, take off, fly a 4-waypoint mission, land.
+With `--autopilot URL` it flies whatever answers there (PX4 SITL, a real drone: be careful);
+without, it starts a stub autopilot on free loopback ports with time acceleration and the
+recommended failsafe set (or `--params FILE`) and flies that. `--failsafes-only` stops after
+the parameter report.
 """
 
 from __future__ import annotations
@@ -14,8 +18,10 @@ import json
 import math
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import AsyncIterator, Iterator
+from pathlib import Path
 from typing import Any
 
 import structlog
@@ -26,6 +32,7 @@ log = structlog.get_logger()
 
 AUTOPILOT_TYPE_WAIT_S = 15.0
 AUTOPILOT_TYPE_POLL_S = 0.05
+MAVSDK_SYSID, MAVSDK_COMPID = 245, 190
 
 
 def add_parser(subparsers: Any) -> None:
@@ -52,6 +59,11 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--timeout", type=float, default=180.0, help="give up after this many wall seconds"
     )
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="parameter file the self-started stub starts with (QGC .params; "
+                        "default: the recommended failsafe set)")
+    p.add_argument("--failsafes-only", action="store_true",
+                   help="report the failsafe parameters and stop (nothing arms)")
     p.set_defaults(handler=run)
 
 
@@ -107,6 +119,19 @@ def _autopilot(args: argparse.Namespace, report: Report) -> Iterator[str]:
         "--local-port",
         "0",
     ]
+    if args.params is not None:
+        cmd += ["--params", str(args.params)]
+        yield from _stub(cmd, args, report, port)
+        return
+    from agent.failsafe_rules import params_file
+
+    with tempfile.TemporaryDirectory(prefix="pvswarm-flight-check-") as work:
+        recommended = Path(work) / "px4-failsafe.params"
+        recommended.write_text(params_file())
+        yield from _stub([*cmd, "--params", str(recommended)], args, report, port)
+
+
+def _stub(cmd: list[str], args: argparse.Namespace, report: Report, port: int) -> Iterator[str]:
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None
@@ -143,7 +168,7 @@ async def _fly(url: str, args: argparse.Namespace, report: Report) -> int:
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
     from mavsdk.plugins.mission import MissionItem, MissionPlan
 
-    async with Mavsdk(Configuration.create_manual(245, 190, True)) as mavsdk:
+    async with Mavsdk(Configuration.create_manual(MAVSDK_SYSID, MAVSDK_COMPID, True)) as mavsdk:
         await mavsdk.add_any_connection(url)
         report.step(f"MAVSDK {await mavsdk.version()} listening on {url}")
         system = await mavsdk.first_autopilot(timeout_s=30.0)
@@ -172,6 +197,13 @@ async def _fly(url: str, args: argparse.Namespace, report: Report) -> int:
             f"home {home.latitude_deg:.6f}, {home.longitude_deg:.6f}, "
             f"{home.absolute_altitude_m:.1f} m AMSL"
         )
+        refused = await _failsafes(system, args, report)
+        if refused:
+            report.step(f"FAILED: the agent would not arm this vehicle: {refused}")
+            return 1
+        if args.failsafes_only:
+            report.step("failsafe check passed")
+            return 0
         battery = await _first(telemetry.subscribe_battery())
         start_pct = battery.remaining_percent
 
@@ -234,6 +266,20 @@ async def _fly(url: str, args: argparse.Namespace, report: Report) -> int:
         report.step(f"disarmed; battery {start_pct:.1f} % -> {battery.remaining_percent:.1f} %")
         report.step("flight check passed")
     return 0
+
+
+async def _failsafes(system: Any, args: argparse.Namespace, report: Report) -> str:
+    """Read and judge the failsafe parameters, one report line each; the refusal ('' if none)."""
+    from agent.failsafe_rules import FAILSAFE_PARAMS, MissionContext, assess, refusal_text
+    from agent.vehicle_safety import VehicleSafety
+
+    safety = VehicleSafety(system, sysid=MAVSDK_SYSID, compid=MAVSDK_COMPID)
+    values = await safety.read_parameters(FAILSAFE_PARAMS)
+    reach = math.hypot(args.side, args.side)
+    findings = assess(values, MissionContext(farthest_m=reach, highest_m=args.altitude))
+    for finding in findings:
+        report.step(f"failsafe {finding.line()}")
+    return refusal_text(findings)
 
 
 def _offset(lat: float, lon: float, north_m: float, east_m: float) -> tuple[float, float]:

@@ -16,6 +16,7 @@ from agent.failsafe_rules import (
 )
 from agent.testing import FAKE_PARAMS
 from mavlink_sim.params import ParamStore, read_param_file
+from tests.support import REPO_ROOT
 
 WITH_FENCE = MissionContext(fence=True, farthest_m=300.0, highest_m=32.5)
 
@@ -76,3 +77,8 @@ def test_the_recommended_file_loads_on_a_px4_and_sets_every_recommended_value() 
     loaded = read_param_file(params_file(), "recommended")
     assert loaded == {name: float(value) for name, value in RECOMMENDED.items()}
     ParamStore(loaded)  # every value is one PX4 v1.16 accepts
+
+
+def test_the_documented_parameter_file_is_the_recommended_set() -> None:
+    documented = REPO_ROOT / "deploy" / "examples" / "px4-failsafe.params"
+    assert documented.read_text() == params_file()

@@ -134,6 +134,19 @@ def test_bad_stub_arguments_exit_2_with_a_clear_message(args, complaint, capsys)
     assert complaint in capsys.readouterr().err
 
 
+def test_flight_check_fails_a_vehicle_the_agent_would_not_arm_naming_the_parameter(tmp_path):
+    params = tmp_path / "px4-defaults.params"
+    params.write_text("NAV_DLL_ACT=0\n")
+    result = subprocess.run(
+        [sys.executable, "-m", "pvswarm", "flight-check", "--speedup", "20", "--params",
+         str(params), "--failsafes-only"],
+        capture_output=True, text=True, timeout=60, cwd=REPO_ROOT, check=False,
+    )
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "FAILED: the agent would not arm this vehicle: NAV_DLL_ACT = 0: refuse" in result.stdout
+    assert "armed" not in result.stdout.replace("would not arm", "")
+
+
 @pytest.mark.slow
 def test_flight_check_flies_a_self_started_stub_and_reports_every_step():
     result = subprocess.run(
@@ -150,6 +163,8 @@ def test_flight_check_flies_a_self_started_stub_and_reports_every_step():
         "started stub autopilot",
         "connected: system 1, autopilot PX4",
         "health all ok",
+        "failsafe NAV_DLL_ACT = 2: ok",
+        "failsafe GF_ACTION = 3: ok",
         "armed",
         "reached takeoff altitude",
         "mission progress 4/4",
