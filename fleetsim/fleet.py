@@ -20,6 +20,7 @@ from pathlib import Path
 
 import structlog
 
+from agent.failsafe_rules import params_file
 from fleetsim.ports import free_loopback_port
 from survey.camera import PRESETS, CameraModel
 
@@ -98,6 +99,9 @@ class FleetOptions:
     agents: AgentSettings = field(default_factory=AgentSettings)
     autopilots: tuple[str, ...] = ()
     gossip: bool = True
+    vehicle_params: dict[str, Path] = field(default_factory=dict)
+    """Per drone id, a parameter file its stub starts with instead of the recommended
+    failsafe set (`agent.failsafe_rules.RECOMMENDED`)."""
 
 
 class SimFleet:
@@ -115,6 +119,7 @@ class SimFleet:
                 free_loopback_port(), free_loopback_port(),
             )
         self.zenoh_config = work / "zenoh-sim.json5"
+        self.params_file = work / "px4-failsafe.params"
         self._drains: set[asyncio.Task[None]] = set()
 
     @property
@@ -126,6 +131,7 @@ class SimFleet:
         self.work.mkdir(parents=True, exist_ok=True)
         self.secret_file.write_text(secrets.token_hex(32))
         os.chmod(self.secret_file, 0o600)
+        self.params_file.write_text(params_file())
         # Loopback only; without gossip a node reaches exactly the endpoints it is given.
         self.zenoh_config.write_text(json.dumps({
             "scouting": {"multicast": {"enabled": False},
@@ -193,6 +199,7 @@ on_stranded = "{a.on_stranded}"
             "--mavlink-port", str(drone.mavlink_port - drone.instance), "--local-port", "0",
             "--speedup", f"{self.options.speedup:g}", "--home", f"{lat},{lon},{alt}",
             "--control", str(drone.control_path),
+            "--params", str(self.options.vehicle_params.get(drone.drone_id, self.params_file)),
         ], drone.folder / "stub.log", stdout=asyncio.subprocess.PIPE)
         assert drone.stub.stdout is not None
         try:

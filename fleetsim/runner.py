@@ -33,6 +33,7 @@ from agent import policy
 from agent.capture.sources import write_sim_plant
 from agent.config import load_operator_config
 from agent.kb.facts import CoverageSpec, Facts, MissionSpec, Target
+from agent.kb.safety import SafetyVolumes
 from agent.kb.state import MissionState, WaypointState
 from agent.messages import DroneStatus, FactsReply, FactsUpdate
 from auction.geo import LocalFrame, south_west_corner
@@ -72,6 +73,13 @@ class SimOptions:
     coverage: CoverageSpec | None = None
     plan: CoveragePlan | None = None
     """A coverage plan's passes (the mission's) and the plan (its tables, for the cameras)."""
+    safety: SafetyVolumes | None = None
+    """The plan's geofence and rally points (every drone uploads them before it arms)."""
+    launch: tuple[float, float] | None = None
+    """Where the fleet takes off (a plan's home); None: beside the plant (`launch_point`)."""
+    vehicle_params: dict[str, Path] = field(default_factory=dict)
+    """Per drone id, the parameter file its stub starts with instead of the recommended
+    failsafe set (to see a drone refuse a dangerous one)."""
 
 
 @dataclass
@@ -131,11 +139,11 @@ async def run_simulation(
     live view follows the link inside it)."""
     work = options.out.resolve() / "fleet"
     _clear_previous_run(options.out)
-    launch = launch_point(options.waypoints)
+    launch = options.launch or launch_point(options.waypoints)
     fleet = SimFleet(work, FleetOptions(
         drones=options.drones, speedup=options.speedup, home=(launch[0], launch[1], 50.0),
         agents=options.agents, autopilots=options.autopilots,
-        gossip=not options.partitions,
+        gossip=not options.partitions, vehicle_params=options.vehicle_params,
     ))
     switch = PartitionSwitch({
         d.drone_id: d.zenoh_port for d in sorted(fleet.drones.values(), key=lambda d: d.instance)
@@ -146,7 +154,8 @@ async def run_simulation(
         for drone in fleet.drones.values():
             write_sim_plant(drone.folder, options.plan.frame.origin, tables)
     spec = MissionSpec.create("sim", options.name, time.time(), options.altitude_m,
-                              options.waypoints, coverage=options.coverage)
+                              options.waypoints, coverage=options.coverage,
+                              safety=options.safety)
     run = SimRun(options, fleet, spec, launch)
     run.state = MissionState()
     run.state.merge(Facts(spec.mission_id, spec=spec))

@@ -8,18 +8,25 @@ and a `PassSpec` of the same id (other end, speed, heading, capture spacing and 
 reach) in the spec's `CoverageSpec`, with the plan's camera, GSD and frame origin. The target
 tables stay on the ground side (the report judges coverage from them); a drone judges its
 frames against the passes' cells.
+
+A QGroundControl plan's Survey or Corridor Scan (`ground.plan_survey`) is a coverage plan the
+same way. Whatever the file, the work carries the plan's geofence and rally points, its home
+and its notes (items not flown as written: `ground.plan_contents`); a caller sends nothing
+until `ground.plan_file.flyable` passes it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from agent.kb.facts import CameraSpec, CoverageSpec, Facts, MissionSpec, PassSpec, Target
+from agent.kb.safety import SafetyVolumes
 from agent.kb.state import MissionState
 from agent.work import work_items
 from auction.model import Waypoint
-from ground.plan_file import PlanError, read_plan
+from ground.plan_contents import Home, ItemNote
+from ground.plan_file import PlanError, read_plan_contents
 from survey.files import FileProblem
 from survey.files import read_plan as read_coverage_plan
 from survey.plan_doc import PLAN_MEMBER
@@ -37,6 +44,17 @@ class MissionPlan:
     targets: tuple[Target, ...]
     coverage: CoverageSpec | None = None
     plan: CoveragePlan | None = None
+    safety: SafetyVolumes = field(default_factory=SafetyVolumes)
+    home: Home | None = None
+    notes: tuple[ItemNote, ...] = ()
+
+    @property
+    def refused(self) -> tuple[ItemNote, ...]:
+        return tuple(n for n in self.notes if n.action == "refused")
+
+    @property
+    def has_work(self) -> bool:
+        return bool(self.targets)
 
     @property
     def altitude_m(self) -> float | None:
@@ -88,7 +106,16 @@ def read_mission_plan(path: str | Path) -> MissionPlan:
     """The work of the plan file at `path`; PlanError names the file and what is wrong."""
     p = Path(path)
     if not is_coverage_plan(p):
-        return MissionPlan(tuple(read_plan(p)))
+        contents = read_plan_contents(p)
+        if contents.coverage is None:
+            work = MissionPlan(contents.targets)
+        else:
+            work = coverage_work(contents.coverage)
+            spec_problem = _problem(work)
+            if spec_problem:
+                raise PlanError(f"{p}: the survey's passes: {spec_problem}")
+        return replace(work, safety=contents.safety, home=contents.home,
+                       notes=contents.notes)
     try:
         plan = read_coverage_plan(p)
     except FileProblem as exc:

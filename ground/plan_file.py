@@ -17,14 +17,16 @@ one before anything is sent.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Protocol, TypeVar
 
 import msgspec
 
 from agent.kb.facts import MissionSpec, Target
 from agent.messages import MissionStart
 from bounded import InputError, csv_rows, parse_json, read_text
-from ground.plan_contents import PlanContents
+from ground.plan_contents import ItemNote, PlanContents
 from ground.plan_geojson import read_geojson
 from ground.plan_qgc import read_qgc_plan
 from ground.plan_values import (
@@ -37,8 +39,21 @@ from ground.plan_values import (
     unique,
 )
 
-__all__ = ["MAX_ID_CHARS", "PLAN_LIMITS", "PlanError", "check_sendable", "parse_plan",
-           "parse_plan_contents", "read_plan", "read_plan_contents"]
+SHOWN_REFUSALS = 3
+"""Refused items named in a PlanError's one line (`plan_notes` lists them all)."""
+
+__all__ = [
+    "MAX_ID_CHARS",
+    "PLAN_LIMITS",
+    "PlanError",
+    "check_sendable",
+    "flyable",
+    "parse_plan",
+    "parse_plan_contents",
+    "plan_notes",
+    "read_plan",
+    "read_plan_contents",
+]
 
 
 def read_plan_contents(path: str | Path) -> PlanContents:
@@ -71,27 +86,51 @@ def parse_plan_contents(text: str, suffix: str = "") -> PlanContents:
     return contents
 
 
-def refusal_text(contents: PlanContents) -> str:
-    """Every refused item, one per line ('' when none is)."""
-    return "\n".join(n.line() for n in contents.refused)
+class Reviewed(Protocol):
+    """A plan read for the fleet: its refused items, and whether anything is left to fly."""
+
+    @property
+    def refused(self) -> tuple[ItemNote, ...]: ...
+
+    @property
+    def has_work(self) -> bool: ...
+
+
+R = TypeVar("R", bound=Reviewed)
+
+
+def flyable(contents: R, *, skip_refused: bool = False) -> R:
+    """The contents to send: PlanError naming every refused item and why, unless
+    `skip_refused` (then they are left out) and something is left to fly."""
+    refused = contents.refused
+    if refused and not skip_refused:
+        shown = "; ".join(n.line() for n in refused[:SHOWN_REFUSALS])
+        more = len(refused) - SHOWN_REFUSALS
+        raise PlanError(f"{len(refused)} item(s) cannot be flown: {shown}"
+                        + (f" (and {more} more)" if more > 0 else ""))
+    if not contents.has_work:
+        raise PlanError("nothing in the plan can be flown")
+    return contents
+
+
+def plan_notes(notes: Iterable[ItemNote]) -> list[str]:
+    """One line per item that is not flown as written, for the operator to read."""
+    return [n.line() for n in notes]
 
 
 def read_plan(path: str | Path) -> list[Target]:
     """The waypoints of a plan file; PlanError when it is malformed or any item is refused
     (each named with its reason)."""
     contents = read_plan_contents(path)
-    if contents.refused:
-        raise PlanError(f"{path}: {len(contents.refused)} item(s) cannot be flown: "
-                        + "; ".join(n.line() for n in contents.refused))
-    return list(contents.targets)
+    try:
+        return list(flyable(contents).targets)
+    except PlanError as exc:
+        raise PlanError(f"{path}: {exc}") from None
 
 
 def parse_plan(text: str, suffix: str = "") -> list[Target]:
     """The waypoints of a plan's text (refused items raise PlanError, as read_plan)."""
-    contents = parse_plan_contents(text, suffix)
-    if contents.refused:
-        raise PlanError("; ".join(n.line() for n in contents.refused))
-    return list(contents.targets)
+    return list(flyable(parse_plan_contents(text, suffix)).targets)
 
 
 def check_sendable(spec: MissionSpec, max_payload: int) -> None:

@@ -216,6 +216,7 @@ class MissionProtocol:
         mission_type = self.transfer_type
         self._go_idle()
         self._upload_done = True
+        log.info("plan_stored", mission_type=mission_type, items=len(items))
         return [
             self._ack(sender, M.MAV_MISSION_ACCEPTED, mission_type),
             MissionReplaced(mission_type, start),

@@ -58,6 +58,11 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--objective", choices=["makespan", "total-distance"], default="makespan")
     p.add_argument("--camera", choices=["rgb", "thermal"], default="rgb",
                    help="frame kind of a point mission (a coverage plan's drones fly its camera)")
+    p.add_argument("--skip-refused", action="store_true",
+                   help="fly a plan without the items it says cannot be flown")
+    p.add_argument("--vehicle-params", action="append", default=[], metavar="ID=FILE",
+                   help="drone ID's stub starts with this parameter file (QGC .params or "
+                        "NAME=VALUE lines) instead of the recommended failsafe set")
     p.add_argument("--autopilot", action="append", default=[], metavar="URL",
                    help="use running vehicles (one URL per drone) instead of stubs")
     p.add_argument("--timeout", type=float, default=600.0, help="give up after S wall seconds")
@@ -79,7 +84,7 @@ def _options(args: argparse.Namespace) -> Any:
     from fleetsim.fleet import AgentSettings
     from fleetsim.runner import SimOptions
     from ground.mission_plan import MissionPlan, read_mission_plan
-    from ground.plan_file import PlanError, check_sendable
+    from ground.plan_file import PlanError, check_sendable, flyable
     from ground.pv_layout import pv_plant_layout
     from swarmlink.config import DEFAULT_MAX_PAYLOAD
 
@@ -95,17 +100,23 @@ def _options(args: argparse.Namespace) -> Any:
     if args.autopilot and any(f.kind == "battery" for f in faults):
         raise ValueError("--battery needs stub autopilots (not --autopilot)")
     partitions = [parse_partition(text, ids) for text in args.partition]
+    vehicle_params = _vehicle_params(args.vehicle_params, ids)
     try:
         work = (read_mission_plan(args.plan) if args.plan
                 else MissionPlan(tuple(pv_plant_layout(args.waypoints, args.seed))))
     except PlanError as exc:
         raise ValueError(str(exc)) from None
-    if not work.targets:
-        raise ValueError("the mission has no waypoints")
+    print_plan_notes(work.notes)
+    try:
+        flyable(work, skip_refused=args.skip_refused)
+    except PlanError as exc:
+        hint = "" if args.skip_refused else REFUSED_HINT
+        raise ValueError(f"{args.plan}: {exc}{hint}; nothing was flown") from None
+    launch = (work.home.lat, work.home.lon) if work.home is not None else None
     try:
         check_sendable(MissionSpec.create("sim", "check", 0.0, work.altitude_m or args.altitude,
-                                          work.targets, coverage=work.coverage),
-                       DEFAULT_MAX_PAYLOAD)
+                                          work.targets, coverage=work.coverage,
+                                          safety=work.safety), DEFAULT_MAX_PAYLOAD)
     except PlanError as exc:
         raise ValueError(f"{args.plan or 'the generated plant'}: {exc}") from None
     out = (args.out or Path(tempfile.mkdtemp(prefix="pvswarm-sim-"))).resolve()
@@ -122,7 +133,32 @@ def _options(args: argparse.Namespace) -> Any:
         ),
         name=str(args.plan.name) if args.plan else f"generated plant, seed {args.seed}",
         coverage=work.coverage, plan=work.plan,
+        safety=work.safety, launch=launch, vehicle_params=vehicle_params,
     )
+
+
+REFUSED_HINT = " (--skip-refused flies the rest)"
+
+
+def print_plan_notes(notes: Any) -> None:
+    """Every item of the plan that is not flown as written, one line each, on stderr."""
+    from ground.plan_file import plan_notes
+
+    for line in plan_notes(notes):
+        print(f"plan: {line}", file=sys.stderr)
+
+
+def _vehicle_params(texts: list[str], ids: set[str]) -> dict[str, Path]:
+    out: dict[str, Path] = {}
+    for text in texts:
+        drone, sep, path = text.partition("=")
+        if not sep or drone not in ids:
+            raise ValueError(f"--vehicle-params {text!r}: expected ID=FILE with ID one of the "
+                             f"drones ({', '.join(sorted(ids))})")
+        if not Path(path).is_file():
+            raise ValueError(f"--vehicle-params {text!r}: no such file")
+        out[drone] = Path(path).resolve()
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
