@@ -155,8 +155,16 @@ class Behaviours:
             config=config, kb=kb, sync=self.sync, behaviour=self.behaviour, fleet=self.fleet,
             self_state=me, on_stranded=self._on_stranded,
         )
+        store = CaptureStore(agent.data_dir / "captures")
+
+        def know_mission(_facts: object = None) -> None:
+            if kb.state.spec is not None:
+                store.know_mission(kb.state.spec)
+
+        kb.on_change(know_mission)
+        know_mission()
         pipeline = CapturePipeline(
-            config.drone_id, agent.camera, CaptureStore(agent.data_dir / "captures"),
+            config.drone_id, agent.camera, store,
             agent.thresholds, agent.capture_pool, model=config.camera_model(),
             thumbnails=RejectThumbnails(node.client(), agent.capture_pool),
         )

@@ -9,6 +9,7 @@ import json
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -38,6 +39,17 @@ def add_parser(subparsers: Any) -> None:
                        help="inspection altitude above home for waypoints without one, m "
                             "(a coverage plan flies its own)")
     start.add_argument("--name", default=None, help="mission name (default: the file name)")
+    start.add_argument("--skip-refused", action="store_true",
+                       help="send the plan without the items it says cannot be flown")
+    start.add_argument("--irradiance", type=float, default=None, metavar="W/M2",
+                       help="irradiance in the module plane measured on site (IEC TS 62446-3 "
+                            "wants >= 600 for thermal results)")
+    start.add_argument("--ambient-temp", type=float, default=None, metavar="C",
+                       help="ambient temperature measured on site, °C")
+    start.add_argument("--wind", type=float, default=None, metavar="M/S",
+                       help="wind speed measured on site, m/s")
+    start.add_argument("--no-ask", action="store_true",
+                       help="do not ask for the site conditions not given (asked on a terminal)")
     common(start)
     start.set_defaults(handler=run_start)
 
@@ -89,23 +101,75 @@ def _fail(message: str, code: int = 2) -> NoReturn:
 def run_start(args: argparse.Namespace) -> int:
     from agent.kb.facts import MissionSpec
     from ground.mission_plan import read_mission_plan
-    from ground.plan_file import PlanError, check_sendable
+    from ground.plan_file import PlanError, check_sendable, flyable, plan_notes
 
     try:
         work = read_mission_plan(args.plan)
     except PlanError as exc:
         _fail(f"{exc}; nothing was sent")
+    for line in plan_notes(work.notes):
+        print(f"plan: {line}", file=sys.stderr)
+    try:
+        flyable(work, skip_refused=args.skip_refused)
+    except PlanError as exc:
+        hint = "" if args.skip_refused else " (--skip-refused sends the rest)"
+        _fail(f"{args.plan}: {exc}{hint}; nothing was sent")
     if not 0 < args.altitude <= 120:
         _fail("--altitude must be within (0, 120] m")
+    ask = None if args.no_ask or not sys.stdin.isatty() else input
+    try:
+        conditions = site_conditions(args.irradiance, args.ambient_temp, args.wind, ask)
+    except ValueError as exc:
+        _fail(f"{exc}; nothing was sent")
+    for warning in condition_warnings(conditions):
+        print(f"warning: {warning}", file=sys.stderr)
     link = _operator(args)
     spec = MissionSpec.create(link.fleet_id, args.name or args.plan.name, time.time(),
                               work.altitude_m or args.altitude, work.targets,
-                              coverage=work.coverage)
+                              coverage=work.coverage, safety=work.safety,
+                              conditions=conditions)
     try:
         check_sendable(spec, link.max_payload)
     except PlanError as exc:
         _fail(f"{args.plan}: {exc}; nothing was sent")
     return asyncio.run(_start(link, spec, args.wait))
+
+
+CONDITION_PROMPTS = {"irradiance_w_m2": "irradiance in the module plane, W/m²",
+                     "ambient_temp_c": "ambient temperature, °C", "wind_m_s": "wind speed, m/s"}
+
+
+def site_conditions(irradiance: float | None, ambient_temp: float | None, wind: float | None,
+                    ask: Callable[[str], str] | None = None) -> Any:
+    """The site conditions given (and, with `ask`, those not given asked for; an empty
+    answer is not measured); ValueError names the one out of its range."""
+    import msgspec
+
+    from agent.kb.conditions import SiteConditions
+
+    values: dict[str, float | None] = {"irradiance_w_m2": irradiance,
+                                       "ambient_temp_c": ambient_temp, "wind_m_s": wind}
+    for key, prompt in CONDITION_PROMPTS.items():
+        if values[key] is None and ask is not None:
+            answer = ask(f"{prompt} (empty: not measured): ").strip()
+            try:
+                values[key] = float(answer) if answer else None
+            except ValueError:
+                raise ValueError(f"{prompt}: {answer!r} is not a number") from None
+    try:
+        return msgspec.convert(values, SiteConditions)
+    except msgspec.ValidationError as exc:
+        raise ValueError(f"site conditions: {exc}") from None
+
+
+def condition_warnings(conditions: Any) -> list[str]:
+    """What the operator is told before the mission goes out (IEC TS 62446-3)."""
+    from agent.kb.conditions import MIN_IRRADIANCE_W_M2
+
+    if conditions.too_dark_for_thermal:
+        return [f"irradiance {conditions.irradiance_w_m2:g} W/m² is below "
+                f"{MIN_IRRADIANCE_W_M2:g} W/m²: thermal results will not meet IEC TS 62446-3"]
+    return []
 
 
 async def _start(link: Any, spec: Any, wait_s: float) -> int:

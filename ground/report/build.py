@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ground.report.captures import CaptureSet, Problem, load_captures
-from ground.report.conditions import Conditions
+from ground.report.conditions import Conditions, mission_conditions
 from ground.report.coverage import CoverageResult, measure_captures
 from ground.report.kml import to_kml
 from ground.report.layers import footprint_features, gap_features, route_features, to_geojson
@@ -123,6 +123,10 @@ def write_report(captures_dir: Path, out: Path, *, plan: CoveragePlan | None = N
     out.mkdir(parents=True, exist_ok=True)
     captures = load_captures(captures_dir, skip=out)
     problems = list(captures.problems)
+    recorded, unreadable = mission_conditions(captures_dir)
+    problems += [Problem(file, reason) for file, reason in unreadable]
+    if recorded is not None:
+        conditions = recorded.overridden_by(conditions)
     usable = captures.usable
     for capture in usable if plan is not None else ():
         if capture.sidecar.footprint is None:

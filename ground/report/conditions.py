@@ -4,11 +4,14 @@ thermal results do not meet the standard, and the report says so."""
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
+from agent.capture.store import MISSION_FILE
 from agent.kb.conditions import CONDITION_LIMITS as LIMITS
 from agent.kb.conditions import MIN_IRRADIANCE_W_M2, SiteConditions
 
@@ -40,6 +43,12 @@ class Conditions:
         if site is None:
             return None
         return cls(site.irradiance_w_m2, site.ambient_temp_c, site.wind_m_s)
+
+    def overridden_by(self, given: Conditions | None) -> Conditions:
+        """These conditions with every value `given` records in their place."""
+        if given is None:
+            return self
+        return replace(self, **{k: v for k, v in given.to_dict().items() if v is not None})
 
     def to_dict(self) -> dict[str, float | None]:
         return {key: getattr(self, key) for key in LIMITS}
@@ -73,3 +82,25 @@ def conditions_from_mapping(doc: Mapping[str, Any]) -> Conditions:
     if unknown:
         raise ValueError(f"{unknown[0]}: unknown condition (expected {', '.join(LIMITS)})")
     return Conditions(**{key: doc.get(key) for key in LIMITS})
+
+
+def mission_conditions(root: Path) -> tuple[Conditions | None, list[tuple[str, str]]]:
+    """The site conditions the missions under `root` were started with (their
+    `agent.capture.store.MISSION_FILE`), and (file, reason) for each file that cannot be
+    used. Missions with different conditions give none (the report cannot tell which)."""
+    found: set[Conditions] = set()
+    problems = []
+    for path in sorted(root.rglob(MISSION_FILE)):
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            table = doc.get("conditions") if isinstance(doc, dict) else None
+            if table is not None:
+                if not isinstance(table, dict):
+                    raise ValueError("conditions is not an object")
+                found.add(conditions_from_mapping(table))
+        except (OSError, ValueError) as exc:
+            problems.append((str(path), f"mission record unreadable: {exc}"))
+    if len(found) > 1:
+        problems.append((str(root), "the missions were started with different conditions; "
+                                    "give them with the report"))
+    return (next(iter(found)) if len(found) == 1 else None), problems
