@@ -27,8 +27,8 @@ def add_parser(subparsers: Any) -> None:
     run.add_argument("--seed", type=int, default=0, help="layout seed for --random")
     starts = run.add_mutually_exclusive_group()
     starts.add_argument("--launch", metavar="LAT,LON",
-                        help="where every drone starts (default: south-west corner of the "
-                             "waypoints)")
+                        help="where every drone starts (default: the plan's home, else the "
+                             "south-west corner of the waypoints)")
     starts.add_argument("--spread", action="store_true",
                         help="drones start spread over the plant (drone i below waypoint i*M/N), "
                              "as at a re-auction")
@@ -49,6 +49,8 @@ def add_parser(subparsers: Any) -> None:
     run.add_argument("--scope", choices=["orphaned", "remaining"], default="orphaned",
                      help="re-auction scope when a drone dies after agreement")
     run.add_argument("--timeout", type=float, default=120.0, metavar="S")
+    run.add_argument("--skip-refused", action="store_true",
+                     help="allocate a plan without the items it says cannot be flown")
     run.add_argument("--plot", metavar="OUT.png", help="write the route map picture")
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--verbose", action="store_true",
@@ -80,12 +82,13 @@ def _parse_kills(specs: list[str], drones: int) -> list[tuple[str, int | str]]:
 def _run(args: argparse.Namespace) -> int:
     import asyncio
 
+    from agent.kb.facts import UNREACHABLE
     from auction.geo import south_west_corner
     from auction.registry import COSTS, PLUGINS, plugin_for_objective
     from auctionlab.request import RunRequest, fleet_at, fleet_spread
     from auctionlab.runner import run_auction_offline
     from ground.mission_plan import MissionPlan, read_mission_plan
-    from ground.plan_file import PlanError
+    from ground.plan_file import PlanError, flyable, plan_notes
     from ground.pv_layout import pv_plant_layout
 
     if not 1 <= args.drones <= 256:
@@ -95,9 +98,18 @@ def _run(args: argparse.Namespace) -> int:
         return _fail(f"unknown plugin {plugin!r}; known: {', '.join(sorted(PLUGINS))}")
     if args.cost not in COSTS:
         return _fail(f"unknown cost {args.cost!r}; known: {', '.join(sorted(COSTS))}")
+    home = None
     try:
         if args.plan:
             work = read_mission_plan(args.plan)
+            for line in plan_notes(work.notes):
+                print(f"plan: {line}", file=sys.stderr)
+            try:
+                flyable(work, skip_refused=args.skip_refused)
+            except PlanError as exc:
+                hint = "" if args.skip_refused else " (--skip-refused allocates the rest)"
+                return _fail(f"{args.plan}: {exc}{hint}")
+            home = work.home
         else:
             if not 0 <= args.random <= 1500:
                 return _fail("--random must be in 0..1500")
@@ -114,6 +126,8 @@ def _run(args: argparse.Namespace) -> int:
                 raise ValueError
         except ValueError:
             return _fail(f"--launch {args.launch!r}: expected LAT,LON in degrees")
+    elif home is not None:
+        launch = (home.lat, home.lon)
     elif waypoints:
         launch = south_west_corner((w.lat, w.lon) for w in waypoints)
     else:
@@ -142,7 +156,10 @@ def _run(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps(result.to_json()) + "\n")
     else:
         _print_table(result)
-    return 0 if result.converged else 1
+    for waypoint in result.unassigned:
+        print(f"unassigned {waypoint}: {UNREACHABLE} (from {launch[0]:.6f}, {launch[1]:.6f})",
+              file=sys.stderr)
+    return 0 if result.converged and not result.unassigned else 1
 
 
 def _print_table(result: Any) -> None:

@@ -41,6 +41,29 @@ def test_plan_file_with_a_launch_point(capsys: pytest.CaptureFixture[str],
     assert json.loads(capsys.readouterr().out)["waypoints"] == 3
 
 
+def test_a_qgc_plan_is_allocated_from_its_home_and_nothing_is_silently_unassigned(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    def waypoint(jump: int, lat: float, lon: float, alt: float, frame: int = 3) -> object:
+        return {"type": "SimpleItem", "command": 16, "doJumpId": jump, "frame": frame,
+                "params": [0, 0, 0, None, lat, lon, alt]}
+
+    doc = {"fileType": "Plan", "version": 1, "mission": {
+        "plannedHomePosition": [47.397, 8.5455, 488.0],
+        "items": [waypoint(1, 47.4104, 8.5654, 60), waypoint(2, 47.397, 8.5853, 638.0, 0),
+                  waypoint(3, 47.70, 8.5455, 40)]}}
+    plan = tmp_path / "site.plan"
+    plan.write_text(json.dumps(doc))
+    assert main(["auction", "run", "--plan", str(plan), "--drones", "2"]) == 2
+    assert "mission item 1 (wp2): refused: 638 m AMSL is 150.0 m above home" in (
+        capsys.readouterr().err)
+    assert main(["auction", "run", "--plan", str(plan), "--drones", "2", "--skip-refused",
+                 "--json"]) == 1
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["unassigned"] == ["wp3"]
+    assert ("unassigned wp3: no drone can reach it and return with the battery reserve "
+            "(from 47.397000, 8.545500)") in captured.err
+
+
 @pytest.mark.parametrize(("args", "message"), [
     (["--plan", "missing.geojson", "--drones", "2"], "missing.geojson: cannot read"),
     (["--random", "5", "--drones", "0"], "--drones must be in 1..256"),
