@@ -30,6 +30,7 @@ import math
 from collections.abc import Callable
 
 import structlog
+from msgspec import UnsetType
 
 from agent.capture.pipeline import CapturePipeline
 from agent.capture.sources import Shot
@@ -249,7 +250,9 @@ class MissionExecutor:
         waypoint = state.waypoints[target]
         altitude = waypoint.alt_m if waypoint.alt_m is not None else state.spec.altitude_m
         self._set_state(self._progress_text())
-        speed = self.config.flight.cruise_speed_m_s if self._speed is not None else None
+        planned = waypoint.speed_m_s  # the plan's, else back to cruise if it was changed
+        speed = (planned if not isinstance(planned, UnsetType)
+                 else self.config.flight.cruise_speed_m_s if self._speed is not None else None)
         return await self.go(target, waypoint.lat, waypoint.lon, altitude, speed=speed)
 
     async def go(self, target: str, lat: float, lon: float, altitude: float, *,

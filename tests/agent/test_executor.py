@@ -156,3 +156,18 @@ async def test_a_lost_autopilot_link_hands_the_route_off_after_a_while(rig: Rig)
     assert await rig.clock.run_until(lambda: bool(rig.kb.state.retired(ME)))
     assert rig.kb.state.retired(ME) == "autopilot link lost"
     assert rig.clock.monotonic() - lost_at > 5.0
+
+
+async def test_a_leg_with_its_own_speed_is_flown_at_it_and_the_next_at_cruise(
+    tmp_path: Path,
+) -> None:
+    w1, w2 = targets((40, 0), (80, 0))
+    spec = MissionSpec.create("fleet", "speeds", 1.0, 20.0,
+                              (Target(w1.id, w1.lat, w1.lon, speed_m_s=3.0), w2))
+    async with executor_rig(tmp_path, spec, HOME) as rig:
+        await rig.kb.apply(assign_in(spec, ["w1", "w2"]))
+        assert await rig.clock.run_until(lambda: rig.inspected_here() == {"w1", "w2"})
+        legs = [c.split()[0] + (" " + c.split()[1] if c.startswith("speed") else "")
+                for c in rig.vehicle.commands if c.startswith(("goto", "speed"))]
+        cruise = rig.executor.config.flight.cruise_speed_m_s
+        assert legs[:4] == ["goto", "speed 3", "goto", f"speed {cruise:g}"]
