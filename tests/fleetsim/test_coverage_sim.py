@@ -24,7 +24,7 @@ from survey.footprints import polygon_from_ring
 from survey.planner import CoveragePlan
 from tests.agent.plans import small_plan
 from tests.exiftool import read_tags
-from tests.support import ProcessGroup, free_port_block
+from tests.support import REPO_ROOT, ProcessGroup, free_port_block
 
 pytestmark = pytest.mark.slow
 
@@ -124,7 +124,8 @@ def test_the_same_sim_flies_autopilots_started_as_px4_sitl_would_be(
         sys.executable, "-m", "pvswarm", "stub-autopilot", "--count", "2",
         "--mavlink-port", str(base), "--local-port", "0", "--speedup", speedup,
         "--home", f"{lat},{lon},50", "--home", f"{lat},{lon},50",
-    ], stderr=subprocess.DEVNULL)
+        "--params", str(REPO_ROOT / "deploy" / "examples" / "px4-failsafe.params"),
+    ], stderr=subprocess.DEVNULL)  # as a crew loads the recommended failsafes into SITL
     assert vehicles.stdout is not None and vehicles.stdout.readline()  # its ready line
     summary = run_sim(procs, tmp_path / "out", "--drones", "2", "--plan", str(path),
                       "--speedup", speedup, "--autopilot", f"udpin://127.0.0.1:{base}",
