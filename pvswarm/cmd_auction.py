@@ -87,9 +87,10 @@ def _run(args: argparse.Namespace) -> int:
     from auction.registry import COSTS, PLUGINS, plugin_for_objective
     from auctionlab.request import RunRequest, fleet_at, fleet_spread
     from auctionlab.runner import run_auction_offline
-    from ground.mission_plan import MissionPlan, read_mission_plan
-    from ground.plan_file import PlanError, flyable, plan_notes
+    from ground.mission_plan import MissionPlan
+    from ground.plan_file import PlanError
     from ground.pv_layout import pv_plant_layout
+    from pvswarm.plan_input import reviewed_plan
 
     if not 1 <= args.drones <= 256:
         return _fail("--drones must be in 1..256")
@@ -101,14 +102,7 @@ def _run(args: argparse.Namespace) -> int:
     home = None
     try:
         if args.plan:
-            work = read_mission_plan(args.plan)
-            for line in plan_notes(work.notes):
-                print(f"plan: {line}", file=sys.stderr)
-            try:
-                flyable(work, skip_refused=args.skip_refused)
-            except PlanError as exc:
-                hint = "" if args.skip_refused else " (--skip-refused allocates the rest)"
-                return _fail(f"{args.plan}: {exc}{hint}")
+            work = reviewed_plan(args.plan, skip_refused=args.skip_refused)
             home = work.home
         else:
             if not 0 <= args.random <= 1500:

@@ -100,20 +100,13 @@ def _fail(message: str, code: int = 2) -> NoReturn:
 
 def run_start(args: argparse.Namespace) -> int:
     from agent.kb.facts import MissionSpec
-    from ground.mission_plan import read_mission_plan
-    from ground.plan_file import PlanError, check_sendable, flyable, plan_notes
+    from ground.plan_file import PlanError, check_sendable
+    from pvswarm.plan_input import reviewed_plan
 
     try:
-        work = read_mission_plan(args.plan)
+        work = reviewed_plan(args.plan, skip_refused=args.skip_refused)
     except PlanError as exc:
         _fail(f"{exc}; nothing was sent")
-    for line in plan_notes(work.notes):
-        print(f"plan: {line}", file=sys.stderr)
-    try:
-        flyable(work, skip_refused=args.skip_refused)
-    except PlanError as exc:
-        hint = "" if args.skip_refused else " (--skip-refused sends the rest)"
-        _fail(f"{args.plan}: {exc}{hint}; nothing was sent")
     if not 0 < args.altitude <= 120:
         _fail("--altitude must be within (0, 120] m")
     ask = None if args.no_ask or not sys.stdin.isatty() else input

@@ -83,9 +83,10 @@ def _options(args: argparse.Namespace) -> Any:
     from agent.kb.facts import MissionSpec
     from fleetsim.fleet import AgentSettings
     from fleetsim.runner import SimOptions
-    from ground.mission_plan import MissionPlan, read_mission_plan
-    from ground.plan_file import PlanError, check_sendable, flyable
+    from ground.mission_plan import MissionPlan
+    from ground.plan_file import PlanError, check_sendable
     from ground.pv_layout import pv_plant_layout
+    from pvswarm.plan_input import reviewed_plan
     from swarmlink.config import DEFAULT_MAX_PAYLOAD
 
     if args.drones < 1:
@@ -102,16 +103,10 @@ def _options(args: argparse.Namespace) -> Any:
     partitions = [parse_partition(text, ids) for text in args.partition]
     vehicle_params = _vehicle_params(args.vehicle_params, ids)
     try:
-        work = (read_mission_plan(args.plan) if args.plan
+        work = (reviewed_plan(args.plan, skip_refused=args.skip_refused) if args.plan
                 else MissionPlan(tuple(pv_plant_layout(args.waypoints, args.seed))))
     except PlanError as exc:
-        raise ValueError(str(exc)) from None
-    print_plan_notes(work.notes)
-    try:
-        flyable(work, skip_refused=args.skip_refused)
-    except PlanError as exc:
-        hint = "" if args.skip_refused else REFUSED_HINT
-        raise ValueError(f"{args.plan}: {exc}{hint}; nothing was flown") from None
+        raise ValueError(f"{exc}; nothing was flown") from None
     launch = (work.home.lat, work.home.lon) if work.home is not None else None
     try:
         check_sendable(MissionSpec.create("sim", "check", 0.0, work.altitude_m or args.altitude,
@@ -135,17 +130,6 @@ def _options(args: argparse.Namespace) -> Any:
         coverage=work.coverage, plan=work.plan,
         safety=work.safety, launch=launch, vehicle_params=vehicle_params,
     )
-
-
-REFUSED_HINT = " (--skip-refused flies the rest)"
-
-
-def print_plan_notes(notes: Any) -> None:
-    """Every item of the plan that is not flown as written, one line each, on stderr."""
-    from ground.plan_file import plan_notes
-
-    for line in plan_notes(notes):
-        print(f"plan: {line}", file=sys.stderr)
 
 
 def _vehicle_params(texts: list[str], ids: set[str]) -> dict[str, Path]:
