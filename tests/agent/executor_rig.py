@@ -21,8 +21,9 @@ from agent.config import parse_config
 from agent.executor import MissionExecutor
 from agent.kb.facts import AssignmentFact, Facts, MissionSpec
 from agent.kb.store import KnowledgeBase
+from agent.preflight import Preflight
 from agent.sync import MissionSync
-from agent.testing import FakeVehicle, ManualClock, distance_m
+from agent.testing import FakeSafety, FakeVehicle, ManualClock, distance_m
 from quality.synth import Defects, Glare, render
 from survey.camera import CameraModel
 from swarmlink import InProcNetwork
@@ -76,6 +77,7 @@ class Rig:
     captures: Path
     spec: MissionSpec
     published: list[Facts] = field(default_factory=list)
+    safety: FakeSafety | None = None
 
     def route(self) -> list[str]:
         return self.executor.route()
@@ -105,8 +107,10 @@ class Rig:
 @asynccontextmanager
 async def executor_rig(tmp_path: Path, spec: MissionSpec, home: tuple[float, float], *,
                        model: CameraModel | None = None,
-                       config: dict[str, Any] | None = None) -> AsyncIterator[Rig]:
-    """A running executor of drone ME on `spec`, its fake vehicle at `home`."""
+                       config: dict[str, Any] | None = None,
+                       params: dict[str, float] | None = None) -> AsyncIterator[Rig]:
+    """A running executor of drone ME on `spec`, its fake vehicle at `home`; with `params`
+    (failsafe parameters), a pre-flight on the vehicle's FakeSafety."""
     cfg = parse_config({
         "drone_id": ME, "fleet_id": "fleet", "fleet_secret_file": "x",
         "data_dir": str(tmp_path), **(config or {}),
@@ -124,11 +128,15 @@ async def executor_rig(tmp_path: Path, spec: MissionSpec, home: tuple[float, flo
     clock = ManualClock()
     vehicle = FakeVehicle(clock, home=home, speed_m_s=cfg.flight.cruise_speed_m_s)
     states: list[str] = []
+    safety = FakeSafety(vehicle, params) if params is not None else None
+    preflight = (Preflight(safety, lambda: vehicle.telemetry, drone_id=ME)
+                 if safety is not None else None)
     executor = MissionExecutor(config=cfg, vehicle=vehicle, kb=kb, sync=sync,
                                capture=pipeline, incarnation=0, on_state=states.append,
-                               clock=clock)
+                               clock=clock, preflight=preflight)
     await kb.apply(Facts(spec.mission_id, spec=spec))
-    rig = Rig(clock, vehicle, kb, executor, camera, states, captures / spec.mission_id, spec)
+    rig = Rig(clock, vehicle, kb, executor, camera, states, captures / spec.mission_id, spec,
+              safety=safety)
     publish = sync.publish
 
     async def recorded(facts: Facts) -> Facts:
