@@ -8,7 +8,6 @@ terrain-mode items with a null altitude, a speed change, an ROI, a loiter, take-
 from __future__ import annotations
 
 import json
-import math
 from typing import Any
 
 import msgspec
@@ -167,4 +166,18 @@ def test_malformed_items_are_one_line_errors_naming_the_item(change: Any, messag
 def test_a_plan_with_nothing_flyable_says_so() -> None:
     with pytest.raises(PlanError, match="no NAV_WAYPOINT, Survey or Corridor Scan"):
         read_qgc_plan(plan(simple(22, 1, 3, 47.39, 8.54, 30)))
-    assert math.isfinite(HOME[2])
+
+
+def test_the_fixed_wing_test_plans_items_are_refused_or_noted_one_by_one() -> None:
+    doc = plan(simple(16, 1, 3, 47.4104, 8.5654, 100),
+               simple(18, 2, 0, 47.3700, 8.5853, None, p1=2),  # loiter turns, terrain mode
+               simple(16, 3, 10, 47.3700, 8.5455, 100),  # terrain frame
+               simple(31, 4, 3, 47.3700, 8.5056, 80))  # loiter to altitude
+    doc["mission"]["vehicleType"] = 1
+    contents = read_qgc_plan(doc)
+    assert [t.id for t in contents.targets] == ["wp1"]
+    said = notes(contents)
+    assert said["mission"][0] == "ignored" and "vehicle type 1" in said["mission"][1]
+    assert said["mission item 1"][1].startswith("loiter (turns) (command 18)")
+    assert said["mission item 2 (wp3)"][1].startswith("frame 10 (above terrain)")
+    assert said["mission item 3"][1].startswith("loiter to altitude (command 31)")
