@@ -8,7 +8,7 @@ those items out.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Literal
 
 from agent.kb.facts import Target
@@ -57,11 +57,3 @@ class PlanContents:
     @property
     def has_work(self) -> bool:
         return bool(self.targets) or self.coverage is not None
-
-    def refuse(self, ids: dict[str, str]) -> PlanContents:
-        """These contents with the targets `ids` (id -> why) taken out and noted refused."""
-        if not ids:
-            return self
-        notes = [ItemNote(f"waypoint {w}", "refused", why) for w, why in ids.items()]
-        return replace(self, targets=tuple(t for t in self.targets if t.id not in ids),
-                       notes=(*self.notes, *notes))
