@@ -152,10 +152,10 @@ def test_low_battery_hands_off_and_returns(procs: ProcessGroup, tmp_path: Path) 
 def test_an_agent_killed_and_restarted_resumes_from_its_knowledge_base(
     procs: ProcessGroup, tmp_path: Path,
 ) -> None:
-    # The grace (10 s wall here) must outlast the restart, however loaded the machine is; at
+    # The grace (30 s wall here) must outlast the restart, however loaded the machine is; at
     # a fifth of the mission done drone 2 has rows of its cluster left to resume.
     summary = run_sim(procs, tmp_path, *small(tmp_path), "--restart", "2@0.2",
-                      "--partition-grace", "200")
+                      "--partition-grace", "600")
     assert summary["completed"]
     assert summary["waypoints_inspected"] == 12
     assert summary["waypoints_duplicated"] == 0
