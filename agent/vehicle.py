@@ -45,6 +45,11 @@ class Telemetry:
     pitch_deg: float = math.nan
     roll_deg: float = math.nan
     """The vehicle's attitude: compass heading (yaw, [0, 360)), pitch and roll, degrees."""
+    gimbal_pitch_deg: float = math.nan
+    gimbal_yaw_deg: float = math.nan
+    gimbal_roll_deg: float = math.nan
+    """The camera gimbal's attitude in the earth frame as it reports it (pitch -90 = nadir,
+    yaw compass degrees); NaN without a gimbal."""
 
     @property
     def has_position(self) -> bool:

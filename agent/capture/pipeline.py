@@ -97,13 +97,15 @@ def sidecar_meta(drone_id: str, capture_id: str, shot: Shot, *, camera: CameraMo
                  ground: FrameGround | None, report: quality.QualityReport) -> dict[str, Any]:
     """The capture's sidecar fields (`agent.capture.sidecar`), the store adds the rest."""
     yaw = shot.yaw_deg % 360.0 if math.isfinite(shot.yaw_deg) else math.nan
+    camera_yaw = shot.camera_yaw_deg % 360.0 if math.isfinite(shot.camera_yaw_deg) else math.nan
+    roll = shot.gimbal_roll_deg if math.isfinite(shot.gimbal_roll_deg) else 0.0
     return {
         "capture_id": capture_id, "drone_id": drone_id, "waypoint_id": shot.waypoint_id,
         "shot": shot.shot, "at": shot.at, "lat": shot.lat, "lon": shot.lon,
         "rel_alt_m": shot.rel_alt_m, "abs_alt_m": shot.abs_alt_m,
         "flight_yaw_deg": yaw, "flight_pitch_deg": shot.pitch_deg,
         "flight_roll_deg": shot.roll_deg, "gimbal_pitch_deg": shot.gimbal_pitch_deg,
-        "gimbal_roll_deg": 0.0, "gimbal_yaw_deg": yaw, "pose_source": "telemetry",
+        "gimbal_roll_deg": roll, "gimbal_yaw_deg": camera_yaw, "pose_source": shot.pose_source,
         "camera": _camera_info(camera),
         "footprint": ground.footprint if ground else None,
         "gsd_cm": ground.gsd_cm if ground else None,
@@ -139,12 +141,13 @@ class CapturePipeline:
     async def capture(self, mission_id: str, shot: Shot) -> CaptureOutcome:
         capture_id = self._capture_id(shot)
         try:
-            frame = await self.camera.grab(shot)
+            exposure = await self.camera.grab(shot)
         except CameraError as exc:
             self._log.warning("capture_failed", waypoint=shot.waypoint_id, error=str(exc))
             return CaptureOutcome(RejectionFact(
                 shot.waypoint_id, self.drone_id, capture_id, time.time(),
                 (f"camera: {exc}",)), None)
+        frame, shot = exposure.pixels, exposure.shot
         loop = asyncio.get_running_loop()
         kind = self.camera.kind
         try:
@@ -158,8 +161,8 @@ class CapturePipeline:
                             report=report)
         try:
             await loop.run_in_executor(
-                self._executor, self.store.save, mission_id, capture_id, frame, meta
-            )
+                self._executor, self.store.save, mission_id, capture_id, frame, meta,
+                exposure.original)
         except OSError as exc:
             self._log.error("capture_not_saved", capture_id=capture_id, error=str(exc))
         scores = tuple(sorted((k, float(v)) for k, v in report.scores.items()))

@@ -1,4 +1,5 @@
-"""Where frames come from: a simulated camera, a folder a camera tool writes to, or OpenCV.
+"""Where frames come from: a simulated camera or OpenCV (a folder a camera writes to is
+`agent.capture.folder_camera`, a MAVLink camera `agent.capture.mavlink_camera`).
 
 Every source is asked for one frame per shot with `grab(shot)`; blocking work
 (rendering, reading files, talking to a device) runs in the executor it is given,
@@ -10,12 +11,11 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-import time
 import zlib
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import structlog
@@ -30,18 +30,22 @@ from survey.projection import NADIR_DEG, Pose, ground_to_image
 
 log = structlog.get_logger(__name__)
 Frame = NDArray[np.uint8 | np.uint16]
-IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".tif", ".tiff"}
 
 
 class CameraError(RuntimeError):
     """No usable frame could be had for a shot; the message says why."""
 
 
+PoseSource = Literal["telemetry", "camera"]
+
+
 @dataclass(frozen=True)
 class Shot:
     """What a capture is for (the waypoint, and the capture's index along a pass) and the
-    pose when it was triggered: position, the vehicle's attitude (compass yaw, NaN when
-    unknown) and the camera's pitch (-90 = nadir; the camera keeps the vehicle's heading)."""
+    pose of the exposure: position, the vehicle's attitude (compass yaw, NaN when unknown)
+    and the camera's in the earth frame (pitch -90 = nadir; a NaN yaw is the vehicle's, a
+    NaN roll level). `pose_source` says where the pose came from: the telemetry read at
+    the trigger, or the camera's own report of the exposure (CAMERA_IMAGE_CAPTURED)."""
 
     waypoint_id: str
     lat: float
@@ -54,27 +58,52 @@ class Shot:
     roll_deg: float = math.nan
     gimbal_pitch_deg: float = NADIR_DEG
     shot: int | None = None
+    gimbal_yaw_deg: float = math.nan
+    gimbal_roll_deg: float = math.nan
+    pose_source: PoseSource = "telemetry"
 
     @classmethod
     def of(cls, waypoint_id: str, t: Telemetry, at: float, *, shot: int | None = None,
            gimbal_pitch_deg: float = NADIR_DEG) -> Shot:
-        """A shot at the vehicle's current telemetry."""
+        """A shot at the vehicle's current telemetry: the camera's attitude is the gimbal's
+        as it reports it, else `gimbal_pitch_deg` (the setpoint) at the vehicle's heading."""
+        reported = math.isfinite(t.gimbal_pitch_deg)
         return cls(waypoint_id, t.lat, t.lon, t.rel_alt_m, at, t.abs_alt_m, t.heading_deg,
-                   t.pitch_deg, t.roll_deg, gimbal_pitch_deg, shot)
+                   t.pitch_deg, t.roll_deg,
+                   t.gimbal_pitch_deg if reported else gimbal_pitch_deg, shot,
+                   t.gimbal_yaw_deg if reported else math.nan,
+                   t.gimbal_roll_deg if reported else math.nan)
+
+    @property
+    def camera_yaw_deg(self) -> float:
+        """The camera's compass yaw: the gimbal's, else the vehicle's."""
+        return self.gimbal_yaw_deg if math.isfinite(self.gimbal_yaw_deg) else self.yaw_deg
 
     def pose(self, frame: EnuFrame) -> Pose | None:
         """The camera's pose in `frame` (flat ground at height 0), None without a heading."""
-        if not (math.isfinite(self.yaw_deg) and math.isfinite(self.rel_alt_m)):
+        yaw = self.camera_yaw_deg
+        if not (math.isfinite(yaw) and math.isfinite(self.rel_alt_m)):
             return None
         east, north = frame.to_enu(np.array([[self.lon, self.lat]]))[0]
-        return Pose(float(east), float(north), self.rel_alt_m, self.yaw_deg,
-                    self.gimbal_pitch_deg, 0.0)
+        roll = self.gimbal_roll_deg if math.isfinite(self.gimbal_roll_deg) else 0.0
+        return Pose(float(east), float(north), self.rel_alt_m, yaw, self.gimbal_pitch_deg, roll)
+
+
+@dataclass(frozen=True)
+class Exposure:
+    """What a camera gives for a shot: the pixels to score, the shot with the pose to record
+    (the camera's own report of it, where it gives one) and, for a camera that writes its
+    own files, the file as it wrote it (kept as is: never re-encoded)."""
+
+    pixels: Frame
+    shot: Shot
+    original: Path | None = None
 
 
 class Camera(Protocol):
     kind: Kind
 
-    async def grab(self, shot: Shot) -> Frame: ...
+    async def grab(self, shot: Shot) -> Exposure: ...
 
     async def close(self) -> None: ...
 
@@ -211,7 +240,7 @@ class SimCamera:
             raise CameraError(f"sim camera: {exc}") from None
         return frame
 
-    async def grab(self, shot: Shot) -> Frame:
+    async def grab(self, shot: Shot) -> Exposure:
         earlier = self._shots
         self._shots += 1
         seed = zlib.crc32(f"{self._viewpoint}/{shot.waypoint_id}".encode()) ^ self._shots
@@ -224,52 +253,7 @@ class SimCamera:
             return render(self.kind, self.width, self.height, seed=seed, defects=defects)
 
         frame: Frame = await asyncio.get_running_loop().run_in_executor(self._executor, shoot)
-        return frame
-
-    async def close(self) -> None:
-        return None
-
-
-class DirectoryCamera:
-    """Takes the first new image file that appears in a folder after the trigger."""
-
-    def __init__(self, kind: Kind, folder: Path, executor: Executor, timeout_s: float) -> None:
-        self.kind = kind
-        self.folder = folder
-        self._executor = executor
-        self._timeout_s = timeout_s
-        self._seen: set[str] = set(self._listing())
-
-    def _listing(self) -> list[str]:
-        try:
-            return sorted(
-                p.name for p in self.folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES
-            )
-        except OSError as exc:
-            raise CameraError(f"camera folder {self.folder}: {exc.strerror}") from None
-
-    async def grab(self, shot: Shot) -> Frame:
-        from quality.io import read_frame  # OpenCV import only when this source is used
-
-        loop = asyncio.get_running_loop()
-        deadline = time.monotonic() + self._timeout_s
-        while time.monotonic() < deadline:
-            names = await loop.run_in_executor(self._executor, self._listing)
-            fresh = [n for n in names if n not in self._seen]
-            if fresh:
-                self._seen.update(fresh)
-                path = self.folder / fresh[0]
-                await asyncio.sleep(0.2)  # let the writer finish the file
-                try:
-                    decoded = await loop.run_in_executor(
-                        self._executor, read_frame, path, self.kind
-                    )
-                except (OSError, ValueError) as exc:
-                    raise CameraError(str(exc)) from None
-                pixels = decoded.pixels
-                return pixels[..., ::-1].copy() if pixels.ndim == 3 else pixels  # BGR -> RGB
-            await asyncio.sleep(0.1)
-        raise CameraError(f"no new image in {self.folder} within {self._timeout_s:g} s")
+        return Exposure(frame, shot)
 
     async def close(self) -> None:
         return None
@@ -307,8 +291,9 @@ class OpenCVCamera:
             frame = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
         return np.asarray(frame)
 
-    async def grab(self, shot: Shot) -> Frame:
-        return await asyncio.get_running_loop().run_in_executor(self._executor, self._read)
+    async def grab(self, shot: Shot) -> Exposure:
+        frame = await asyncio.get_running_loop().run_in_executor(self._executor, self._read)
+        return Exposure(frame, shot)
 
     async def close(self) -> None:
         if self._capture is not None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -41,14 +43,20 @@ class CaptureStore:
         """Remember `spec` (no I/O): its MISSION_FILE is written with its first capture."""
         self._missions[spec.mission_id] = mission_record(spec)
 
-    def save(self, mission_id: str, capture_id: str, frame: Frame, meta: dict[str, Any]) -> Path:
+    def save(self, mission_id: str, capture_id: str, frame: Frame, meta: dict[str, Any],
+             original: Path | None = None) -> Path:
+        """The frame (encoded and tagged from `meta`, or the camera's own `original` file
+        copied byte for byte, its metadata the camera's) and its sidecar."""
         folder = self.root / mission_id
         folder.mkdir(parents=True, exist_ok=True)
         record = self._missions.get(mission_id)
         if record is not None and not (folder / MISSION_FILE).exists():
             _write_json(folder / MISSION_FILE, record)
         meta = nulls_for_non_finite(meta)
-        path = write_frame(folder, capture_id, frame, {"mission_id": mission_id, **meta})
+        if original is None:
+            path = write_frame(folder, capture_id, frame, {"mission_id": mission_id, **meta})
+        else:
+            path = copy_original(folder, capture_id, original)
         _write_json(folder / f"{capture_id}.json", {"mission_id": mission_id, **meta,
                                                      "file": path.name})
         return path
@@ -59,3 +67,16 @@ def _write_json(path: Path, doc: dict[str, Any]) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(json.dumps(doc, indent=1, sort_keys=True))
     os.replace(tmp, path)
+
+
+def copy_original(folder: Path, capture_id: str, original: Path) -> Path:
+    """`<folder>/<capture_id><the original's suffix>`: the camera's file, copied atomically."""
+    path = folder / f"{capture_id}{original.suffix.lower()}"
+    tmp = folder / f".{capture_id}.{secrets.token_hex(4)}.tmp"
+    try:
+        shutil.copyfile(original, tmp)
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path

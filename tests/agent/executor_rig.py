@@ -15,7 +15,7 @@ from typing import Any
 
 import quality
 from agent.capture.pipeline import CapturePipeline
-from agent.capture.sources import Frame, Shot
+from agent.capture.sources import Exposure, Frame, Shot
 from agent.capture.store import CaptureStore
 from agent.config import parse_config
 from agent.executor import MissionExecutor
@@ -47,11 +47,11 @@ class StillCamera:
         self.defect = "clean"
         self.shots: list[Shot] = []
 
-    async def grab(self, shot: Shot) -> Frame:
+    async def grab(self, shot: Shot) -> Exposure:
         self.shots.append(shot)
         if self.defect not in FRAMES:
             FRAMES[self.defect] = render("rgb", 640, 512, seed=7, defects=DEFECTS[self.defect])
-        return FRAMES[self.defect]
+        return Exposure(FRAMES[self.defect], shot)
 
     async def close(self) -> None:
         return None

@@ -82,9 +82,9 @@ async def test_the_sim_camera_draws_the_plan_tables_where_the_pose_looks(
     write_sim_plant(tmp_path, PLAN.frame.origin, table_outlines(PLAN))
     camera = SimCamera("thermal", 640, 512, pool, viewpoint="1", model=THERMAL,
                        plant_file=tmp_path / SIM_PLANT_FILE)
-    on_rows = await camera.grab(over(0.0, 0.0, yaw=0.0))  # the image's top faces north
-    shifted = await camera.grab(over(0.0, 5.0, yaw=0.0))
-    bare = await camera.grab(over(0.0, 200.0, yaw=0.0))  # beyond the plant: ground only
+    on_rows = (await camera.grab(over(0.0, 0.0, yaw=0.0))).pixels  # the image's top faces north
+    shifted = (await camera.grab(over(0.0, 5.0, yaw=0.0))).pixels
+    bare = (await camera.grab(over(0.0, 200.0, yaw=0.0))).pixels  # beyond the plant: ground only
     assert on_rows.shape == (512, 640) and on_rows.dtype == np.uint16
     warm = float(np.percentile(on_rows, 90)) - float(np.percentile(on_rows, 10))
     assert warm > 3 * (float(np.percentile(bare, 90)) - float(np.percentile(bare, 10)))

@@ -1,9 +1,7 @@
-"""The three capture sources on real files, real OpenCV decoding and the real quality check."""
+"""The sim and OpenCV capture sources on real files, real OpenCV decoding and the real quality check."""
 
 from __future__ import annotations
 
-import asyncio
-import shutil
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -16,15 +14,11 @@ import quality
 from agent.capture.sources import (
     SIM_FAULT_FILE,
     CameraError,
-    DirectoryCamera,
     OpenCVCamera,
     Shot,
     SimCamera,
     schedule_sim_camera_fault,
 )
-from tests.support import REPO_ROOT
-
-REAL_RGB = REPO_ROOT / "data" / "pv-images" / "rgb" / "quadcropper_rgb_000000.jpg"
 
 
 @pytest.fixture
@@ -44,11 +38,11 @@ async def test_sim_frames_depend_on_the_drone_as_well_as_the_waypoint_and_shot(
         return SimCamera("rgb", 320, 256, executor, viewpoint=viewpoint)
 
     first, again, other = camera("1"), camera("1"), camera("2")
-    a = await first.grab(shot())
+    a = (await first.grab(shot())).pixels
     assert a.shape == (256, 320, 3) and a.dtype == np.uint8
-    assert np.array_equal(a, await again.grab(shot()))
-    assert not np.array_equal(a, await other.grab(shot()))
-    assert not np.array_equal(a, await first.grab(shot()))  # the next shot of the same drone
+    assert np.array_equal(a, (await again.grab(shot())).pixels)
+    assert not np.array_equal(a, (await other.grab(shot())).pixels)
+    assert not np.array_equal(a, (await first.grab(shot())).pixels)  # the next shot of the same drone
 
 
 async def test_a_blur_fault_degrades_the_sim_camera_from_the_given_shot(
@@ -57,8 +51,8 @@ async def test_a_blur_fault_degrades_the_sim_camera_from_the_given_shot(
     schedule_sim_camera_fault(tmp_path, "blur", 1)  # as the fleet simulation does
     camera = SimCamera("rgb", 640, 512, executor, fault_file=tmp_path / SIM_FAULT_FILE,
                        viewpoint="3")
-    clean = await camera.grab(shot("B2-R4"))
-    blurred = await camera.grab(shot("B2-R4"))
+    clean = (await camera.grab(shot("B2-R4"))).pixels
+    blurred = (await camera.grab(shot("B2-R4"))).pixels
     assert quality.assess(clean, "rgb").ok
     report = quality.assess(blurred, "rgb")
     assert not report.ok and any("blur" in r for r in report.reasons)
@@ -70,38 +64,8 @@ async def test_an_unreadable_fault_file_is_logged_and_the_frames_stay_clean(
     faults = tmp_path / SIM_FAULT_FILE
     faults.write_text("{not json")
     camera = SimCamera("thermal", 320, 256, executor, fault_file=faults)
-    frame = await camera.grab(shot())
+    frame = (await camera.grab(shot())).pixels
     assert frame.dtype == np.uint16 and frame.shape == (256, 320)
-
-
-async def test_the_directory_source_takes_the_first_new_file_and_ignores_old_ones(
-    executor: ThreadPoolExecutor, tmp_path: Path
-) -> None:
-    shutil.copy(REAL_RGB, tmp_path / "old.jpg")
-    camera = DirectoryCamera("rgb", tmp_path, executor, timeout_s=10.0)
-
-    async def camera_tool_writes() -> None:
-        await asyncio.sleep(0.3)
-        shutil.copy(REAL_RGB, tmp_path / "new.jpg")
-
-    writer = asyncio.create_task(camera_tool_writes())
-    frame = await camera.grab(shot())
-    await writer
-    expected = cv2.imread(str(REAL_RGB))[..., ::-1]
-    assert np.array_equal(frame, expected)  # decoded, and in RGB order
-    with pytest.raises(CameraError, match="no new image"):
-        await DirectoryCamera("rgb", tmp_path, executor, timeout_s=0.3).grab(shot())
-
-
-async def test_the_directory_source_reports_a_corrupt_file_and_a_missing_folder(
-    executor: ThreadPoolExecutor, tmp_path: Path
-) -> None:
-    camera = DirectoryCamera("rgb", tmp_path, executor, timeout_s=5.0)
-    (tmp_path / "broken.jpg").write_bytes(b"\xff\xd8 not a jpeg")
-    with pytest.raises(CameraError, match=r"broken\.jpg"):
-        await camera.grab(shot())
-    with pytest.raises(CameraError, match="camera folder"):
-        DirectoryCamera("rgb", tmp_path / "absent", executor, timeout_s=1.0)
 
 
 async def test_the_opencv_source_reads_a_stream_until_it_ends(
@@ -118,7 +82,7 @@ async def test_the_opencv_source_reads_a_stream_until_it_ends(
 
     camera = OpenCVCamera("rgb", str(video), executor)
     for level in (40, 200):
-        frame = await camera.grab(shot())
+        frame = (await camera.grab(shot())).pixels
         assert frame.shape == (128, 160, 3)
         assert abs(float(frame[..., 0].mean()) - level) < 8  # red first: converted to RGB
         assert float(frame[..., 2].mean()) < 8
