@@ -78,6 +78,8 @@ class Autopilot:
         self._action: ActionAsync | None = None
         self._telemetry: TelemetryAsync | None = None
         self._safety: VehicleSafety | None = None
+        self.system: Any = None
+        """MAVSDK's system of the connected autopilot (for the payload's plugins), or None."""
         self._tasks: set[asyncio.Task[None]] = set()
         self._changed = asyncio.Condition()
         self._listeners: list[Callable[[Telemetry], None]] = []
@@ -95,6 +97,7 @@ class Autopilot:
         system = await self._mavsdk.first_autopilot(timeout_s=timeout_s)
         if system is None:
             raise AutopilotError(f"no autopilot answered on {self.url} within {timeout_s:.0f} s")
+        self.system = system
         self._action = ActionAsync(system)
         self._telemetry = telemetry = TelemetryAsync(system)
         self._safety = VehicleSafety(system, sysid=self.sysid, compid=self.compid)
@@ -129,6 +132,7 @@ class Autopilot:
         doomed = [*safety, *(p for p in (self._telemetry, self._action, self._mavsdk)
                              if p is not None)]
         self._telemetry = self._action = self._mavsdk = self._safety = None
+        self.system = None
         if doomed:
             await asyncio.get_running_loop().run_in_executor(None, _destroy_in_order, doomed)
 

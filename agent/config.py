@@ -68,6 +68,9 @@ class FlightConfig(_Table):
     endurance_s: Annotated[float, msgspec.Meta(gt=0.0, le=36_000.0)] = 1200.0
     capture_hover_s: Annotated[float, msgspec.Meta(ge=0.0, le=60.0)] = 1.0
     battery_check_interval_s: PositiveFloat = 2.0
+    heading_offset_deg: Annotated[float, msgspec.Meta(ge=-180.0, le=180.0)] = 0.0
+    """Added to the row-aligned heading of every pass and point leg (90: the image's long
+    side along the rows instead of across)."""
 
 
 class CameraConfig(_Table):
@@ -75,9 +78,19 @@ class CameraConfig(_Table):
     `height_px`, `pixel_pitch_um`, `focal_mm`, `exposure_ms` with `kind`, as
     `survey.camera` takes them): with a model, each capture records its ground footprint
     and GSD, `kind` and the sim's frame size follow the model. `gimbal_pitch_deg` is the
-    camera's pitch (-90 = nadir) until a gimbal reports its own."""
+    pitch the gimbal is held at (-90 = nadir), recorded as the camera's where no gimbal
+    reports its own.
 
-    source: Literal["sim", "dir", "opencv"] = "sim"
+    `source = "mavlink"` triggers the MAVLink camera of component `camera_component` and
+    takes each frame's pose from its CAMERA_IMAGE_CAPTURED; `images` says where its image
+    bytes come from: `dir` (the folder `path` the camera writes to) or `sim` (rendered at
+    the reported pose). A `dir` folder's file is a trigger's when taken within
+    `match_window_s` of it."""
+
+    source: Literal["sim", "dir", "opencv", "mavlink"] = "sim"
+    images: Literal["sim", "dir"] = "sim"
+    camera_component: Annotated[int, msgspec.Meta(ge=1, le=255)] = 100
+    match_window_s: Annotated[float, msgspec.Meta(gt=0.0, le=60.0)] = 2.0
     kind: Literal["rgb", "thermal"] = "rgb"
     path: str = ""
     width: Annotated[int, msgspec.Meta(ge=32, le=10_000)] = 640
@@ -90,6 +103,11 @@ class CameraConfig(_Table):
     focal_mm: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)] = 0.0
     exposure_ms: Annotated[float, msgspec.Meta(ge=0.0, le=100.0)] = 0.0
     gimbal_pitch_deg: Annotated[float, msgspec.Meta(ge=-90.0, le=0.0)] = -90.0
+
+    @property
+    def reads_folder(self) -> bool:
+        """Frames come from files the camera writes to the folder `path`."""
+        return self.source == "dir" or (self.source == "mavlink" and self.images == "dir")
 
     def model(self) -> CameraModel | None:
         """The camera model, or None when neither a preset nor the keys are given;
@@ -204,7 +222,7 @@ def _check_paths(cfg: AgentConfig) -> None:
     existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
     if existing is not None and not existing.is_dir():
         raise ConfigError(f"data_dir: {clip(str(existing))} is a file, not a folder")
-    if cfg.camera.source == "dir" and not Path(cfg.camera.path).is_dir():
+    if cfg.camera.reads_folder and not Path(cfg.camera.path).is_dir():
         raise ConfigError(f"camera.path: {clip(cfg.camera.path)} is not a folder "
                           "(camera.source = 'dir' takes images from an existing folder)")
 
@@ -241,8 +259,10 @@ def _check_semantics(cfg: AgentConfig) -> None:
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     _check_camera_model(cfg)
-    if cfg.camera.source in ("dir", "opencv") and not cfg.camera.path:
-        raise ConfigError(f"camera.path: required when camera.source = {cfg.camera.source!r}")
+    if (cfg.camera.source == "opencv" or cfg.camera.reads_folder) and not cfg.camera.path:
+        raise ConfigError(f"camera.path: required when camera.source = {cfg.camera.source!r}"
+                          + (" and camera.images = 'dir'" if cfg.camera.source == "mavlink"
+                             else ""))
     from auction.registry import PLUGINS
 
     if cfg.auction.plugin and cfg.auction.plugin not in PLUGINS:
@@ -313,7 +333,7 @@ def parse_config(data: dict[str, Any], *, base_dir: Path | None = None) -> Agent
         if isinstance(swarmlink.get("zenoh_config"), str):
             swarmlink["zenoh_config"] = resolve(swarmlink["zenoh_config"])
         camera = cfg.camera
-        if camera.source == "dir":
+        if camera.reads_folder:
             camera = msgspec.structs.replace(camera, path=resolve(camera.path))
         cfg = msgspec.structs.replace(
             cfg, fleet_secret_file=resolve(cfg.fleet_secret_file), data_dir=resolve(cfg.data_dir),

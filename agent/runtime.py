@@ -14,17 +14,19 @@ import asyncio
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import msgspec
 import structlog
 
 import quality
 from agent import policy
 from agent.autopilot import Autopilot, route_mavsdk_logs
+from agent.capture.folder_camera import DirectoryCamera
+from agent.capture.mavlink_camera import MavlinkCamera
 from agent.capture.pipeline import CapturePipeline
 from agent.capture.sources import (
     SIM_FAULT_FILE,
     SIM_PLANT_FILE,
     Camera,
-    DirectoryCamera,
     OpenCVCamera,
     SimCamera,
 )
@@ -36,6 +38,7 @@ from agent.executor import MissionExecutor
 from agent.fleet import FleetView
 from agent.kb.store import KnowledgeBase
 from agent.messages import MissionAbort
+from agent.payload import MavsdkPayload
 from agent.policy import PolicySettings, Stranded
 from agent.preflight import Preflight, PreflightRefused
 from agent.presence import Presence
@@ -52,15 +55,24 @@ log = structlog.get_logger(__name__)
 MAVSDK_THREADS = 16  # MAVSDK's calls each hold a default-executor thread for up to their timeout
 
 
-def build_camera(config: AgentConfig, executor: ThreadPoolExecutor) -> Camera:
+def build_camera(config: AgentConfig, executor: ThreadPoolExecutor,
+                 payload: MavsdkPayload) -> Camera:
+    """The configured camera; a MAVLink camera's images come from the sim renderer or the
+    camera's folder, given the pose the camera reported."""
     cam = config.camera
+    if cam.source == "mavlink":
+        images = build_camera(msgspec.structs.replace(
+            config, camera=msgspec.structs.replace(cam, source=cam.images)), executor, payload)
+        return MavlinkCamera(payload, images, cam.timeout_s, camera_compid=cam.camera_component,
+                             drone_id=config.drone_id)
     if cam.source == "sim":
         return SimCamera(cam.kind, cam.width, cam.height, executor,
                          fault_file=Path(config.data_dir) / SIM_FAULT_FILE,
                          viewpoint=config.drone_id, model=config.camera_model(),
                          plant_file=Path(config.data_dir) / SIM_PLANT_FILE)
     if cam.source == "dir":
-        return DirectoryCamera(cam.kind, Path(cam.path), executor, cam.timeout_s)
+        return DirectoryCamera(cam.kind, Path(cam.path), executor, cam.timeout_s,
+                               window_s=cam.match_window_s, drone_id=config.drone_id)
     return OpenCVCamera(cam.kind, cam.path, executor)
 
 
@@ -90,7 +102,8 @@ class Agent:
             compid=config.autopilot.mavsdk_compid, drone_id=config.drone_id,
             command_retries=config.autopilot.command_retries,
         )
-        self.camera = build_camera(config, self.capture_pool)
+        self.payload = MavsdkPayload(self.autopilot, drone_id=config.drone_id)
+        self.camera = build_camera(config, self.capture_pool, self.payload)
         self.incarnation = 0
 
     def on_state(self, text: str) -> None:
@@ -113,6 +126,8 @@ class Agent:
             self.on_state("connecting to autopilot")
             await self.autopilot.connect(self.config.autopilot.connect_timeout_s)
             await self.autopilot.wait_healthy(self.config.autopilot.connect_timeout_s)
+            await self.payload.start()
+            await self.payload.hold_gimbal(self.config.camera.gimbal_pitch_deg)
             self.on_state("joining swarm")
             node = SwarmLinkNode(self.swarmlink_config)
             await node.start()
@@ -126,6 +141,7 @@ class Agent:
             if node is not None:
                 await node.stop()
             await self.camera.close()
+            await self.payload.close()
             await self.autopilot.close()
             await self.notifier.stop_watchdog()
             self.capture_pool.shutdown(wait=False)
