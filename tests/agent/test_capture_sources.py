@@ -1,4 +1,4 @@
-"""The sim and OpenCV capture sources on real files, real OpenCV decoding and the real quality check."""
+"""The sim and OpenCV capture sources: real files, real OpenCV decoding, the real quality check."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ async def test_sim_frames_depend_on_the_drone_as_well_as_the_waypoint_and_shot(
     assert a.shape == (256, 320, 3) and a.dtype == np.uint8
     assert np.array_equal(a, (await again.grab(shot())).pixels)
     assert not np.array_equal(a, (await other.grab(shot())).pixels)
-    assert not np.array_equal(a, (await first.grab(shot())).pixels)  # the next shot of the same drone
+    assert not np.array_equal(a, (await first.grab(shot())).pixels)  # its next shot
 
 
 async def test_a_blur_fault_degrades_the_sim_camera_from_the_given_shot(
