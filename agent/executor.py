@@ -36,6 +36,7 @@ from agent.capture.pipeline import CapturePipeline
 from agent.capture.sources import Shot
 from agent.clock import SYSTEM_CLOCK, Clock, first_of, wait_event
 from agent.config import AgentConfig
+from agent.heading import flown_heading, row_headings
 from agent.kb.facts import DroneFact, Facts
 from agent.kb.store import KnowledgeBase
 from agent.pass_pilot import PassPilot
@@ -99,6 +100,7 @@ class MissionExecutor:
         self.changed = asyncio.Event()
         """Set by every change of the knowledge base (a leg in progress re-reads its route)."""
         self._commanded_return = False
+        self._rows: tuple[str, dict[str, float]] = ("", {})
         self._log = log.bind(drone_id=self.drone_id)
         self.pilot = PassPilot(self)
         kb.on_change(lambda _new: self.changed.set())
@@ -253,7 +255,18 @@ class MissionExecutor:
         planned = waypoint.speed_m_s  # the plan's, else back to cruise if it was changed
         speed = (planned if not isinstance(planned, UnsetType)
                  else self.config.flight.cruise_speed_m_s if self._speed is not None else None)
-        return await self.go(target, waypoint.lat, waypoint.lon, altitude, speed=speed)
+        return await self.go(target, waypoint.lat, waypoint.lon, altitude,
+                             heading=self.row_heading(waypoint.row), speed=speed)
+
+    def row_heading(self, row: str) -> float | None:
+        """The heading a point of panel row `row` is flown at (`agent.heading`), None
+        without a row direction."""
+        state = self.kb.state
+        if self._rows[0] != state.mission_id:
+            self._rows = (state.mission_id, row_headings(state.waypoints.values()))
+        heading = self._rows[1].get(row)
+        return None if heading is None else flown_heading(
+            heading, self.config.flight.heading_offset_deg)
 
     async def go(self, target: str, lat: float, lon: float, altitude: float, *,
                   heading: float | None = None, speed: float | None = None) -> bool:

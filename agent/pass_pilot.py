@@ -25,6 +25,7 @@ from agent.capture.pipeline import CaptureOutcome
 from agent.capture.sources import Shot
 from agent.clock import first_of
 from agent.coverage import plan_geometry
+from agent.heading import flown_heading
 from agent.kb.facts import Facts, RejectionFact
 from agent.pass_flight import PassFlight
 from agent.vehicle import AutopilotError, Telemetry
@@ -50,6 +51,8 @@ class PassPilot:
     def __init__(self, executor: MissionExecutor) -> None:
         self.executor = executor
         self.flights = 0
+        self.flying_along = ""
+        """The pass being flown along (from run-up to run-out), empty elsewhere."""
         self._scored = asyncio.Event()
         self._log = log.bind(drone_id=executor.drone_id)
 
@@ -68,17 +71,18 @@ class PassPilot:
         self._log.info("pass_started", waypoint=target, captures=f"{stretch[0]}..{stretch[1]}",
                        reverse=flight.reverse, flight=flight.flight_id)
         lat, lon = flight.geometry.lat_lon(flight.run_up)
-        if not await ex.go(target, lat, lon, flight.altitude_m, heading=flight.heading_deg,
+        heading = flown_heading(flight.heading_deg, ex.config.flight.heading_offset_deg)
+        if not await ex.go(target, lat, lon, flight.altitude_m, heading=heading,
                            speed=ex.config.flight.cruise_speed_m_s):
             return
-        await self._along(flight, target)
+        await self._along(flight, target, heading)
 
-    async def _along(self, flight: PassFlight, target: str) -> None:
+    async def _along(self, flight: PassFlight, target: str, heading: float) -> None:
         """The pass itself: shoot at each planned capture, publish what the frames cover."""
         ex = self.executor
         geometry = flight.geometry
         lat, lon = geometry.lat_lon(flight.leg_end)
-        await ex.vehicle.goto(lat, lon, flight.altitude_m, flight.heading_deg)
+        await ex.vehicle.goto(lat, lon, flight.altitude_m, heading)
         await ex.set_speed(flight.speed_m_s)
         telemetry = ex.vehicle.telemetry
         deadline = (ex.clock.monotonic() + ex.wall(
@@ -90,6 +94,7 @@ class PassPilot:
             return flight.along(geometry.enu(telemetry.lat, telemetry.lon))
 
         finished = bad_camera = False
+        self.flying_along = target
         try:
             while True:
                 bad_camera = await self._take_outcomes(flight, shots)
@@ -109,6 +114,7 @@ class PassPilot:
             await self._end_flight(flight, target, shots, shot, finished=finished,
                                    failed=bad_camera)
         finally:
+            self.flying_along = ""
             for task in shots:
                 task.cancel()
 
