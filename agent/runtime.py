@@ -191,7 +191,8 @@ class Behaviours:
             incarnation=agent.incarnation, on_state=self._on_executor_state,
             preflight=self.preflight,
         )
-        self.track = TrackRecorder(agent.data_dir, autopilot, config.time_scale)
+        self.track = TrackRecorder(agent.data_dir, autopilot, config.time_scale,
+                                   work=lambda: self.executor.pilot.flying_along)
         self.presence = Presence(
             drone_id=config.drone_id, incarnation=agent.incarnation, client=self.client, kb=kb,
             sync=self.sync, vehicle=autopilot, executor=self.executor, track=self.track,

@@ -6,6 +6,7 @@ import asyncio
 import csv
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from agent.vehicle import Vehicle
@@ -16,12 +17,15 @@ MIN_STEP_M = 0.5
 
 
 class TrackRecorder:
-    """Appends `time,lat,lon,rel_alt_m,in_air,heading_deg` rows to `<data_dir>/track.csv`
-    while flying, about once per simulated second (the heading shows a pass flown at one)."""
+    """Appends `time,lat,lon,rel_alt_m,in_air,heading_deg,work` rows to
+    `<data_dir>/track.csv` while flying, about once per simulated second: the heading shows
+    a pass flown at one, `work` names the pass being flown along (empty elsewhere)."""
 
-    def __init__(self, data_dir: Path, vehicle: Vehicle, time_scale: float = 1.0) -> None:
+    def __init__(self, data_dir: Path, vehicle: Vehicle, time_scale: float = 1.0,
+                 work: Callable[[], str] = lambda: "") -> None:
         self.path = data_dir / "track.csv"
         self.vehicle = vehicle
+        self.work = work
         self.interval_s = max(MIN_SAMPLE_WALL_S, SAMPLE_SIM_S / time_scale)
         self.distance_m = 0.0
         self._last: tuple[float, float] | None = None
@@ -31,7 +35,8 @@ class TrackRecorder:
         with self.path.open("a", newline="") as handle:
             writer = csv.writer(handle)
             if new:
-                writer.writerow(["time", "lat", "lon", "rel_alt_m", "in_air", "heading_deg"])
+                writer.writerow(["time", "lat", "lon", "rel_alt_m", "in_air", "heading_deg",
+                                 "work"])
             while True:
                 await asyncio.sleep(self.interval_s)
                 t = self.vehicle.telemetry
@@ -46,7 +51,7 @@ class TrackRecorder:
                 self._last = (t.lat, t.lon)
                 heading = f"{t.heading_deg:.1f}" if math.isfinite(t.heading_deg) else ""
                 writer.writerow([f"{time.time():.2f}", f"{t.lat:.7f}", f"{t.lon:.7f}",
-                                 f"{t.rel_alt_m:.1f}", int(t.in_air), heading])
+                                 f"{t.rel_alt_m:.1f}", int(t.in_air), heading, self.work()])
                 handle.flush()
 
 
@@ -64,3 +69,20 @@ def read_track(path: Path) -> list[tuple[float, float]]:
             if math.isfinite(lat) and math.isfinite(lon):
                 points.append((lat, lon))
     return points
+
+
+def read_pass_headings(path: Path) -> list[tuple[str, float]]:
+    """(pass, heading) of each track row flown along a pass with a known heading."""
+    samples: list[tuple[str, float]] = []
+    if not path.exists():
+        return samples
+    with path.open(newline="") as handle:
+        for row in csv.DictReader(handle):
+            work = row.get("work") or ""
+            try:
+                heading = float(row.get("heading_deg") or "nan")
+            except ValueError:
+                continue
+            if work and math.isfinite(heading):
+                samples.append((work, heading))
+    return samples

@@ -16,7 +16,9 @@ recomputed from the captures' sidecars (`coverage_fraction`, `uncovered_m2`, `gs
 `captures_rejected` (frames), `pass_attempts_failed` (flights of a pass that ended with
 cells uncovered) and `refly_flown` (flights of a pass after its first: a gap re-flown, a
 lost or handed-off drone's stretch taken over). A pass is duplicated when two flights shot
-an accepted frame at the same planned capture.
+an accepted frame at the same planned capture. `pass_heading_error_deg` (worst per pass),
+`pass_heading_error_deg_max` and `pass_heading_samples` measure the heading each pass was
+flown at in the drones' tracks (`fleetsim/heading.py`).
 
 Partitions: `waypoints_duplicated` counts waypoints with more than one accepted capture in
 the merged knowledge, whatever caused them; `merge_conflicts` counts waypoints that two
@@ -38,6 +40,7 @@ from typing import Any
 from agent.coverage import from_ranges
 from agent.kb.state import MissionState, WaypointState
 from agent.track import read_track
+from fleetsim.heading import heading_keys
 from fleetsim.runner import MAX_ATTEMPTS, SimRun
 from ground.report import Conditions
 from ground.report import write_report as write_mission_report
@@ -170,6 +173,8 @@ def summarise(run: SimRun) -> dict[str, Any]:
         "knowledge_bases_equal": len(digests) == 1,
         "kb_digest": next(iter(digests)) if len(digests) == 1 else None,
         **(pass_keys(state) if state.passes else {}),
+        **(heading_keys((d.folder / "track.csv" for d in run.fleet.drones.values()), state)
+           if state.passes else {}),
     }
 
 
