@@ -78,9 +78,17 @@ class AgentSettings:
     on_stranded: str = "wait"
     camera_model: CameraModel | None = None
     """The drones' camera (a coverage plan's); None: frames of `camera_kind`, no footprints."""
+    mavlink_camera: bool = False
+    """Shoot through the vehicle's MAVLink camera (poses from its CAMERA_IMAGE_CAPTURED),
+    the sim renderer drawing the image at the reported pose."""
 
     def camera_toml(self) -> str:
-        """The `[camera]` table's lines after `source`."""
+        """The `[camera]` table's lines."""
+        source = ('source = "mavlink"\nimages = "sim"\n' if self.mavlink_camera
+                  else 'source = "sim"\n')
+        return source + self._camera_model_toml()
+
+    def _camera_model_toml(self) -> str:
         model = self.camera_model
         if model is None:
             return f'kind = "{self.camera_kind}"\nwidth = 640\nheight = 512\n'
@@ -164,7 +172,6 @@ zenoh_config = "{self.zenoh_config}"
 lease_ms = 1000
 
 [camera]
-source = "sim"
 {a.camera_toml()}
 [auction]
 scope = "{a.scope}"
@@ -198,7 +205,7 @@ on_stranded = "{a.on_stranded}"
             # instance i sends to BASE + i, as PX4 SITL does
             "--mavlink-port", str(drone.mavlink_port - drone.instance), "--local-port", "0",
             "--speedup", f"{self.options.speedup:g}", "--home", f"{lat},{lon},{alt}",
-            "--control", str(drone.control_path),
+            "--control", str(drone.control_path), *self._stub_camera(),
             "--params", str(self.options.vehicle_params.get(drone.drone_id, self.params_file)),
         ], drone.folder / "stub.log", stdout=asyncio.subprocess.PIPE)
         assert drone.stub.stdout is not None
@@ -210,6 +217,11 @@ on_stranded = "{a.on_stranded}"
             raise RuntimeError(f"stub autopilot of drone {drone.drone_id} exited; "
                                f"see {drone.folder / 'stub.log'}")
         self._drains.add(asyncio.create_task(_drain(drone.stub.stdout)))
+
+    def _stub_camera(self) -> list[str]:
+        """The stub's MAVLink camera presents the drones' camera model, when a preset."""
+        model = self.options.agents.camera_model
+        return ["--camera", model.name] if model and PRESETS.get(model.name) == model else []
 
     async def start_agent(self, drone: SimDrone) -> None:
         drone.agent = await self._spawn(

@@ -63,6 +63,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--vehicle-params", action="append", default=[], metavar="ID=FILE",
                    help="drone ID's stub starts with this parameter file (QGC .params or "
                         "NAME=VALUE lines) instead of the recommended failsafe set")
+    p.add_argument("--mavlink-camera", action="store_true",
+                   help="shoot through each vehicle's MAVLink camera: every frame's pose is its "
+                        "CAMERA_IMAGE_CAPTURED, the image rendered at that pose")
     p.add_argument("--autopilot", action="append", default=[], metavar="URL",
                    help="use running vehicles (one URL per drone) instead of stubs")
     p.add_argument("--timeout", type=float, default=600.0, help="give up after S wall seconds")
@@ -125,6 +128,7 @@ def _options(args: argparse.Namespace) -> Any:
             partition_grace_s=args.partition_grace, scope=args.scope, plugin=args.plugin,
             objective=args.objective, on_stranded=args.on_stranded,
             camera_model=work.plan.camera if work.plan is not None else None,
+            mavlink_camera=args.mavlink_camera,
         ),
         name=str(args.plan.name) if args.plan else f"generated plant, seed {args.seed}",
         coverage=work.coverage, plan=work.plan,
