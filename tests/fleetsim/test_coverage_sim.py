@@ -2,6 +2,9 @@
 processes on loopback, each drone's sim camera drawing the plan's tables (thermal-640 at
 3 cm/px). Small plants (a fixed-tilt block and a tracker block) at a high speed-up keep the
 suite's budget; the full-size example plants are measured by `bench/bench_coverage_flight.py`.
+The fixed-tilt block and the autopilots started separately shoot through the vehicles'
+MAVLink cameras (`--mavlink-camera`): every frame's pose is its CAMERA_IMAGE_CAPTURED.
+Every run's passes are flown at their heading, measured in the flown tracks.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ pytestmark = pytest.mark.slow
 THERMAL = PRESETS["thermal-640"]
 ASKED_GSD_CM = 3.0
 SIM_TIMEOUT_S = 300
+MAX_HEADING_ERROR_DEG = 5.0
 
 
 def fixed_tilt() -> CoveragePlan:
@@ -76,6 +80,7 @@ def coverage_from_sidecars(plan: CoveragePlan, summary: dict[str, Any]) -> float
 
 
 def check_frames_geotags(summary: dict[str, Any]) -> None:
+    """exiftool reads GPS and the drone-dji attitude of every accepted frame, as recorded."""
     accepted = [(p, doc) for p, doc in sidecars(summary) if doc["ok"]]
     tags = read_tags([p.with_name(doc["file"]) for p, doc in accepted])
     for _, doc in accepted:
@@ -83,17 +88,42 @@ def check_frames_geotags(summary: dict[str, Any]) -> None:
         e, n, _ = pymap3d.geodetic2enu(t["Composite:GPSLatitude"], t["Composite:GPSLongitude"],
                                        0.0, doc["lat"], doc["lon"], 0.0)
         assert (e * e + n * n) ** 0.5 < 1.0, doc["file"]
+        # DJI's "+90.00": a string to exiftool, a number once signed negative
+        pitch = float(t["XMP-drone-dji:GimbalPitchDegree"])
+        assert pitch == pytest.approx(doc["gimbal_pitch_deg"], abs=0.01)
+        for tag, key in (("GimbalYawDegree", "gimbal_yaw_deg"),
+                         ("FlightYawDegree", "flight_yaw_deg")):
+            yaw = float(t[f"XMP-drone-dji:{tag}"])
+            assert (yaw - doc[key] + 180) % 360 - 180 == pytest.approx(0.0, abs=0.01)
 
 
-@pytest.mark.parametrize("make_plan", [fixed_tilt, trackers], ids=["fixed-tilt", "trackers"])
+def check_mavlink_camera_poses(summary: dict[str, Any]) -> None:
+    """Every frame's pose is its camera's report, the gimbal as it reported itself: held at
+    the configured nadir."""
+    docs = [doc for _, doc in sidecars(summary)]
+    assert docs and all(doc["pose_source"] == "camera" for doc in docs)
+    assert all(abs(doc["gimbal_pitch_deg"] + 90.0) <= 1.0 for doc in docs)
+
+
+def check_pass_headings(summary: dict[str, Any], plan: CoveragePlan) -> None:
+    """Each pass flown at its row-aligned heading: every track sample along it within 5 deg."""
+    errors = summary["pass_heading_error_deg"]
+    assert set(errors) == {p.id for p in plan.passes}
+    assert summary["pass_heading_samples"] >= 2 * len(plan.passes)
+    assert summary["pass_heading_error_deg_max"] <= MAX_HEADING_ERROR_DEG, errors
+
+
+@pytest.mark.parametrize(("make_plan", "camera"), [(fixed_tilt, ["--mavlink-camera"]),
+                                                   (trackers, [])],
+                         ids=["fixed-tilt-mavlink-camera", "trackers"])
 def test_a_plant_is_covered_despite_a_lost_drone_and_a_blurred_camera(
-    procs: ProcessGroup, tmp_path: Path, make_plan: Any,
+    procs: ProcessGroup, tmp_path: Path, make_plan: Any, camera: list[str],
 ) -> None:
     plan = make_plan()
     path = tmp_path / "plan.geojson"
     write_plan(path, plan)
     summary = run_sim(procs, tmp_path / "out", "--drones", "4", "--plan", str(path),
-                      "--kill", "2@0.4", "--blur", "3@0.3", "--speedup", "10")
+                      "--kill", "2@0.4", "--blur", "3@0.3", "--speedup", "10", *camera)
     assert summary["outcome"] == "complete"
     assert summary["faults_not_applied"] == [] and summary["faults_skipped"] == []
     assert summary["coverage_fraction"] >= 0.999
@@ -108,6 +138,9 @@ def test_a_plant_is_covered_despite_a_lost_drone_and_a_blurred_camera(
     assert summary["knowledge_bases_equal"]
     assert abs(coverage_from_sidecars(plan, summary) - summary["coverage_fraction"]) <= 0.001
     check_frames_geotags(summary)
+    check_pass_headings(summary, plan)
+    if camera:
+        check_mavlink_camera_poses(summary)
     assert Path(summary["map"]).stat().st_size > 10_000
 
 
@@ -129,7 +162,10 @@ def test_the_same_sim_flies_autopilots_started_as_px4_sitl_would_be(
     assert vehicles.stdout is not None and vehicles.stdout.readline()  # its ready line
     summary = run_sim(procs, tmp_path / "out", "--drones", "2", "--plan", str(path),
                       "--speedup", speedup, "--autopilot", f"udpin://127.0.0.1:{base}",
-                      "--autopilot", f"udpin://127.0.0.1:{base + 1}")
+                      "--autopilot", f"udpin://127.0.0.1:{base + 1}", "--mavlink-camera")
     assert summary["outcome"] == "complete"
     assert summary["coverage_fraction"] >= 0.999
     assert summary["waypoints_inspected"] == len(plan.passes)
+    check_mavlink_camera_poses(summary)
+    check_pass_headings(summary, plan)
+    check_frames_geotags(summary)
