@@ -6,6 +6,12 @@ camera's radiometric values unchanged, each with its EXIF and XMP (`agent.captur
 out. It blocks (encoding, disk), so it runs in the capture executor, never on the event
 loop. Meta that is not a valid sidecar still gets its frame written, untagged, with a
 warning: a capture is never lost to its metadata.
+
+`write_original` keeps a camera's own file instead (never re-encoded): a JPEG gains only
+what it lacks, our EXIF when it has none and the drone-dji XMP when it has no XMP
+(`agent.capture.jpeg_segments`: every byte the camera wrote stays); a JPEG whose EXIF has
+no GPS, and any other format, are kept exactly as written, the pose in the sidecar (and the
+report's `geo.txt`).
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from numpy.typing import NDArray
 from PIL import ExifTags, Image, TiffImagePlugin
 
 from agent.capture.geotag import FrameTags, frame_tags
+from agent.capture.jpeg_segments import EXIF_HEADER, XMP_HEADER, add_segments, leading_segments
 from agent.capture.sidecar import Sidecar, SidecarError, parse_sidecar
 
 log = structlog.get_logger(__name__)
@@ -35,6 +42,7 @@ JPEG_FULL_CHROMA = 0
 XMP_TAG = 700
 RGB_CHANNELS = 3
 JPEG_SUFFIX, TIFF_SUFFIX, PNG_SUFFIX = ".jpg", ".tiff", ".png"
+JPEG_SUFFIXES = (".jpg", ".jpeg")
 
 
 @dataclass(frozen=True)
@@ -44,18 +52,22 @@ class EncodedFrame:
     tagged: bool
 
 
+def _exif(tags: FrameTags) -> Image.Exif:
+    exif = Image.Exif()
+    exif.update(tags.ifd0)
+    exif.get_ifd(ExifTags.IFD.Exif).update(tags.exif)
+    exif.get_ifd(ExifTags.IFD.GPSInfo).update(tags.gps)
+    return exif
+
+
 def _jpeg(pixels: NDArray[np.uint8], tags: FrameTags | None) -> bytes:
     image = Image.fromarray(pixels)
     out = io.BytesIO()
     if tags is None:
         image.save(out, "JPEG", quality=JPEG_QUALITY, subsampling=JPEG_FULL_CHROMA)
         return out.getvalue()
-    exif = Image.Exif()
-    exif.update(tags.ifd0)
-    exif.get_ifd(ExifTags.IFD.Exif).update(tags.exif)
-    exif.get_ifd(ExifTags.IFD.GPSInfo).update(tags.gps)
-    image.save(out, "JPEG", quality=JPEG_QUALITY, subsampling=JPEG_FULL_CHROMA, exif=exif,
-               xmp=tags.xmp)
+    image.save(out, "JPEG", quality=JPEG_QUALITY, subsampling=JPEG_FULL_CHROMA,
+               exif=_exif(tags), xmp=tags.xmp)
     return out.getvalue()
 
 
@@ -97,26 +109,73 @@ def encode_frame(frame: NDArray[Any], sidecar: Sidecar | None) -> EncodedFrame:
     return EncodedFrame(_png(frame), PNG_SUFFIX, False)
 
 
-def write_frame(folder: Path, capture_id: str, frame: NDArray[Any],
-                meta: Mapping[str, Any]) -> Path:
-    """Write `<folder>/<capture_id>.<jpg|tiff>` tagged from the sidecar `meta`, atomically;
-    returns its path. OSError when the disk refuses."""
+def _sidecar(capture_id: str, meta: Mapping[str, Any]) -> Sidecar | None:
     try:
-        sidecar: Sidecar | None = parse_sidecar(meta)
+        return parse_sidecar(meta)
     except SidecarError as exc:
         log.warning("frame_not_geotagged", capture_id=capture_id, drone_id=meta.get("drone_id"),
                     reason=str(exc))
-        sidecar = None
-    encoded = encode_frame(frame, sidecar)
-    if sidecar is not None and not encoded.tagged:
-        log.warning("frame_not_geotagged", capture_id=capture_id, drone_id=sidecar.drone_id,
-                    reason=f"a {frame.dtype} frame of shape {frame.shape} is kept as PNG")
-    path = folder / f"{capture_id}{encoded.suffix}"
-    tmp = folder / f".{capture_id}.{secrets.token_hex(4)}.tmp"
+        return None
+
+
+def _write_atomic(path: Path, data: bytes) -> Path:
+    tmp = path.with_name(f".{path.stem}.{secrets.token_hex(4)}.tmp")
     try:
-        tmp.write_bytes(encoded.data)
+        tmp.write_bytes(data)
         os.replace(tmp, path)
     except OSError:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def write_frame(folder: Path, capture_id: str, frame: NDArray[Any],
+                meta: Mapping[str, Any]) -> Path:
+    """Write `<folder>/<capture_id>.<jpg|tiff>` tagged from the sidecar `meta`, atomically;
+    returns its path. OSError when the disk refuses."""
+    sidecar = _sidecar(capture_id, meta)
+    encoded = encode_frame(frame, sidecar)
+    if sidecar is not None and not encoded.tagged:
+        log.warning("frame_not_geotagged", capture_id=capture_id, drone_id=sidecar.drone_id,
+                    reason=f"a {frame.dtype} frame of shape {frame.shape} is kept as PNG")
+    return _write_atomic(folder / f"{capture_id}{encoded.suffix}", encoded.data)
+
+
+def exif_bytes(tags: FrameTags) -> bytes:
+    """The EXIF block of `tags` as an APP1 payload (its "Exif" header included)."""
+    data: bytes = _exif(tags).tobytes()
+    return data if data.startswith(EXIF_HEADER) else EXIF_HEADER + data
+
+
+def original_with_tags(data: bytes, tags: FrameTags) -> tuple[bytes, list[str]]:
+    """A camera's JPEG with what it lacks added (EXIF when it has none, XMP when it has
+    none), and which; ValueError when the bytes are not a JPEG."""
+    leading = leading_segments(data)
+    payloads, added = [], []
+    if not leading.has_exif:
+        payloads.append(exif_bytes(tags))
+        added.append("exif")
+    if not leading.has_xmp:
+        payloads.append(XMP_HEADER + tags.xmp)
+        added.append("xmp")
+    return (add_segments(data, payloads) if payloads else data), added
+
+
+def write_original(folder: Path, capture_id: str, original: Path, shape: tuple[int, ...],
+                   meta: Mapping[str, Any]) -> Path:
+    """Keep the camera's file `original` (of pixel array `shape`) as
+    `<folder>/<capture_id><its suffix>`, atomically, a JPEG with the tags it lacks (see the
+    module docstring). OSError when it cannot be read or written."""
+    data = original.read_bytes()
+    suffix = original.suffix.lower()
+    sidecar = _sidecar(capture_id, meta)
+    added: list[str] = []
+    if sidecar is not None and suffix in JPEG_SUFFIXES:
+        try:
+            data, added = original_with_tags(data, frame_tags(sidecar, shape[1], shape[0]))
+        except ValueError as exc:
+            log.warning("original_kept_untagged", capture_id=capture_id,
+                        drone_id=sidecar.drone_id, reason=str(exc))
+    log.info("original_kept", capture_id=capture_id, drone_id=meta.get("drone_id"),
+             file=original.name, tags_added=added)
+    return _write_atomic(folder / f"{capture_id}{suffix}", data)

@@ -5,14 +5,12 @@ from __future__ import annotations
 
 import json
 import os
-import secrets
-import shutil
 from pathlib import Path
 from typing import Any
 
 import msgspec
 
-from agent.capture.frame_file import write_frame
+from agent.capture.frame_file import write_frame, write_original
 from agent.capture.sidecar import nulls_for_non_finite
 from agent.capture.sources import Frame
 from agent.kb.facts import MissionSpec
@@ -46,7 +44,8 @@ class CaptureStore:
     def save(self, mission_id: str, capture_id: str, frame: Frame, meta: dict[str, Any],
              original: Path | None = None) -> Path:
         """The frame (encoded and tagged from `meta`, or the camera's own `original` file
-        copied byte for byte, its metadata the camera's) and its sidecar."""
+        kept as the camera wrote it: `agent.capture.frame_file.write_original`) and its
+        sidecar."""
         folder = self.root / mission_id
         folder.mkdir(parents=True, exist_ok=True)
         record = self._missions.get(mission_id)
@@ -56,7 +55,8 @@ class CaptureStore:
         if original is None:
             path = write_frame(folder, capture_id, frame, {"mission_id": mission_id, **meta})
         else:
-            path = copy_original(folder, capture_id, original)
+            path = write_original(folder, capture_id, original, frame.shape,
+                                  {"mission_id": mission_id, **meta})
         _write_json(folder / f"{capture_id}.json", {"mission_id": mission_id, **meta,
                                                      "file": path.name})
         return path
@@ -67,16 +67,3 @@ def _write_json(path: Path, doc: dict[str, Any]) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(json.dumps(doc, indent=1, sort_keys=True))
     os.replace(tmp, path)
-
-
-def copy_original(folder: Path, capture_id: str, original: Path) -> Path:
-    """`<folder>/<capture_id><the original's suffix>`: the camera's file, copied atomically."""
-    path = folder / f"{capture_id}{original.suffix.lower()}"
-    tmp = folder / f".{capture_id}.{secrets.token_hex(4)}.tmp"
-    try:
-        shutil.copyfile(original, tmp)
-        os.replace(tmp, path)
-    except OSError:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path

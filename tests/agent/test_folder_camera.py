@@ -1,5 +1,6 @@
 """A camera writing its own files to a folder: each trigger takes the file taken at its time
-(EXIF with a zone, else the file's time), the file kept byte for byte; the rest is logged."""
+(EXIF with a zone, else the file's time), the file kept as written (a JPEG gains only the
+EXIF or XMP it lacks, read back by exiftool); a file fitting no trigger is logged."""
 
 from __future__ import annotations
 
@@ -20,9 +21,11 @@ from PIL import ExifTags, Image
 import quality
 from agent.capture.file_match import CameraFile, FileMatcher
 from agent.capture.folder_camera import DirectoryCamera, exif_taken_at
+from agent.capture.jpeg_segments import SOI, XMP_HEADER, add_segments, app1, leading_segments
 from agent.capture.pipeline import CapturePipeline
 from agent.capture.sources import CameraError, Shot
 from agent.capture.store import CaptureStore
+from tests.exiftool import read_tags
 from tests.support import REPO_ROOT
 
 REAL_RGB = REPO_ROOT / "data" / "pv-images" / "rgb" / "quadcropper_rgb_000000.jpg"
@@ -102,20 +105,40 @@ def test_exif_time_with_a_zone_is_when_the_file_was_taken(tmp_path: Path) -> Non
     assert exif_taken_at(REAL_RGB) is None  # no zone: the file's own time is used
 
 
-async def test_the_stored_frame_is_the_camera_file_byte_for_byte(
+async def test_the_camera_file_is_kept_as_written_gaining_only_the_tags_it_lacks(
     executor: ThreadPoolExecutor, tmp_path: Path
 ) -> None:
     folder = tmp_path / "camera"
     folder.mkdir()
     camera = DirectoryCamera("rgb", folder, executor, timeout_s=5.0)
     now = time.time()
-    written(folder, "IMG_7.jpg", now)
-    store = CaptureStore(tmp_path / "captures")
-    pipeline = CapturePipeline("1", camera, store, quality.defaults("rgb"), executor)
-    outcome = await pipeline.capture("m1", shot(now))
-    stored = tmp_path / "captures" / "m1" / f"{outcome.capture_id}.jpg"
-    assert stored.read_bytes() == REAL_RGB.read_bytes()
+    written(folder, "IMG_7.jpg", now)  # a JPEG with neither EXIF nor XMP
+    tagged = folder / ".tagged"
+    exif = Image.Exif()
+    exif[ExifTags.Base.Model] = "CamX"
+    own_xmp = b"<x:xmpmeta xmlns:x='adobe:ns:meta/'/>"
+    Image.open(REAL_RGB).save(tagged, "JPEG", exif=exif, xmp=own_xmp)
+    pipeline = CapturePipeline("1", camera, CaptureStore(tmp_path / "captures"),
+                               quality.defaults("rgb"), executor)
+    bare = await pipeline.capture("m1", shot(now))
+    os.replace(tagged, folder / "IMG_8.jpg")
+    os.utime(folder / "IMG_8.jpg", (now + 5, now + 5))
+    own = await pipeline.capture("m1", shot(now + 5))
+    stored, stored_own = (tmp_path / "captures" / "m1" / f"{o.capture_id}.jpg"
+                          for o in (bare, own))
+    original = REAL_RGB.read_bytes()
+    data = stored.read_bytes()
+    assert data[leading_segments(data).end:] == original[leading_segments(original).end:]
     assert np.array_equal(cv2.imread(str(stored)), cv2.imread(str(REAL_RGB)))
+    assert stored_own.read_bytes() == (folder / "IMG_8.jpg").read_bytes()  # nothing added
+    tags = read_tags([stored, stored_own])
+    added = tags[stored.name]
+    assert added["Composite:GPSLatitude"] == pytest.approx(37.44, abs=1e-6)
+    assert added["Composite:GPSLongitude"] == pytest.approx(-5.98, abs=1e-6)
+    assert float(added["XMP-drone-dji:GimbalPitchDegree"]) == -90.0
+    assert float(added["XMP-drone-dji:RelativeAltitude"]) == 20.0
+    assert tags[stored_own.name]["IFD0:Model"] == "CamX"
+    assert "Composite:GPSLatitude" not in tags[stored_own.name]  # its EXIF is the camera's
 
 
 async def test_a_corrupt_file_and_a_missing_folder_are_reported(
@@ -127,3 +150,17 @@ async def test_a_corrupt_file_and_a_missing_folder_are_reported(
         await camera.grab(shot(time.time()))
     with pytest.raises(CameraError, match="camera folder"):
         DirectoryCamera("rgb", tmp_path / "absent", executor, timeout_s=1.0)
+
+
+def test_segments_go_after_the_camera_ones_and_bad_jpegs_are_refused() -> None:
+    jfif = b"\xff\xe0\x00\x04ab"
+    rest = b"\xff\xdb\x00\x03q\xff\xd9"
+    data = SOI + jfif + rest
+    assert add_segments(data, [b"Exif\x00\x00MM"]) == SOI + jfif + app1(b"Exif\x00\x00MM") + rest
+    assert leading_segments(add_segments(data, [XMP_HEADER + b"<x/>"])).has_xmp
+    with pytest.raises(ValueError, match="not a JPEG"):
+        leading_segments(b"II*\x00")
+    with pytest.raises(ValueError, match="runs past the end"):
+        leading_segments(SOI + b"\xff\xe1\x40\x00short")
+    with pytest.raises(ValueError, match="does not fit"):
+        app1(b"x" * 70_000)
