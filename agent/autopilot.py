@@ -212,10 +212,18 @@ class Autopilot:
 
     # -- telemetry plumbing -----------------------------------------------------------------
 
-    def _own(self, coro: Awaitable[None]) -> None:
+    def _own(self, coro: Awaitable[None]) -> asyncio.Task[None]:
         task = asyncio.ensure_future(coro)
         self._tasks.add(task)
         task.add_done_callback(self._tasks.discard)
+        return task
+
+    def follow(self, stream: AsyncIterator[Any],
+               apply: Callable[[Any], None]) -> asyncio.Task[None]:
+        """Apply each sample of a MAVSDK stream (another plugin's, on this vehicle) to the
+        telemetry as the autopilot's own streams are, waking `wait_for`; the task is owned
+        here and returned, for its plugin to end it before destroying itself."""
+        return self._own(self._follow(stream, apply))
 
     async def _follow(self, stream: AsyncIterator[Any], apply: Callable[[Any], None]) -> None:
         try:

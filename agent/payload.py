@@ -2,8 +2,9 @@
 commands, every CAMERA_IMAGE_CAPTURED) and its gimbal (gimbal protocol v2: take primary
 control, hold the configured pitch, the reported attitude kept in the telemetry).
 
-It rides on the autopilot's MAVSDK system (`Autopilot.system`) and owns its subscription
-tasks; `close` ends them and destroys its plugins before the autopilot destroys its own.
+It rides on the autopilot's MAVSDK system (`Autopilot.system`), its reports followed by the
+autopilot's telemetry plumbing (`Autopilot.follow`); `close` ends them and destroys its
+plugins before the autopilot destroys its own.
 A vehicle without a gimbal or a camera is told apart from a refusal: no gimbal is logged
 once and the captures record the configured pitch (the setpoint); a refused setpoint (an
 angle beyond the gimbal's limits, control held by another) is logged with the reason.
@@ -13,7 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-from collections.abc import AsyncIterator, Awaitable, Callable
+from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 import structlog
@@ -64,8 +65,9 @@ class MavsdkPayload:
             raise CameraError("payload: the autopilot is not connected")
         self._camera = camera = CameraAsync(system)
         self._gimbal = gimbal = GimbalAsync(system)
-        self._own(self._follow(camera.subscribe_capture_info(), self._on_capture))
-        self._own(self._follow(gimbal.subscribe_attitude(), self._on_gimbal_attitude))
+        self._tasks = {self.autopilot.follow(camera.subscribe_capture_info(), self._on_capture),
+                       self.autopilot.follow(gimbal.subscribe_attitude(),
+                                             self._on_gimbal_attitude)}
 
     # -- camera -----------------------------------------------------------------------------
 
@@ -127,21 +129,6 @@ class MavsdkPayload:
             return
         t = self.autopilot.telemetry
         t.gimbal_yaw_deg, t.gimbal_pitch_deg, t.gimbal_roll_deg = yaw, pitch, roll
-
-    # -- plumbing ---------------------------------------------------------------------------
-
-    def _own(self, coro: Awaitable[None]) -> None:
-        task = asyncio.ensure_future(coro)
-        self._tasks.add(task)
-        task.add_done_callback(self._tasks.discard)
-
-    async def _follow(self, stream: AsyncIterator[Any], apply: Callable[[Any], None]) -> None:
-        try:
-            async for sample in stream:
-                apply(sample)
-        finally:
-            with contextlib.suppress(Exception):
-                await stream.aclose()  # type: ignore[attr-defined]
 
     async def close(self) -> None:
         for task in self._tasks:

@@ -6,7 +6,7 @@ import asyncio
 import csv
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from agent.vehicle import Vehicle
@@ -55,34 +55,42 @@ class TrackRecorder:
                 handle.flush()
 
 
+def _rows(path: Path) -> Iterator[dict[str, str]]:
+    """The rows of a track file (none when there is no file)."""
+    if not path.exists():
+        return
+    with path.open(newline="") as handle:
+        yield from csv.DictReader(handle)
+
+
+def _number(row: dict[str, str], key: str) -> float:
+    """A row's finite number at `key`; ValueError when missing or unreadable."""
+    value = float(row.get(key) or "nan")
+    if not math.isfinite(value):
+        raise ValueError(key)
+    return value
+
+
 def read_track(path: Path) -> list[tuple[float, float]]:
     """The (lat, lon) points of a track file, skipping unreadable rows."""
     points: list[tuple[float, float]] = []
-    if not path.exists():
-        return points
-    with path.open(newline="") as handle:
-        for row in csv.DictReader(handle):
-            try:
-                lat, lon = float(row["lat"]), float(row["lon"])
-            except (KeyError, TypeError, ValueError):
-                continue
-            if math.isfinite(lat) and math.isfinite(lon):
-                points.append((lat, lon))
+    for row in _rows(path):
+        try:
+            points.append((_number(row, "lat"), _number(row, "lon")))
+        except (TypeError, ValueError):
+            continue
     return points
 
 
 def read_pass_headings(path: Path) -> list[tuple[str, float]]:
     """(pass, heading) of each track row flown along a pass with a known heading."""
     samples: list[tuple[str, float]] = []
-    if not path.exists():
-        return samples
-    with path.open(newline="") as handle:
-        for row in csv.DictReader(handle):
-            work = row.get("work") or ""
-            try:
-                heading = float(row.get("heading_deg") or "nan")
-            except ValueError:
-                continue
-            if work and math.isfinite(heading):
-                samples.append((work, heading))
+    for row in _rows(path):
+        work = row.get("work") or ""
+        try:
+            heading = _number(row, "heading_deg")
+        except (TypeError, ValueError):
+            continue
+        if work:
+            samples.append((work, heading))
     return samples
