@@ -35,6 +35,8 @@ log = structlog.get_logger(__name__)
 CAMERA_COMPID = 100  # MAV_COMP_ID_CAMERA
 LATE_S = 10.0
 """A trigger given up on still owns the next report this long (wall)."""
+MIN_ALT_M, MAX_ALT_M = -1000.0, 20_000.0  # what a capture record takes (agent.capture.sidecar)
+MIN_EPOCH_S, MAX_EPOCH_S = 1.0, 1e11
 
 
 @dataclass(frozen=True)
@@ -102,21 +104,25 @@ class ReportMatcher:
 
 
 def shot_from_report(shot: Shot, r: CameraReport) -> Shot:
-    """The shot with the exposure's pose from the camera's report (what it does not know
-    stays the telemetry's)."""
-    def known(value: float, fallback: float) -> float:
-        return value if math.isfinite(value) else fallback
+    """The shot with the exposure's pose from the camera's report; what the report does not
+    know, or gives beyond what a camera can report (a NaN, a latitude past the pole, a time
+    before 1970), stays the telemetry's."""
+    def plausible(value: float, low: float, high: float, fallback: float) -> float:
+        return value if math.isfinite(value) and low <= value <= high else fallback
 
     try:
         yaw, pitch, roll = camera_angles(*r.q)
     except ValueError:
         yaw, pitch, roll = shot.gimbal_yaw_deg, shot.gimbal_pitch_deg, shot.gimbal_roll_deg
-    located = math.isfinite(r.lat) and math.isfinite(r.lon) and (r.lat, r.lon) != (0.0, 0.0)
+    located = (plausible(r.lat, -90.0, 90.0, math.nan), plausible(r.lon, -180.0, 180.0, math.nan))
+    if not all(math.isfinite(v) for v in located) or located == (0.0, 0.0):
+        located = (shot.lat, shot.lon)
     return replace(
-        shot, lat=r.lat if located else shot.lat, lon=r.lon if located else shot.lon,
-        rel_alt_m=known(r.rel_alt_m, shot.rel_alt_m), abs_alt_m=known(r.abs_alt_m, shot.abs_alt_m),
-        at=r.at if r.at > 0 else shot.at, gimbal_yaw_deg=yaw, gimbal_pitch_deg=pitch,
-        gimbal_roll_deg=roll, pose_source="camera")
+        shot, lat=located[0], lon=located[1],
+        rel_alt_m=plausible(r.rel_alt_m, MIN_ALT_M, MAX_ALT_M, shot.rel_alt_m),
+        abs_alt_m=plausible(r.abs_alt_m, MIN_ALT_M, MAX_ALT_M, shot.abs_alt_m),
+        at=plausible(r.at, MIN_EPOCH_S, MAX_EPOCH_S, shot.at), gimbal_yaw_deg=yaw,
+        gimbal_pitch_deg=pitch, gimbal_roll_deg=roll, pose_source="camera")
 
 
 class CameraLink(Protocol):

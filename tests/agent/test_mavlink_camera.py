@@ -59,6 +59,10 @@ def test_the_frame_pose_is_the_report_and_the_flight_attitude_the_telemetry() ->
                            (0.0, 0.0, 0.0, 0.0))
     kept = shot_from_report(telemetry_shot, unknown)  # what the camera does not know stays
     assert (kept.lat, kept.rel_alt_m, kept.at, kept.gimbal_pitch_deg) == (37.0, 19.0, 1.7e9, -90.0)
+    absurd = CameraReport(100, 9, True, math.inf, 91.0, -5.98, 1e9, -1e9, NADIR_97)
+    kept = shot_from_report(telemetry_shot, absurd)
+    assert (kept.lat, kept.lon, kept.rel_alt_m, kept.abs_alt_m, kept.at) == (
+        37.0, -5.0, 19.0, 69.0, 1.7e9)
 
 
 class FakeLink:
@@ -158,3 +162,23 @@ async def test_shots_carry_the_camera_pose_of_each_exposure_with_the_gimbal_held
         assert posed.gimbal_yaw_deg == pytest.approx(97.0, abs=1.0)
         assert posed.yaw_deg == at_trigger.yaw_deg  # the flight's yaw: the telemetry's
     assert [s.shot for _, s in shots] == [0, 1, 2] and images.shots == [s for _, s in shots]
+
+
+async def test_without_a_gimbal_the_captures_record_the_configured_pitch(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr("agent.payload.GIMBAL_FOUND_S", 1.0)
+    async with stub_factory() as start:
+        stub = await start(gimbal=False, speedup=20.0)
+        autopilot = Autopilot(f"udpin://127.0.0.1:{stub.port}", drone_id="1")
+        link = MavsdkPayload(autopilot, drone_id="1")
+        try:
+            await autopilot.connect(timeout_s=15)
+            await autopilot.wait_healthy(timeout_s=20)
+            await link.start()
+            assert not await link.hold_gimbal(-80.0)
+            shot = Shot.of("P1", autopilot.telemetry, 0.0, gimbal_pitch_deg=-80.0)
+            assert shot.gimbal_pitch_deg == -80.0 and math.isnan(shot.gimbal_yaw_deg)
+        finally:
+            await link.close()
+            await autopilot.close()
