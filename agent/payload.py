@@ -53,7 +53,6 @@ class MavsdkPayload:
         self.autopilot = autopilot
         self._camera: CameraAsync | None = None
         self._gimbal: GimbalAsync | None = None
-        self._gimbal_id: int | None = None
         self._listeners: list[Callable[[CameraReport], None]] = []
         self._tasks: set[asyncio.Task[None]] = set()
         self._log = log.bind(drone_id=drone_id)
@@ -112,7 +111,6 @@ class MavsdkPayload:
             self._log.warning("gimbal_setpoint_refused", pitch_deg=pitch_deg,
                               result=exc.result.name)
             return False
-        self._gimbal_id = gimbal_id
         telemetry = self.autopilot.telemetry
         settled = await self.autopilot.wait_for(
             lambda t: abs(t.gimbal_pitch_deg - pitch_deg) <= SETPOINT_TOLERANCE_DEG,
