@@ -11,6 +11,7 @@ says STOPPING=1, lands, returns or hands off (`[service] on_stop`) and exits 0.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -37,6 +38,7 @@ from agent.coordinator import Coordinator
 from agent.executor import MissionExecutor
 from agent.fleet import FleetView
 from agent.kb.store import KnowledgeBase
+from agent.link_stats import LinkStatsFile
 from agent.messages import MissionAbort
 from agent.payload import MavsdkPayload
 from agent.policy import PolicySettings, Stranded
@@ -201,6 +203,7 @@ class Behaviours:
             if self.coordinator.stranded else 0,
         )
         self.client.register(MissionAbort, lambda msg, _s: self.executor.abort(msg.mission_id))
+        self.link_stats = LinkStatsFile(node, agent.data_dir, config.drone_id, agent.incarnation)
 
     def _describe(self) -> str:
         """The executor's state, and stranded work while there is some."""
@@ -235,6 +238,7 @@ class Behaviours:
             asyncio.create_task(self.presence.run_status(), name="status"),
             asyncio.create_task(self.track.run(), name="track"),
             asyncio.create_task(self.presence.run_incarnation(), name="incarnation"),
+            asyncio.create_task(self.link_stats.run(), name="link-stats"),
         ]
         agent.notifier.ready(agent.state_text)
         agent.log.info("agent_ready", mission_id=self.kb.state.mission_id or None)
@@ -255,6 +259,8 @@ class Behaviours:
             await asyncio.gather(stopped, *tasks, return_exceptions=True)
             await self.behaviour.stop()
             await self.sync.stop()
+            with contextlib.suppress(OSError):
+                await self.link_stats.write()
 
     async def _leave_vehicle_safe(self) -> None:
         """On stop: land, return home, or hand the work to the fleet and return."""

@@ -37,10 +37,15 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
 from agent.coverage import from_ranges
+from agent.kb.facts import FACT_KINDS
 from agent.kb.state import MissionState, WaypointState
+from agent.link_stats import read_link_records
 from agent.track import read_track
 from fleetsim.heading import heading_keys
+from fleetsim.link_load import link_load
 from fleetsim.runner import MAX_ATTEMPTS, SimRun
 from ground.report import Conditions
 from ground.report import write_report as write_mission_report
@@ -175,7 +180,17 @@ def summarise(run: SimRun) -> dict[str, Any]:
         **(pass_keys(state) if state.passes else {}),
         **(heading_keys((d.folder / "track.csv" for d in run.fleet.drones.values()), state)
            if state.passes else {}),
+        **kb_size(state),
+        **link_load(run.link_baseline, [record for drone in run.fleet.drones.values()
+                                        for record in read_link_records(drone.folder)]),
     }
+
+
+def kb_size(state: MissionState) -> dict[str, int]:
+    """The merged knowledge beyond the spec: facts, and their bytes as stored and sent."""
+    facts = msgspec.structs.replace(state.facts(), spec=None)
+    return {"kb_facts": sum(len(facts.of_kind(kind)) for kind in FACT_KINDS),
+            "kb_bytes": len(msgspec.msgpack.encode(facts))}
 
 
 def write_report(run: SimRun, plan: CoveragePlan | None = None,

@@ -35,6 +35,7 @@ from agent.config import load_operator_config
 from agent.kb.facts import CoverageSpec, Facts, MissionSpec, Target
 from agent.kb.safety import SafetyVolumes
 from agent.kb.state import MissionState, WaypointState
+from agent.link_stats import read_link_records
 from agent.messages import DroneStatus, FactsReply, FactsUpdate
 from auction.geo import LocalFrame, south_west_corner
 from fleetsim.faults import DroneFault, PartitionFault
@@ -116,6 +117,8 @@ class SimRun:
     error: str = ""
     recovery: RecoveryWatch = field(default_factory=lambda: RecoveryWatch(MAX_ATTEMPTS))
     dead: set[str] = field(default_factory=set)  # killed by the fault plan, for good
+    link_baseline: list[dict[str, Any]] = field(default_factory=list)
+    """Each agent's SwarmLink counters as the mission started (`agent/link_stats.py`)."""
 
     def observe_facts(self, msg: FactsUpdate | FactsReply, _sender: str) -> None:
         """Every fact the launcher hears also goes to the open partitions' side replicas."""
@@ -180,6 +183,8 @@ async def run_simulation(
                 try:
                     await _wait_for_fleet(op, fleet, options)
                     run.started_at = time.time()
+                    run.link_baseline = [record for drone in fleet.drones.values()
+                                         for record in read_link_records(drone.folder)]
                     await op.start_mission(spec)
                     await _fly(run, op, switch, on_progress)
                     await _settle(run, op)

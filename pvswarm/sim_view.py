@@ -100,7 +100,14 @@ class SimView:
                 end = f"one digest {merge['merged_after_s']} s (wall) after the heal"
             out.print(f"Partition {groups}: {merge['merge_conflicts']} merge conflicts, {end}")
         equal = "[green]all equal[/]" if summary["knowledge_bases_equal"] else "[red]differ[/]"
-        out.print(f"Knowledge bases: {equal}")
+        out.print(f"Knowledge bases: {equal}, {summary['kb_facts']} facts "
+                  f"({summary['kb_bytes'] / 1024:.1f} KiB)")
+        if summary["messages_per_drone_min"] is not None:
+            top = ", ".join(f"{name} {t['bytes_per_drone_min'] / 1024:.1f}"
+                            for name, t in list(summary["link_by_type"].items())[:4])
+            out.print(f"SwarmLink per drone per wall minute: "
+                      f"{summary['messages_per_drone_min']:g} messages, "
+                      f"{summary['bytes_per_drone_min'] / 1024:.1f} KiB (KiB: {top})")
         table = Table(title="per drone")
         for column in ("drone", "state", "assigned", "inspected", "distance"):
             table.add_column(column)

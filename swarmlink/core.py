@@ -121,7 +121,9 @@ class NodeCore:
             )
         self._seq += 1
         frame = self._seal(name, version, payload, to, self._seq)
-        self.metrics.of(name).sent += 1
+        counters = self.metrics.of(name)
+        counters.sent += 1
+        counters.bytes_sent += len(frame)
         self._transmit(frame)
 
     def _seal(

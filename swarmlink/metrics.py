@@ -15,10 +15,11 @@ UNKNOWN_TYPE = "?"
 
 @dataclasses.dataclass
 class TypeCounters:
-    """Counters for one message type name (all versions)."""
+    """Counters for one message type name (all versions); bytes are whole sealed frames."""
 
     sent: int = 0
     delivered: int = 0
+    bytes_sent: int = 0
     dropped: Counter[str] = dataclasses.field(default_factory=Counter)
 
 
@@ -86,7 +87,8 @@ class SwarmLinkMetrics:
             "peers": sorted(self.peers),
             "last_seen": dict(self.last_seen),
             "types": {
-                name: {"sent": c.sent, "delivered": c.delivered, "dropped": dict(c.dropped)}
+                name: {"sent": c.sent, "delivered": c.delivered, "bytes_sent": c.bytes_sent,
+                       "dropped": dict(c.dropped)}
                 for name, c in sorted(list(self.by_type.items()))
             },
             "heartbeats": dataclasses.asdict(self.heartbeats),
