@@ -21,9 +21,10 @@ that were new, so callers persist and broadcast only what changed.
 from __future__ import annotations
 
 import enum
+import functools
 import hashlib
 import zlib
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TypeVar
 
@@ -50,6 +51,7 @@ S = TypeVar("S", bound=msgspec.Struct)
 
 BUCKETS = 16
 META_BUCKET = "meta"
+BUCKET_NAMES = (META_BUCKET, *(str(i) for i in range(BUCKETS)))
 
 
 class WaypointState(enum.StrEnum):
@@ -72,6 +74,7 @@ class WaypointStatus:
     cells_covered: int = 0
 
 
+@functools.lru_cache(maxsize=1 << 16)
 def bucket_of(waypoint_id: str) -> str:
     return str(zlib.crc32(waypoint_id.encode()) % BUCKETS)
 
@@ -94,7 +97,11 @@ class MissionState:
         self._failures: dict[str, set[FailureFact]] = {}
         self._auctions: set[AuctionRecord] = set()
         self._drones: set[DroneFact] = set()
-        self._digests: tuple[str, dict[str, str]] | None = None
+        self._members: dict[str, list[str]] = {}
+        for waypoint_id in self.waypoints:
+            self._members.setdefault(bucket_of(waypoint_id), []).append(waypoint_id)
+        self._whole: str | None = None
+        self._buckets: dict[str, str] = {}  # bucket digests still valid; the rest are stale
 
     @property
     def mission_id(self) -> str:
@@ -135,7 +142,14 @@ class MissionState:
             coverage=tuple(coverage) if coverage else UNSET,
         )
         if not changed.is_empty():
-            self._digests = None
+            self._whole = None
+            if new_spec is not None or auctions or drones:
+                self._buckets.pop(META_BUCKET, None)
+            touched = ([a.waypoint_id for a in assignments] + [f.waypoint_id for f in inspections]
+                       + [f.waypoint_id for f in rejections] + [f.waypoint_id for f in failures]
+                       + [c.waypoint_id for c in coverage])
+            for waypoint_id in touched:
+                self._buckets.pop(bucket_of(waypoint_id), None)
         return changed
 
     def _assign(self, fact: AssignmentFact) -> bool:
@@ -161,47 +175,43 @@ class MissionState:
 
     def facts(self, buckets: Iterable[str] | None = None) -> Facts:
         """All facts (or those of the named anti-entropy buckets), in canonical order."""
-        wanted = None if buckets is None else set(buckets)
-
-        def keep(waypoint_id: str) -> bool:
-            return wanted is None or bucket_of(waypoint_id) in wanted
-
-        meta = wanted is None or META_BUCKET in wanted
+        if buckets is None:
+            ids: Iterable[str] = self.waypoints
+            meta = True
+        else:
+            wanted = set(buckets)
+            ids = [w for b in sorted(wanted) for w in self._members.get(b, ())]
+            meta = META_BUCKET in wanted
+        ids = list(ids)
+        flights = self._coverage
         return Facts(
             mission_id=self.mission_id,
             spec=self.spec if meta else None,
             assignments=tuple(sorted(
-                (a for w, a in self._assignments.items() if keep(w)), key=_canon)),
-            inspections=_sorted_values(self._inspections, keep),
-            rejections=_sorted_values(self._rejections, keep),
-            failures=_sorted_values(self._failures, keep),
+                (self._assignments[w] for w in ids if w in self._assignments), key=_canon)),
+            inspections=_sorted_values(self._inspections, ids),
+            rejections=_sorted_values(self._rejections, ids),
+            failures=_sorted_values(self._failures, ids),
             auctions=tuple(sorted(self._auctions, key=_canon)) if meta else (),
             drones=tuple(sorted(self._drones, key=_canon)) if meta else (),
-            coverage=_sorted_values(self._coverage_sets(), keep) or UNSET,
+            coverage=tuple(sorted((f for w in ids for f in flights.get(w, {}).values()),
+                                  key=_canon)) or UNSET,
         )
-
-    def _coverage_sets(self) -> dict[str, set[CoverageFact]]:
-        return {w: set(flights.values()) for w, flights in self._coverage.items()}
 
     def digest(self) -> str:
         """A digest of the whole state: equal digests mean equal knowledge."""
-        return self._digested()[0]
+        if self._whole is None:
+            self._whole = hashlib.sha256(msgspec.msgpack.encode(self.facts())).hexdigest()[:32]
+        return self._whole
 
     def bucket_digests(self) -> dict[str, str]:
-        """Digest per anti-entropy bucket, so peers exchange only the buckets that differ."""
-        return dict(self._digested()[1])
-
-    def _digested(self) -> tuple[str, dict[str, str]]:
-        """Both digests, computed once per change of the state (peers ask every few seconds)."""
-        if self._digests is None:
-            names = [META_BUCKET, *(str(i) for i in range(BUCKETS))]
-            buckets = {
-                name: hashlib.sha256(msgspec.msgpack.encode(self.facts([name]))).hexdigest()[:16]
-                for name in names
-            }
-            whole = hashlib.sha256(msgspec.msgpack.encode(self.facts())).hexdigest()[:32]
-            self._digests = (whole, buckets)
-        return self._digests
+        """Digest per anti-entropy bucket, so peers exchange only the buckets that differ.
+        Only the buckets a merge changed are computed again (peers ask every few seconds)."""
+        for name in BUCKET_NAMES:
+            if name not in self._buckets:
+                self._buckets[name] = hashlib.sha256(
+                    msgspec.msgpack.encode(self.facts([name]))).hexdigest()[:16]
+        return {name: self._buckets[name] for name in BUCKET_NAMES}
 
     def status(self, waypoint_id: str, max_attempts: int) -> WaypointStatus:
         """Where one waypoint stands; `max_attempts` rejections make it failed."""
@@ -350,7 +360,5 @@ def _add_to_set(items: set[T], fact: T) -> bool:
     return True
 
 
-def _sorted_values(
-    index: dict[str, set[S]], keep: Callable[[str], bool]
-) -> tuple[S, ...]:
-    return tuple(sorted((f for w, fs in index.items() if keep(w) for f in fs), key=_canon))
+def _sorted_values(index: dict[str, set[S]], ids: Iterable[str]) -> tuple[S, ...]:
+    return tuple(sorted((f for w in ids for f in index.get(w, ())), key=_canon))

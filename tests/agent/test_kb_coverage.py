@@ -48,6 +48,17 @@ def test_coverage_merges_in_any_order_to_one_state(a: Facts, b: Facts, c: Facts)
     assert replica.digest() == state_of(a).digest()
 
 
+@settings(max_examples=100, deadline=None)
+@given(st.lists(batches, min_size=1, max_size=4))
+def test_bucket_digests_kept_between_coverage_merges_are_recomputed_where_touched(
+        steps: list[Facts]) -> None:
+    state = MissionState(SPEC)
+    for batch in steps:
+        state.bucket_digests()
+        state.merge(batch)
+    assert state.bucket_digests() == state_of(*steps).bucket_digests()
+
+
 @settings(max_examples=150, deadline=None)
 @given(batches)
 def test_the_stretch_left_runs_from_the_first_to_the_last_uncovered_cell(a: Facts) -> None:

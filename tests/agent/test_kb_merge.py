@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import msgspec
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -106,6 +107,21 @@ def test_an_accepted_capture_is_never_undone(a: Facts, b: Facts) -> None:
     state.merge(b)
     for waypoint_id in inspected:
         assert state.status(waypoint_id, 3).state is WaypointState.INSPECTED
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(fact_batches(), min_size=1, max_size=4))
+def test_digests_kept_between_merges_are_those_of_the_state_built_at_once(
+        batches: list[Facts]) -> None:
+    state = MissionState(SPEC)
+    for batch in batches:
+        state.bucket_digests()  # read between merges: only what a merge touched is redone
+        state.merge(batch)
+    fresh = state_of(*batches)
+    assert state.bucket_digests() == fresh.bucket_digests()
+    assert state.digest() == fresh.digest()
+    everything = state.facts([str(i) for i in range(16)] + ["meta"])
+    assert msgspec.msgpack.encode(everything) == msgspec.msgpack.encode(state.facts())
 
 
 @settings(max_examples=100, deadline=None)
