@@ -18,6 +18,7 @@ import msgspec
 import structlog
 
 from agent.kb.facts import FACT_KINDS, Facts
+from agent.kb.state import BUCKET_NAMES, MissionState
 from agent.kb.store import KnowledgeBase
 from agent.messages import FactsReply, FactsRequest, FactsUpdate, MissionStart, StateDigest
 from swarmlink import MembershipEvent, SwarmLinkClient
@@ -25,6 +26,7 @@ from swarmlink import MembershipEvent, SwarmLinkClient
 log = structlog.get_logger(__name__)
 
 FACTS_PER_MESSAGE = 150
+SPEC_BUCKET = "spec"
 REQUEST_BACKOFF_S = 1.0
 
 
@@ -40,6 +42,30 @@ def split_facts(facts: Facts, per_message: int = FACTS_PER_MESSAGE) -> Iterator[
         fields: dict[str, object] = {k: tuple(v) for k, v in chunk.items()}
         fields["coverage"] = fields["coverage"] or msgspec.UNSET
         yield msgspec.structs.replace(Facts(mission_id=facts.mission_id), **fields)
+
+
+def buckets_to_ask(state: MissionState, digest: StateDigest) -> list[str]:
+    """The buckets to ask a peer for on its digest: those that differ from ours; for a
+    mission we lack, every bucket and the spec (none when ours is the newer mission)."""
+    if digest.mission_id != state.mission_id:
+        spec = state.spec
+        if spec is not None and (digest.issued_at, digest.mission_id) < (spec.issued_at,
+                                                                        spec.mission_id):
+            return []  # theirs is older: they will ask us
+        return [*sorted(digest.buckets), SPEC_BUCKET]
+    mine = state.bucket_digests()
+    return sorted(b for b, d in digest.buckets.items() if mine.get(b) != d)
+
+
+def reply_facts(state: MissionState, buckets: list[str]) -> Facts:
+    """What a request for `buckets` of our mission gets. The spec (76 KB for a 50 ha plan)
+    goes only to a peer that lacks the mission: one that names the spec, or (as drones did
+    before the spec was named) every bucket. A peer of the same mission has the same spec,
+    so a differing meta bucket (an auction record, a drone's incarnation) costs only those."""
+    facts = state.facts(buckets)
+    if SPEC_BUCKET in buckets or set(BUCKET_NAMES) <= set(buckets):
+        return facts
+    return msgspec.structs.replace(facts, spec=None)
 
 
 class MissionSync:
@@ -100,15 +126,7 @@ class MissionSync:
         now = time.monotonic()
         if now - self._asked.get(sender, -1e9) < REQUEST_BACKOFF_S:
             return
-        if msg.mission_id != state.mission_id:
-            spec = state.spec
-            theirs = (msg.issued_at, msg.mission_id)
-            if spec is not None and theirs < (spec.issued_at, spec.mission_id):
-                return  # theirs is older: they will ask us
-            wanted = sorted(msg.buckets)
-        else:
-            mine = state.bucket_digests()
-            wanted = sorted(b for b, d in msg.buckets.items() if mine.get(b) != d)
+        wanted = buckets_to_ask(state, msg)
         if wanted:
             self._asked[sender] = now
             self.client.forward(FactsRequest, FactsRequest(msg.mission_id, wanted[:64]), [sender])
@@ -116,7 +134,7 @@ class MissionSync:
     def _on_request(self, msg: FactsRequest, sender: str) -> None:
         if not self.serve or msg.mission_id != self.kb.state.mission_id:
             return
-        self._send(FactsReply, self.kb.state.facts(msg.buckets), [sender])
+        self._send(FactsReply, reply_facts(self.kb.state, msg.buckets), [sender])
 
     def _on_membership(self, event: MembershipEvent) -> None:
         if event.kind == "joined":

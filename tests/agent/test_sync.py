@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from agent.kb.facts import Facts, InspectionFact, MissionSpec, Target
+from agent.kb.facts import DroneFact, Facts, InspectionFact, MissionSpec, Target
+from agent.kb.state import BUCKET_NAMES, MissionState
 from agent.kb.store import KnowledgeBase
-from agent.messages import MissionStart
-from agent.sync import MissionSync, split_facts
+from agent.messages import MissionStart, StateDigest
+from agent.sync import SPEC_BUCKET, MissionSync, buckets_to_ask, reply_facts, split_facts
 from swarmlink import InProcNetwork
 from tests.support import eventually
 
@@ -66,3 +67,35 @@ def test_large_batches_are_split_without_losing_a_fact() -> None:
     assert chunks[0].spec == SPEC
     assert [len(c.inspections) for c in chunks[1:]] == [150, 150, 100]
     assert {f for c in chunks for f in c.inspections} == set(facts.inspections)
+
+
+def test_a_peer_of_the_same_mission_gets_a_differing_meta_bucket_without_the_spec() -> None:
+    ours, theirs = MissionState(SPEC), MissionState(SPEC)
+    ours.merge(Facts(SPEC.mission_id, drones=(DroneFact("2", 1),), inspections=(inspection(7),)))
+    digest = StateDigest(SPEC.mission_id, SPEC.issued_at, theirs.digest(),
+                         theirs.bucket_digests())
+    wanted = buckets_to_ask(ours, digest)
+    assert "meta" in wanted and SPEC_BUCKET not in wanted and len(wanted) == 2
+    reply = reply_facts(theirs, wanted)
+    assert reply.spec is None
+    theirs.merge(Facts(SPEC.mission_id, drones=(DroneFact("3", 0),)))
+    assert reply_facts(theirs, wanted).drones == (DroneFact("3", 0),)
+
+
+def test_a_peer_without_the_mission_asks_for_the_spec_and_gets_it() -> None:
+    lacking, holder = MissionState(), MissionState(SPEC)
+    digest = StateDigest(SPEC.mission_id, SPEC.issued_at, holder.digest(),
+                         holder.bucket_digests())
+    wanted = buckets_to_ask(lacking, digest)
+    assert SPEC_BUCKET in wanted and set(BUCKET_NAMES) <= set(wanted)
+    lacking.merge(reply_facts(holder, wanted))
+    assert lacking.digest() == holder.digest()
+    # a drone of the release before asked for every bucket, without naming the spec
+    assert reply_facts(holder, sorted(BUCKET_NAMES)).spec == SPEC
+
+
+def test_a_peer_on_an_older_mission_is_not_asked() -> None:
+    newer = MissionSpec.create("fleet", "t", 2.0, 20.0, SPEC.waypoints)
+    old = MissionState(SPEC)
+    digest = StateDigest(SPEC.mission_id, SPEC.issued_at, old.digest(), old.bucket_digests())
+    assert buckets_to_ask(MissionState(newer), digest) == []
