@@ -110,6 +110,8 @@ class FleetOptions:
     vehicle_params: dict[str, Path] = field(default_factory=dict)
     """Per drone id, a parameter file its stub starts with instead of the recommended
     failsafe set (`agent.failsafe_rules.RECOMMENDED`)."""
+    telemetry: str = "px4"
+    """The stubs' stream rates: PX4's, or "light" (fast streams at 10 Hz) for large fleets."""
 
 
 class SimFleet:
@@ -206,6 +208,7 @@ on_stranded = "{a.on_stranded}"
             "--mavlink-port", str(drone.mavlink_port - drone.instance), "--local-port", "0",
             "--speedup", f"{self.options.speedup:g}", "--home", f"{lat},{lon},{alt}",
             "--control", str(drone.control_path), *self._stub_camera(),
+            "--telemetry", self.options.telemetry,
             "--params", str(self.options.vehicle_params.get(drone.drone_id, self.params_file)),
         ], drone.folder / "stub.log", stdout=asyncio.subprocess.PIPE)
         assert drone.stub.stdout is not None

@@ -81,6 +81,8 @@ class SimOptions:
     vehicle_params: dict[str, Path] = field(default_factory=dict)
     """Per drone id, the parameter file its stub starts with instead of the recommended
     failsafe set (to see a drone refuse a dangerous one)."""
+    telemetry: str = "px4"
+    """The stub autopilots' stream rates (`pvswarm stub-autopilot --telemetry`)."""
 
 
 @dataclass
@@ -147,6 +149,7 @@ async def run_simulation(
         drones=options.drones, speedup=options.speedup, home=(launch[0], launch[1], 50.0),
         agents=options.agents, autopilots=options.autopilots,
         gossip=not options.partitions, vehicle_params=options.vehicle_params,
+        telemetry=options.telemetry,
     ))
     switch = PartitionSwitch({
         d.drone_id: d.zenoh_port for d in sorted(fleet.drones.values(), key=lambda d: d.instance)
