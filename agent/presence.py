@@ -22,6 +22,16 @@ from swarmlink import SwarmLinkClient
 
 STATUS_INTERVAL_S = 1.0  # in simulated seconds, but never faster than MIN_STATUS_WALL_S
 MIN_STATUS_WALL_S = 0.2
+STATUSES_PER_PEER_S = 40.0
+"""The most statuses of the whole fleet each drone receives per wall second: with more than 7
+peers every drone reports less often, so what a drone spends on its peers' statuses stays
+bounded as the fleet grows (20 drones at 10x: every 0.5 s, not 0.2 s)."""
+
+
+def status_interval_s(time_scale: float, peers: int) -> float:
+    """Wall seconds between two statuses of a drone with `peers` drone peers."""
+    return max(MIN_STATUS_WALL_S, STATUS_INTERVAL_S / time_scale,
+               (peers + 1) / STATUSES_PER_PEER_S)
 
 
 class Presence:
@@ -36,7 +46,7 @@ class Presence:
         self.client, self.kb, self.sync = client, kb, sync
         self.vehicle, self.executor, self.track = vehicle, executor, track
         self.state_text, self.stranded = state_text, stranded
-        self.interval_s = max(MIN_STATUS_WALL_S, STATUS_INTERVAL_S / time_scale)
+        self.time_scale = time_scale
         self._mission_arrived = asyncio.Event()
         kb.on_change(lambda new: self._mission_arrived.set() if new.spec else None)
 
@@ -71,7 +81,7 @@ class Presence:
         while True:
             with contextlib.suppress(ValueError, RuntimeError):
                 self.client.forward(DroneStatus, self.status())
-            await asyncio.sleep(self.interval_s)
+            await asyncio.sleep(status_interval_s(self.time_scale, len(self.client.peers)))
 
 
 def _finite(value: float) -> float:

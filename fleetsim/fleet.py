@@ -30,6 +30,9 @@ PR_SET_PDEATHSIG = 1
 STUB_START_S = 30.0  # a stub autopilot prints its ready line within this
 STOP_GRACE_S = 10.0  # after SIGTERM, a process gets this long before SIGKILL
 PIPE_CHUNK = 65536
+LEASE_MS = 1000
+LARGE_FLEET_ABOVE = 8
+LARGE_FLEET_LEASE_MS = 3000
 PVSWARM = [sys.executable, "-m", "pvswarm", "--log-format", "json"]
 
 
@@ -110,8 +113,22 @@ class FleetOptions:
     vehicle_params: dict[str, Path] = field(default_factory=dict)
     """Per drone id, a parameter file its stub starts with instead of the recommended
     failsafe set (`agent.failsafe_rules.RECOMMENDED`)."""
-    telemetry: str = "px4"
-    """The stubs' stream rates: PX4's, or "light" (fast streams at 10 Hz) for large fleets."""
+    telemetry: str | None = None
+    """The stubs' stream rates: "px4", or "light" (fast streams at 10 Hz); None: light for a
+    large fleet (a drone's MAVSDK and stub then cost about 2.7 % of a core less at idle at
+    10x), PX4's otherwise."""
+
+    @property
+    def stream_rates(self) -> str:
+        if self.telemetry is not None:
+            return self.telemetry
+        return "px4" if self.drones <= LARGE_FLEET_ABOVE else "light"
+
+    @property
+    def lease_ms(self) -> int:
+        """Every agent's SwarmLink lease: longer for a large fleet, whose agents share the
+        machine's cores with more processes (a drone starved of CPU for its lease is lost)."""
+        return LEASE_MS if self.drones <= LARGE_FLEET_ABOVE else LARGE_FLEET_LEASE_MS
 
 
 class SimFleet:
@@ -171,7 +188,7 @@ connect_timeout_s = 30.0
 listen = ["tcp/127.0.0.1:{drone.zenoh_port}"]
 connect = {json.dumps(drone.connect)}
 zenoh_config = "{self.zenoh_config}"
-lease_ms = 1000
+lease_ms = {o.lease_ms}
 
 [camera]
 {a.camera_toml()}
@@ -208,7 +225,7 @@ on_stranded = "{a.on_stranded}"
             "--mavlink-port", str(drone.mavlink_port - drone.instance), "--local-port", "0",
             "--speedup", f"{self.options.speedup:g}", "--home", f"{lat},{lon},{alt}",
             "--control", str(drone.control_path), *self._stub_camera(),
-            "--telemetry", self.options.telemetry,
+            "--telemetry", self.options.stream_rates,
             "--params", str(self.options.vehicle_params.get(drone.drone_id, self.params_file)),
         ], drone.folder / "stub.log", stdout=asyncio.subprocess.PIPE)
         assert drone.stub.stdout is not None

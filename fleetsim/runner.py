@@ -81,8 +81,8 @@ class SimOptions:
     vehicle_params: dict[str, Path] = field(default_factory=dict)
     """Per drone id, the parameter file its stub starts with instead of the recommended
     failsafe set (to see a drone refuse a dangerous one)."""
-    telemetry: str = "px4"
-    """The stub autopilots' stream rates (`pvswarm stub-autopilot --telemetry`)."""
+    telemetry: str | None = None
+    """The stub autopilots' stream rates (`FleetOptions.telemetry`)."""
 
 
 @dataclass

@@ -16,11 +16,6 @@ from fleetsim.faults import DRONE_FAULTS, FaultSpecError, parse_drone_fault, par
 FAULT_HELP = "ID@F: drone ID, when it has done fraction F (0..1) of its work"
 
 
-LIGHT_TELEMETRY_ABOVE = 8
-"""Larger fleets get the stubs' light stream rates: a drone's MAVSDK and stub then cost about
-2.7 % of a core less at idle (at 10x), what a 20-drone fleet on two cores needs."""
-
-
 def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "sim", help="simulate a whole fleet locally (stubs + agents) with injected faults",
@@ -75,7 +70,7 @@ def add_parser(subparsers: Any) -> None:
                    help="use running vehicles (one URL per drone) instead of stubs")
     p.add_argument("--telemetry", choices=["px4", "light"], default=None,
                    help="the stubs' stream rates: PX4's, or light (fast streams at 10 Hz); "
-                        f"default: light above {LIGHT_TELEMETRY_ABOVE} drones")
+                        "default: light above 8 drones")
     p.add_argument("--timeout", type=float, default=600.0, help="give up after S wall seconds")
     p.add_argument("--out", type=Path, default=None, help="report folder (default: a temp dir)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -141,7 +136,7 @@ def _options(args: argparse.Namespace) -> Any:
         name=str(args.plan.name) if args.plan else f"generated plant, seed {args.seed}",
         coverage=work.coverage, plan=work.plan,
         safety=work.safety, launch=launch, vehicle_params=vehicle_params,
-        telemetry=args.telemetry or ("light" if args.drones > LIGHT_TELEMETRY_ABOVE else "px4"),
+        telemetry=args.telemetry,
     )
 
 
