@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import time
 from collections.abc import Iterator
 
@@ -28,6 +29,10 @@ log = structlog.get_logger(__name__)
 FACTS_PER_MESSAGE = 150
 SPEC_BUCKET = "spec"
 REQUEST_BACKOFF_S = 1.0
+"""A node asks one peer at most this often (wall seconds), whichever peers' digests differ:
+each peer announces its digest to all, so any one of them can repair what is missing, and
+a fleet of N drones sends at most N requests a second, not N x (N - 1) (20 drones asked
+each other for a gigabyte of replies in a few minutes while facts were in flight)."""
 
 
 def split_facts(facts: Facts, per_message: int = FACTS_PER_MESSAGE) -> Iterator[Facts]:
@@ -81,7 +86,7 @@ class MissionSync:
         self.kb = kb
         self.serve = serve
         self.digest_interval_s = digest_interval_s
-        self._asked: dict[str, float] = {}
+        self._asked_at = -math.inf
         self._task: asyncio.Task[None] | None = None
         self._log = log.bind(drone_id=client.self_id)
         client.register(MissionStart, self._on_mission_start)
@@ -124,11 +129,11 @@ class MissionSync:
         if msg.digest == state.digest() and msg.mission_id == state.mission_id:
             return
         now = time.monotonic()
-        if now - self._asked.get(sender, -1e9) < REQUEST_BACKOFF_S:
+        if now - self._asked_at < REQUEST_BACKOFF_S:
             return
         wanted = buckets_to_ask(state, msg)
         if wanted:
-            self._asked[sender] = now
+            self._asked_at = now
             self.client.forward(FactsRequest, FactsRequest(msg.mission_id, wanted[:64]), [sender])
 
     def _on_request(self, msg: FactsRequest, sender: str) -> None:

@@ -3,13 +3,22 @@ brings every replica to the same digest."""
 
 from __future__ import annotations
 
+import asyncio
+import time
 from pathlib import Path
 
 from agent.kb.facts import DroneFact, Facts, InspectionFact, MissionSpec, Target
 from agent.kb.state import BUCKET_NAMES, MissionState
 from agent.kb.store import KnowledgeBase
 from agent.messages import MissionStart, StateDigest
-from agent.sync import SPEC_BUCKET, MissionSync, buckets_to_ask, reply_facts, split_facts
+from agent.sync import (
+    REQUEST_BACKOFF_S,
+    SPEC_BUCKET,
+    MissionSync,
+    buckets_to_ask,
+    reply_facts,
+    split_facts,
+)
 from swarmlink import InProcNetwork
 from tests.support import eventually
 
@@ -99,3 +108,31 @@ def test_a_peer_on_an_older_mission_is_not_asked() -> None:
     old = MissionState(SPEC)
     digest = StateDigest(SPEC.mission_id, SPEC.issued_at, old.digest(), old.bucket_digests())
     assert buckets_to_ask(MissionState(newer), digest) == []
+
+
+async def test_a_node_behind_asks_one_peer_a_second_however_many_differ(tmp_path: Path) -> None:
+    network = InProcNetwork()
+    behind = network.node("1", lease_ms=200)
+    peers = [network.node(str(i), lease_ms=200) for i in range(2, 7)]
+    kb = KnowledgeBase(tmp_path / "kb.sqlite")
+    await kb.apply(Facts(SPEC.mission_id, spec=SPEC))
+    sync = MissionSync(behind.client(), kb, digest_interval_s=10.0)
+    ahead = MissionState(SPEC)
+    ahead.merge(Facts(SPEC.mission_id, inspections=tuple(inspection(i) for i in range(50))))
+    digest = StateDigest(SPEC.mission_id, SPEC.issued_at, ahead.digest(), ahead.bucket_digests())
+    for node in (behind, *peers):
+        await node.start()
+    await sync.start()
+    try:
+        started = time.monotonic()
+        while time.monotonic() - started < 2.0:  # five peers ahead, none answering
+            for peer in peers:
+                peer.client().forward(StateDigest, digest, ["1"])
+            await asyncio.sleep(0.05)
+        asked = behind.metrics.sent("mission.facts_request")
+        assert 1 <= asked <= (time.monotonic() - started) / REQUEST_BACKOFF_S + 1
+    finally:
+        await sync.stop()
+        for node in (behind, *peers):
+            await node.stop()
+        kb.close()
