@@ -32,7 +32,7 @@ STOP_GRACE_S = 10.0  # after SIGTERM, a process gets this long before SIGKILL
 PIPE_CHUNK = 65536
 LEASE_MS = 1000
 LARGE_FLEET_ABOVE = 8
-LARGE_FLEET_LEASE_MS = 3000
+LARGE_FLEET_LEASE_MS = 10_000
 PVSWARM = [sys.executable, "-m", "pvswarm", "--log-format", "json"]
 
 
