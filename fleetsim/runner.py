@@ -39,7 +39,7 @@ from agent.link_stats import read_link_records
 from agent.messages import DroneStatus, FactsReply, FactsUpdate
 from auction.geo import LocalFrame, south_west_corner
 from fleetsim.faults import DroneFault, PartitionFault
-from fleetsim.fleet import AgentSettings, FleetOptions, SimFleet
+from fleetsim.fleet import AgentSettings, FleetOptions, SimDrone, SimFleet
 from fleetsim.inject import FaultEvent, FaultInjector, FaultSkipped
 from fleetsim.partition import PartitionSwitch
 from fleetsim.recovery import RecoveryWatch
@@ -233,8 +233,16 @@ async def _wait_for_fleet(op: OperatorLink, fleet: SimFleet, options: SimOptions
     """Every agent connected to its autopilot and on the swarm link, or a clear error."""
     ids = set(fleet.drones)
 
+    def meshed(drone: SimDrone) -> bool:
+        records = list(read_link_records(drone.folder))
+        latest = max(records, key=lambda r: float(r.get("written_at", 0.0)), default=None)
+        return latest is not None and int(latest.get("peers", 0)) >= len(ids) - 1
+
     def ready() -> bool:
-        return ids <= set(op.statuses) and ids <= op.drones
+        # Every drone sees every other before the mission, so the first auction has them all
+        # (a 20-drone fleet still meeting re-auctioned at each join while it took off).
+        return (ids <= set(op.statuses) and ids <= op.drones
+                and all(meshed(d) for d in fleet.drones.values()))
 
     deadline = time.monotonic() + FLEET_UP_S
     while not ready():
@@ -244,9 +252,10 @@ async def _wait_for_fleet(op: OperatorLink, fleet: SimFleet, options: SimOptions
             raise RuntimeError(f"agent of drone {drone} exited with {code} before the mission; "
                                f"see {fleet.drones[drone].agent_log}")
         if time.monotonic() > deadline:
-            missing = sorted(ids - set(op.statuses))
-            raise RuntimeError(f"drones {', '.join(missing)} did not come up within "
-                               f"{FLEET_UP_S:g} s")
+            missing = sorted(ids - set(op.statuses)) or sorted(
+                d.drone_id for d in fleet.drones.values() if not meshed(d))
+            raise RuntimeError(f"drones {', '.join(missing)} did not come up (or meet every "
+                               f"other drone) within {FLEET_UP_S:g} s")
         await op.wait_until(ready, 1.0)
 
 
