@@ -12,9 +12,10 @@
    knowledge base at the end, the run's wall time and the CPU it took (every process of the
    fleet), as figures and as ratios to N = 4.
 
-`python -m bench bench_scale`; `PVSWARM_BENCH_QUICK=1` flies only N = 4 and 20. The
-speed-up (`SPEEDUP`) is the one README's *The fleet simulation* says this machine holds
-for 20 drones; the load average is printed with each run (the machine is shared).
+`python -m bench bench_scale`; `PVSWARM_BENCH_QUICK=1` flies only N = 4 and 20. At the
+speed-up (`SPEEDUP`) 10 drones complete here; 20 do not yet (README, *The fleet simulation*:
+their runs end at `TIMEOUT_S`, and the figures say what they sent until then). The load
+average is printed with each run (the machine is shared).
 """
 
 from __future__ import annotations
@@ -53,8 +54,8 @@ from survey.synth import fixed_tilt_plant, large_plant
 QUICK = bool(os.environ.get("PVSWARM_BENCH_QUICK"))
 FLEETS = (4, 20) if QUICK else (4, 10, 20)
 KB_DRONES = 20
-SPEEDUP = 5.0
-TIMEOUT_S = 1800.0
+SPEEDUP = 2.0
+TIMEOUT_S = 600.0
 TOP_TYPES = 4
 REPEAT = 20
 
