@@ -141,8 +141,9 @@ def test_blurred_captures_are_reassigned_until_the_camera_is_judged_bad(
 
 
 def test_low_battery_hands_off_and_returns(procs: ProcessGroup, tmp_path: Path) -> None:
-    # A slower clock: the drop must land while drone 2 still has most of its cluster to fly.
-    summary = run_sim(procs, tmp_path, *small(tmp_path, speedup=10), "--battery", "2@0.25:30")
+    # A slower clock: the drop must land while drone 2 still has most of its cluster to fly,
+    # however far ahead of the others a loaded machine lets it run (a tenth of the rows).
+    summary = run_sim(procs, tmp_path, *small(tmp_path, speedup=10), "--battery", "2@0.1:30")
     assert summary["completed"]  # completed includes: every living drone back on the ground
     assert summary["waypoints_inspected"] == 12
     assert summary["waypoints_duplicated"] == 0
