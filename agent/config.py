@@ -71,6 +71,12 @@ class FlightConfig(_Table):
     heading_offset_deg: Annotated[float, msgspec.Meta(ge=-180.0, le=180.0)] = 0.0
     """Added to the row-aligned heading of every pass and point leg (90: the image's long
     side along the rows instead of across)."""
+    swap_time_s: Annotated[float, msgspec.Meta(ge=0.0, le=3600.0)] = 0.0
+    """Batteries are swapped on the ground in this long (0: no swaps, a drone whose battery
+    cannot finish its route hands it off); with swaps a route is flown in sorties
+    (`agent.sorties`)."""
+    crews: Annotated[int, msgspec.Meta(ge=1, le=100)] = 1
+    """People swapping batteries at once (drones that land together queue)."""
 
 
 class CameraConfig(_Table):
