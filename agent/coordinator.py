@@ -101,6 +101,12 @@ class Coordinator:
                 rejected: str | None = None) -> None:
         self._add(Trigger(reason, self.clock(), joined, rejected))
 
+    def back_from_swap(self, early: bool) -> None:
+        """This drone has a fresh battery: re-auction if its plan no longer holds (`early`:
+        it came back before its sortie's end) or work has no active owner."""
+        self._add(Trigger("back from a battery swap" + (" (came back early)" if early else ""),
+                          self.clock(), swapped=self.drone_id, rebalance=early))
+
     def _add(self, trigger: Trigger) -> None:
         self._triggers.append(trigger)
         self._wake.set()

@@ -18,6 +18,14 @@ Its coverage is published every few frames and at its end; a flight that ends wi
 still uncovered is a rejection of the pass (an attempt), with the frames' reasons. A route
 change mid-pass re-targets at once; what the flight covered so far stays covered.
 
+With battery swaps (`[flight] swap_time_s` > 0) the route is flown in sorties
+(`agent.sorties`): before each item the drone checks that the item and the way home fit the
+battery with the reserve (the model's battery, or the autopilot's reading when lower); when
+not, it returns, lands and waits on the ground for a fresh battery (>= 95 % landed and
+disarmed, or the crew saying so: `battery_swapped`), keeping its route, then flies on. A
+battery that falls short mid-item (it drains faster than the model) sends it home at once;
+back from that swap it asks the fleet to re-auction (`on_swapped(early=True)`).
+
 It flies any `agent.vehicle.Vehicle` and keeps time on an `agent.clock.Clock`, so its tests
 run on `agent.testing` in milliseconds. Durations in the config are the vehicle's seconds;
 with a vehicle clock `time_scale` times faster (simulation) they are divided by it.
@@ -41,6 +49,14 @@ from agent.kb.facts import DroneFact, Facts
 from agent.kb.store import KnowledgeBase
 from agent.pass_pilot import PassPilot
 from agent.preflight import Preflight, PreflightRefused
+from agent.sorties import (
+    FRESH_BATTERY_PCT,
+    DroneStart,
+    SortieSettings,
+    fits,
+    forecast,
+    sortie_takes,
+)
 from agent.sync import MissionSync
 from agent.vehicle import AutopilotError, Vehicle
 from agent.work import BATTERY_LANDING_MARGIN_S, route_seconds
@@ -68,6 +84,7 @@ FAILSAFE_CLEAR_S = 3.0  # wait for the vehicle to leave our own RTL when new wor
 IDLE_RECHECK_S = 5.0  # with nothing to fly, look again at least this often (vehicle)
 AFTER_FAILURE_S = 5.0  # after a failed command, wait this long before trying again (vehicle)
 LINK_LOSS_HAND_OFF_S = 5.0  # autopilot link down this long: hand the route off (wall)
+EARLY_RETURN_MARGIN_PCT = 5.0  # the reading this far below the model: the plan no longer holds
 
 
 class MissionExecutor:
@@ -78,6 +95,7 @@ class MissionExecutor:
         sync: MissionSync, capture: CapturePipeline, incarnation: int,
         on_state: Callable[[str], None], clock: Clock = SYSTEM_CLOCK,
         preflight: Preflight | None = None,
+        on_swapped: Callable[[bool], None] | None = None,
     ) -> None:
         self.config = config
         self.drone_id = config.drone_id
@@ -102,6 +120,17 @@ class MissionExecutor:
         self._commanded_return = False
         self._rows: tuple[str, dict[str, float]] = ("", {})
         self._log = log.bind(drone_id=self.drone_id)
+        self.on_swapped = on_swapped
+        self.sorties = config.flight.swap_time_s > 0
+        self.sorties_flown = 0
+        self.landing_pct: list[float] = []
+        """The battery reading at each landing for a swap (the sorties' reserve check)."""
+        self._swap_due = False
+        self._swap_early = False
+        self._swapped_by_crew = False
+        self._takeoff_at: float | None = None
+        self._takeoff_pct = 100.0
+        self._sortie_items: list[str] = []
         self.pilot = PassPilot(self)
         kb.on_change(lambda _new: self.changed.set())
 
@@ -177,6 +206,12 @@ class MissionExecutor:
     async def _step(self) -> None:
         route = self.route()
         telemetry = self.vehicle.telemetry
+        if self._swap_due:
+            if telemetry.in_air:
+                await self._return_and_land()
+            else:
+                await self._await_swap()
+            return
         if not await self._cleared(arming=bool(route) and not telemetry.in_air):
             await self._wait_change(self.wall(IDLE_RECHECK_S))
             return
@@ -189,7 +224,15 @@ class MissionExecutor:
             return
         target = route[0]
         if not telemetry.in_air:
+            if self.sorties and not self._fits_now(target):
+                if telemetry.battery_pct >= FRESH_BATTERY_PCT:
+                    await self.retire(f"{target} does not fit a full battery")
+                    return
+                self._swap(early=False, why=f"{target} does not fit the battery left")
+                return
             await self._take_off()
+            return
+        if self.sorties and not self._sortie_goes_on(target):
             return
         if target in self.kb.state.passes:
             self._set_state(self._progress_text())
@@ -235,6 +278,10 @@ class MissionExecutor:
         done_at = TAKEOFF_DONE_FRACTION * altitude
         self._commanded_return = False
         self._speed = None
+        self._takeoff_at = self.clock.monotonic()
+        self._takeoff_pct = self.vehicle.telemetry.battery_pct
+        self._sortie_items = []
+        self.sorties_flown += 1
         await self.vehicle.arm()
         await self.vehicle.takeoff(altitude)
         ok = await self.vehicle.wait_for(
@@ -303,6 +350,8 @@ class MissionExecutor:
         self._speed = speed
 
     def still_first(self, target: str) -> bool:
+        if self._swap_due:
+            return False
         route = self.route()
         if route and route[0] == target:
             return True
@@ -362,7 +411,10 @@ class MissionExecutor:
 
     def _progress_text(self) -> str:
         done = self.inspected
-        return f"inspecting {done}/{done + len(self.route())}"
+        text = f"inspecting {done}/{done + len(self.route())}"
+        if self.sorties:
+            text += f", sortie {self.sorties_flown}/{self.sorties_planned()}"
+        return text
 
     async def _return_and_land(self) -> None:
         """Return home, but take any work the fleet gives meanwhile (e.g. after a merge)."""
@@ -373,7 +425,7 @@ class MissionExecutor:
         telemetry = self.vehicle.telemetry
         while telemetry.in_air:
             route = self.route()
-            if route:
+            if route and not self._swap_due:
                 self._log.info("new_work_on_the_way_home", route=route)
                 return
             if self.clock.monotonic() > deadline:
@@ -401,7 +453,13 @@ class MissionExecutor:
             link_lost_at = None
             if t.in_air and t.flight_mode in FAILSAFE_MODES and not self._commanded_return:
                 await self.retire(f"autopilot failsafe: {t.flight_mode}")
-            elif t.in_air and self._battery_short():
+            elif t.in_air and self.sorties and not self._swap_due and self._reading_below_model():
+                route = self.route()  # the model's battery ends sorties between items (_step)
+                if route and self._has_site() and not fits(
+                        self.kb.state, (t.lat, t.lon), route[0], site=(t.home_lat, t.home_lon),
+                        battery_pct=t.battery_pct, settings=self.sortie_settings()):
+                    self._swap(early=True, why=f"battery {t.battery_pct:.0f} % short mid-item")
+            elif t.in_air and not self.sorties and self._battery_short():
                 await self.retire(f"low battery: {t.battery_pct:.0f} %")
 
     def _battery_short(self) -> bool:
@@ -416,3 +474,115 @@ class MissionExecutor:
                                 hover_s=flight.capture_hover_s) + BATTERY_LANDING_MARGIN_S
         needed_pct = 100.0 * seconds / flight.endurance_s
         return t.battery_pct - needed_pct < flight.battery_reserve_pct
+
+    # -- sorties ----------------------------------------------------------------------------
+
+    def sortie_settings(self) -> SortieSettings:
+        flight = self.config.flight
+        altitude = self.kb.state.spec.altitude_m if self.kb.state.spec else DEFAULT_ALTITUDE_M
+        return SortieSettings(
+            endurance_s=flight.endurance_s, reserve_pct=flight.battery_reserve_pct,
+            cruise_m_s=flight.cruise_speed_m_s, hover_s=flight.capture_hover_s,
+            altitude_m=altitude, swap_time_s=flight.swap_time_s, crews=flight.crews)
+
+    def _has_site(self) -> bool:
+        t = self.vehicle.telemetry
+        return t.has_home and t.has_position
+
+    def _model_pct(self) -> float:
+        """The model's battery: the reading at take-off less 100 % per `endurance_s` flown."""
+        t = self.vehicle.telemetry
+        if not t.in_air or self._takeoff_at is None or not math.isfinite(self._takeoff_pct):
+            return t.battery_pct
+        flown_s = (self.clock.monotonic() - self._takeoff_at) * self.config.time_scale
+        return self._takeoff_pct - 100.0 * flown_s / self.config.flight.endurance_s
+
+    def battery_pct(self) -> float:
+        """The battery the sorties are cut by: the model's, or the autopilot's reading when
+        lower."""
+        return min(self._model_pct(), self.vehicle.telemetry.battery_pct)
+
+    def _reading_below_model(self) -> bool:
+        """The battery drains faster than the model: the plan no longer holds."""
+        return self.vehicle.telemetry.battery_pct < self._model_pct() - EARLY_RETURN_MARGIN_PCT
+
+    def _fits_now(self, target: str) -> bool:
+        """Does `target` fit the battery now (on the ground: after the take-off)?"""
+        t = self.vehicle.telemetry
+        if not self._has_site() or not math.isfinite(t.battery_pct):
+            return True
+        settings = self.sortie_settings()
+        battery = self.battery_pct()
+        if not t.in_air:
+            battery -= 100.0 * settings.model.takeoff_s(settings.altitude_m) / settings.endurance_s
+        return fits(self.kb.state, (t.lat, t.lon), target, site=(t.home_lat, t.home_lon),
+                    battery_pct=battery, settings=settings)
+
+    def _sortie_goes_on(self, target: str) -> bool:
+        """Take `target` into this sortie if the sortie's plan does (`agent.sorties`) and the
+        battery reading agrees; else end the sortie (a reading that disagrees: early)."""
+        t = self.vehicle.telemetry
+        if target in self._sortie_items or not self._has_site():
+            return True
+        site = (t.home_lat, t.home_lon)
+        settings = self.sortie_settings()
+        if not sortie_takes(self.kb.state, self._sortie_items, target, site=site,
+                            takeoff_pct=self._takeoff_pct, settings=settings):
+            self._swap(early=False, why=f"the sortie's plan ends before {target}")
+            return False
+        if not fits(self.kb.state, (t.lat, t.lon), target, site=site,
+                    battery_pct=t.battery_pct, settings=settings):
+            self._swap(early=True, why=f"battery {t.battery_pct:.0f} % too low for {target}")
+            return False
+        self._sortie_items.append(target)
+        return True
+
+    def _swap(self, *, early: bool, why: str) -> None:
+        """End this sortie: return, land, and wait for a fresh battery (the route is kept)."""
+        self._log.info("sortie_ends", sortie=self.sorties_flown, why=why, early=early,
+                       battery_pct=round(self.vehicle.telemetry.battery_pct, 1),
+                       model_pct=round(self._model_pct(), 1))
+        self._swap_due = True
+        self._swap_early = self._swap_early or early
+        self._swapped_by_crew = False
+        self.changed.set()
+
+    def battery_swapped(self) -> None:
+        """The crew says the battery is fresh (`pvswarm mission swapped`)."""
+        if self._swap_due:
+            self._swapped_by_crew = True
+            self.changed.set()
+
+    async def _await_swap(self) -> None:
+        t = self.vehicle.telemetry
+        if self._takeoff_at is not None:
+            self.landing_pct.append(t.battery_pct)
+            self._log.info("landed_for_swap", sortie=self.sorties_flown,
+                           battery_pct=round(t.battery_pct, 1))
+            self._takeoff_at = None
+        self._set_state(f"awaiting battery swap (sortie {self.sorties_flown} done, "
+                        f"battery {t.battery_pct:.0f} %)")
+        fresh = not t.in_air and not t.armed and t.battery_pct >= FRESH_BATTERY_PCT
+        if fresh or self._swapped_by_crew:
+            early, self._swap_early = self._swap_early, False
+            self._swap_due = self._swapped_by_crew = False
+            self._log.info("battery_swapped", battery_pct=round(t.battery_pct, 1),
+                           by_crew=not fresh, early=early)
+            if self.on_swapped is not None:
+                self.on_swapped(early)
+            return
+        await self._vehicle_or_change(
+            lambda: not t.armed and t.battery_pct >= FRESH_BATTERY_PCT)
+
+    def sorties_planned(self) -> int:
+        """Sorties flown so far plus those the rest of the route needs (`agent.sorties`)."""
+        t = self.vehicle.telemetry
+        if not self._has_site():
+            return self.sorties_flown
+        site = (t.home_lat, t.home_lon)
+        start = DroneStart(self.drone_id, (t.lat, t.lon) if t.in_air else site, site,
+                           self.battery_pct(), t.in_air and not self._swap_due)
+        ahead = forecast(self.kb.state, {self.drone_id: self.route()}, [start],
+                         self.sortie_settings()).sorties.get(self.drone_id, ())
+        in_this = 1 if t.in_air and not self._swap_due and ahead else 0
+        return self.sorties_flown + len(ahead) - in_this

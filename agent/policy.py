@@ -19,6 +19,13 @@ Rules:
   auctioned with the joiner since, a rejected capture not re-auctioned since, any other event
   only while orphans exist. Rejections only: the rejected work goes to drones other than the
   ones that failed it (unless nobody else is left), the rest of the routes stay.
+- Sorties (`swap_time_s` > 0: batteries are swapped on the ground): a drone's range is not one
+  battery, so a participant states a range no route reaches (`SORTIE_RANGE_S`) and the
+  executor cuts its route into sorties (`agent.sorties`). A drone landing for a swap keeps
+  its route: with a fresh battery it can fly all of it, and its later sorties were priced in
+  when the fleet agreed the routes. Back from the swap it asks for an auction of the
+  remaining work only when its plan no longer holds (it came back early: its battery ran
+  down faster than the model), or when work has no active owner.
 """
 
 from __future__ import annotations
@@ -56,6 +63,7 @@ class PolicySettings:
     speed_m_s: float = 8.0
     endurance_s: float = 1200.0
     reserve_pct: float = 25.0
+    swap_time_s: float = 0.0
 
     @classmethod
     def from_config(cls, config: AgentConfig) -> PolicySettings:
@@ -66,7 +74,7 @@ class PolicySettings:
             grace_s=mission.partition_grace_s / config.time_scale,
             scope=config.auction.scope, on_stranded=mission.on_stranded,
             speed_m_s=flight.cruise_speed_m_s, endurance_s=flight.endurance_s,
-            reserve_pct=flight.battery_reserve_pct,
+            reserve_pct=flight.battery_reserve_pct, swap_time_s=flight.swap_time_s,
         )
 
     @property
@@ -100,6 +108,9 @@ class Trigger:
     raised_at: float
     joined: str | None = None
     rejected: str | None = None
+    swapped: str | None = None
+    """A drone back from a battery swap; `rebalance`: its plan no longer holds."""
+    rebalance: bool = False
 
 
 @dataclass(frozen=True)
@@ -193,21 +204,36 @@ def orphans(state: MissionState, fleet: FleetSnapshot, settings: PolicySettings)
 # -- participants -----------------------------------------------------------------------------
 
 
+SORTIE_RANGE_S = 1e6
+"""The endurance a participant states when batteries are swapped: no route reaches it."""
+
+
 @dataclass(frozen=True)
 class Terms:
-    """What a participant states for the work: one speed and the reserve it keeps."""
+    """What a participant states for the work: one speed and the reserve it keeps; with
+    `sorties` a range of many batteries (full, no reserve, `SORTIE_RANGE_S`)."""
 
     speed_m_s: float
     reserve_pct: float
+    sorties: bool = False
+
+    def battery(self, pct: float) -> float:
+        return 100.0 if self.sorties else _percent(pct)
+
+    def endurance(self, endurance_s: float) -> float:
+        return SORTIE_RANGE_S if self.sorties else endurance_s
 
 
 def participant_terms(state: MissionState, settings: PolicySettings) -> Terms:
     """The cruise speed and the configured reserve for points; for passes the slowest pass
     speed and the reserve plus the executor's landing margin (`agent.work`), so that a route
     the auction deems within the battery is one the executor keeps instead of handing off."""
+    sorties = settings.swap_time_s > 0
     if not state.passes:
-        return Terms(settings.speed_m_s, settings.reserve_pct)
+        return Terms(settings.speed_m_s, 0.0 if sorties else settings.reserve_pct, sorties)
     speed = work_speed_m_s(state, state.remaining(settings.max_attempts), settings.speed_m_s)
+    if sorties:
+        return Terms(speed, 0.0, sorties)
     return Terms(speed, promise_reserve_pct(settings.reserve_pct, settings.endurance_s))
 
 
@@ -219,8 +245,9 @@ def participant_from_telemetry(drone_id: str, t: Telemetry, settings: PolicySett
         return None
     terms = terms or Terms(settings.speed_m_s, settings.reserve_pct)
     home = (t.home_lat, t.home_lon, 0.0) if t.has_home else None
-    return Participant(drone_id, t.lat, t.lon, 0.0, _percent(t.battery_pct), terms.speed_m_s,
-                       settings.endurance_s, terms.reserve_pct, home)
+    return Participant(drone_id, t.lat, t.lon, 0.0, terms.battery(t.battery_pct),
+                       terms.speed_m_s, terms.endurance(settings.endurance_s),
+                       terms.reserve_pct, home)
 
 
 def participant_of(drone: str, fleet: FleetSnapshot, settings: PolicySettings,
@@ -233,11 +260,12 @@ def participant_of(drone: str, fleet: FleetSnapshot, settings: PolicySettings,
         return me
     status = fleet.reported.get(drone)
     if status is not None:
-        return Participant(drone, status.lat, status.lon, 0.0, _percent(status.battery_pct),
-                           terms.speed_m_s, settings.endurance_s, terms.reserve_pct)
+        return Participant(drone, status.lat, status.lon, 0.0,
+                           terms.battery(status.battery_pct), terms.speed_m_s,
+                           terms.endurance(settings.endurance_s), terms.reserve_pct)
     if me is not None:
         return Participant(drone, me.lat, me.lon, 0.0, 100.0, terms.speed_m_s,
-                           settings.endurance_s, terms.reserve_pct)
+                           terms.endurance(settings.endurance_s), terms.reserve_pct)
     return None
 
 
@@ -289,6 +317,9 @@ def still_needed(trigger: Trigger, state: MissionState, fleet: FleetSnapshot,
     if trigger.rejected is not None:
         return trigger.rejected in remaining and not _covered_since(
             agreed, trigger.raised_at, work=trigger.rejected)
+    if trigger.swapped is not None and trigger.rebalance:
+        return trigger.swapped in active_drones(state, fleet, settings) and not _covered_since(
+            agreed, trigger.raised_at, member=trigger.swapped)
     return bool(orphans(state, fleet, settings))
 
 

@@ -192,6 +192,7 @@ class Behaviours:
             config=config, vehicle=autopilot, kb=kb, sync=self.sync, capture=pipeline,
             incarnation=agent.incarnation, on_state=self._on_executor_state,
             preflight=self.preflight,
+            on_swapped=self.coordinator.back_from_swap,
         )
         self.track = TrackRecorder(agent.data_dir, autopilot, config.time_scale,
                                    work=lambda: self.executor.pilot.flying_along)
