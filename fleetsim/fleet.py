@@ -84,6 +84,17 @@ class AgentSettings:
     mavlink_camera: bool = False
     """Shoot through the vehicle's MAVLink camera (poses from its CAMERA_IMAGE_CAPTURED),
     the sim renderer drawing the image at the reported pose."""
+    endurance_s: float | None = None
+    """Flight time on a full battery (the stubs' packs are sized for it); None: defaults."""
+    swap_time_s: float = 0.0
+    crews: int = 1
+
+    def flight_toml(self) -> str:
+        """The `[flight]` table's lines (empty: the defaults)."""
+        lines = [f"endurance_s = {self.endurance_s}"] if self.endurance_s else []
+        if self.swap_time_s > 0:
+            lines += [f"swap_time_s = {self.swap_time_s}", f"crews = {self.crews}"]
+        return "".join(f"{line}\n" for line in lines)
 
     def camera_toml(self) -> str:
         """The `[camera]` table's lines."""
@@ -190,6 +201,8 @@ connect = {json.dumps(drone.connect)}
 zenoh_config = "{self.zenoh_config}"
 lease_ms = {o.lease_ms}
 
+[flight]
+{a.flight_toml()}
 [camera]
 {a.camera_toml()}
 [auction]
@@ -219,6 +232,7 @@ on_stranded = "{a.on_stranded}"
 
     async def start_stub(self, drone: SimDrone) -> None:
         lat, lon, alt = self.options.home
+        endurance = self.options.agents.endurance_s
         drone.stub = await self._spawn([
             *PVSWARM, "stub-autopilot", "--instance", str(drone.instance),
             # instance i sends to BASE + i, as PX4 SITL does
@@ -227,6 +241,7 @@ on_stranded = "{a.on_stranded}"
             "--control", str(drone.control_path), *self._stub_camera(),
             "--telemetry", self.options.stream_rates,
             "--params", str(self.options.vehicle_params.get(drone.drone_id, self.params_file)),
+            *(["--endurance", f"{endurance:g}"] if endurance else []),
         ], drone.folder / "stub.log", stdout=asyncio.subprocess.PIPE)
         assert drone.stub.stdout is not None
         try:

@@ -183,6 +183,7 @@ def summarise(run: SimRun) -> dict[str, Any]:
         **kb_size(state),
         **link_load(run.link_baseline, [record for drone in run.fleet.drones.values()
                                         for record in read_link_records(drone.folder)]),
+        **sortie_keys(run),
     }
 
 
@@ -191,6 +192,23 @@ def kb_size(state: MissionState) -> dict[str, int]:
     facts = msgspec.structs.replace(state.facts(), spec=None)
     return {"kb_facts": sum(len(facts.of_kind(kind)) for kind in FACT_KINDS),
             "kb_bytes": len(msgspec.msgpack.encode(facts))}
+
+
+def sortie_keys(run: SimRun) -> dict[str, Any]:
+    """Sorties flown, swaps, time on the ground, and the mission time promised at the first
+    auction (`fleetsim.forecast`) against the one achieved."""
+    agents = run.options.agents
+    keys: dict[str, Any] = {
+        "endurance_s": agents.endurance_s, "swap_time_s": agents.swap_time_s,
+        "crews": agents.crews,
+        "mission_time_predicted_s": (round(run.predicted_s, 1) if run.predicted_s is not None
+                                     else None),
+    }
+    if run.forecast is not None:
+        keys["sorties_predicted"] = {d: len(s) for d, s in run.forecast.sorties.items()}
+    if run.crews is not None:
+        keys.update(run.crews.summary())
+    return keys
 
 
 def write_report(run: SimRun, plan: CoveragePlan | None = None,

@@ -37,9 +37,12 @@ from agent.kb.safety import SafetyVolumes
 from agent.kb.state import MissionState, WaypointState
 from agent.link_stats import read_link_records
 from agent.messages import DroneStatus, FactsReply, FactsUpdate
+from agent.sorties import Forecast
 from auction.geo import LocalFrame, south_west_corner
+from fleetsim.crews import Crews
 from fleetsim.faults import DroneFault, PartitionFault
 from fleetsim.fleet import AgentSettings, FleetOptions, SimDrone, SimFleet
+from fleetsim.forecast import predict
 from fleetsim.inject import FaultEvent, FaultInjector, FaultSkipped
 from fleetsim.partition import PartitionSwitch
 from fleetsim.recovery import RecoveryWatch
@@ -121,6 +124,9 @@ class SimRun:
     dead: set[str] = field(default_factory=set)  # killed by the fault plan, for good
     link_baseline: list[dict[str, Any]] = field(default_factory=list)
     """Each agent's SwarmLink counters as the mission started (`agent/link_stats.py`)."""
+    crews: Crews | None = None  # battery swaps on the ground, when the drones fly sorties
+    forecast: Forecast | None = None  # the first agreed auction's sorties and swaps
+    predicted_s: float | None = None  # mission time promised then (mission seconds)
 
     def observe_facts(self, msg: FactsUpdate | FactsReply, _sender: str) -> None:
         """Every fact the launcher hears also goes to the open partitions' side replicas."""
@@ -265,6 +271,9 @@ async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
     injector = FaultInjector(run.fleet, vehicles_die=not run.options.autopilots)
     injector.events = run.events
     partitions = list(run.options.partitions)
+    agents = run.options.agents
+    if agents.swap_time_s > 0 and not run.options.autopilots:
+        run.crews = Crews(run.fleet, agents.crews, agents.swap_time_s)
     deadline = time.monotonic() + run.options.timeout_s
     try:
         await _poll(run, op, switch, on_progress, schedule=schedule, injector=injector,
@@ -317,6 +326,11 @@ async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
             run.planned_routes = {
                 d: op.kb.state.route_of(d, MAX_ATTEMPTS) for d in fleet.drones
             }
+            run.forecast = predict(op.kb.state, run.planned_routes, run.launch, options.agents)
+            if run.forecast is not None:
+                run.predicted_s = mission_s + run.forecast.mission_time_s
+        if run.crews is not None:
+            await run.crews.tick(mission_s, statuses)
         for decision in schedule.due(_progress(run, op)):
             if decision.fault.kind == "kill" and not isinstance(decision, Skip):
                 run.dead.add(decision.fault.drone_id)

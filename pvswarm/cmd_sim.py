@@ -56,6 +56,14 @@ def add_parser(subparsers: Any) -> None:
                    help="what a re-auction covers")
     p.add_argument("--plugin", default="", help="auction plugin (default: the agent's)")
     p.add_argument("--objective", choices=["makespan", "total-distance"], default="makespan")
+    p.add_argument("--endurance", type=float, default=None, metavar="S",
+                   help="flight time on a full battery, s (the stubs' packs and the agents' "
+                        "[flight] endurance_s; default: the agent's)")
+    p.add_argument("--swap-time", type=float, default=0.0, metavar="S",
+                   help="batteries are swapped on the ground in S simulated seconds: the "
+                        "drones fly their routes in sorties (default 0: no swaps)")
+    p.add_argument("--crews", type=int, default=1, metavar="K",
+                   help="people swapping batteries at once (default 1)")
     p.add_argument("--camera", choices=["rgb", "thermal"], default="rgb",
                    help="frame kind of a point mission (a coverage plan's drones fly its camera)")
     p.add_argument("--skip-refused", action="store_true",
@@ -101,6 +109,12 @@ def _options(args: argparse.Namespace) -> Any:
         raise ValueError(f"--autopilot given {len(args.autopilot)} times for {args.drones} drones")
     if args.speedup <= 0:
         raise ValueError("--speedup must be > 0")
+    if args.endurance is not None and not 60 <= args.endurance <= 36_000:
+        raise ValueError("--endurance must be 60..36000 s")
+    if args.swap_time < 0 or args.crews < 1:
+        raise ValueError("--swap-time must be >= 0 and --crews >= 1")
+    if args.swap_time > 0 and args.autopilot:
+        raise ValueError("--swap-time needs stub autopilots (the crews swap through them)")
     ids = {str(i + 1) for i in range(args.drones)}
     faults = [parse_drone_fault(kind, text, ids)
               for kind in DRONE_FAULTS for text in getattr(args, kind)]
@@ -132,6 +146,7 @@ def _options(args: argparse.Namespace) -> Any:
             objective=args.objective, on_stranded=args.on_stranded,
             camera_model=work.plan.camera if work.plan is not None else None,
             mavlink_camera=args.mavlink_camera,
+            endurance_s=args.endurance, swap_time_s=args.swap_time, crews=args.crews,
         ),
         name=str(args.plan.name) if args.plan else f"generated plant, seed {args.seed}",
         coverage=work.coverage, plan=work.plan,
