@@ -47,9 +47,23 @@ def add_parser(subparsers: Any) -> None:
     parser.add_argument("--heading", type=float, default=None, metavar="DEG",
                         help="compass heading of every flight line (default: along each "
                              "block's rows)")
+    fleet = parser.add_argument_group(
+        "mission time", "with --drones: the fleet's auction run on the plan, its routes cut into "
+        "sorties, the predicted mission time, sorties per drone and when each swap is due")
+    fleet.add_argument("--drones", type=int, default=None, metavar="N",
+                       help="predict the mission of N drones")
+    fleet.add_argument("--endurance", type=float, default=None, metavar="S",
+                       help="flight time on a full battery, s (default: the agent's)")
+    fleet.add_argument("--swap-time", type=float, default=60.0, metavar="S",
+                       help="seconds a battery swap takes (default 60)")
+    fleet.add_argument("--crews", type=int, default=1, metavar="K",
+                       help="people swapping batteries at once (default 1)")
+    fleet.add_argument("--launch", default=None, metavar="LAT,LON",
+                       help="where the drones take off and land (default: 15 m south-west of "
+                            "the plant, as the simulation)")
     parser.add_argument("--out", required=True, metavar="PLAN.geojson")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
-    parser.set_defaults(handler=_plan)
+    parser.set_defaults(handler=_plan, quiet_log_level="WARNING")
 
 
 def _fail(message: str) -> int:
@@ -66,6 +80,9 @@ def _plan(args: argparse.Namespace) -> int:
         gsd_m=args.gsd_cm / 100.0, front_overlap=args.front_overlap,
         side_overlap=args.side_overlap, max_speed_m_s=args.max_speed,
         ceiling_m=args.ceiling, max_gap_m=args.max_gap, line_heading_deg=args.heading)
+    if args.drones is not None and not (1 <= args.drones <= 100 and args.crews >= 1
+                                        and args.swap_time > 0):
+        return _fail("--drones must be 1..100, --crews >= 1 and --swap-time > 0")
     try:
         camera = read_camera(args.camera)
         plant = read_plant(args.plant)
@@ -74,6 +91,11 @@ def _plan(args: argparse.Namespace) -> int:
     except (FileProblem, PlanRefused) as exc:
         return _fail(str(exc))
     summary = {"plan": str(args.out), **plan_summary(plan)}
+    if args.drones is not None:
+        try:
+            summary["fleet"] = _fleet_forecast(args, plan)
+        except ValueError as exc:
+            return _fail(str(exc))
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -87,4 +109,63 @@ def _plan(args: argparse.Namespace) -> int:
     print(f"  speed {summary['speed_m_s']:g} m/s (limited by {summary['speed_limited_by']}; "
           f"blur limit {summary['blur_limit_m_s']:g} m/s), {summary['pass_time_s'] / 60:.1f} min "
           f"on the passes; planned coverage {summary['planned_coverage']:.4%}")
+    if "fleet" in summary:
+        _print_fleet(summary["fleet"])
     return 0
+
+
+def _fleet_forecast(args: argparse.Namespace, plan: Any) -> dict[str, Any]:
+    """The predicted mission of `args.drones` drones on `plan` (`auctionlab.forecast`)."""
+    import asyncio
+
+    from agent.config import FlightConfig
+    from agent.sorties import SortieSettings
+    from auctionlab.forecast import forecast_fleet
+    from fleetsim.runner import launch_point
+    from ground.mission_plan import coverage_work
+
+    work = coverage_work(plan)
+    launch = _lat_lon(args.launch) if args.launch else launch_point(work.targets)
+    flight = FlightConfig()
+    settings = SortieSettings(
+        endurance_s=args.endurance or flight.endurance_s, reserve_pct=flight.battery_reserve_pct,
+        cruise_m_s=flight.cruise_speed_m_s, hover_s=flight.capture_hover_s,
+        altitude_m=plan.altitude_m, swap_time_s=args.swap_time, crews=args.crews)
+    got = asyncio.run(forecast_fleet(work, args.drones, launch, settings))
+    f = got.forecast
+    return {
+        "drones": args.drones, "endurance_s": settings.endurance_s,
+        "swap_time_s": settings.swap_time_s, "crews": settings.crews,
+        "launch": list(launch), "mission_time_predicted_s": round(f.mission_time_s, 1),
+        "sorties": {d: len(s) for d, s in f.sorties.items()},
+        "swaps": [{"drone": s.drone_id, "landed_at_s": round(s.landed_at, 1),
+                   "starts_at_s": round(s.starts_at, 1), "done_at_s": round(s.done_at, 1),
+                   "crew": s.crew} for s in f.swaps],
+        "ground_time_s": {d: round(f.ground_time_s(d), 1) for d in f.sorties},
+        "unflyable": list(f.unflyable), "unassigned": list(got.unassigned),
+    }
+
+
+def _lat_lon(text: str) -> tuple[float, float]:
+    try:
+        lat, lon = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--launch {text!r}: expected LAT,LON") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise ValueError(f"--launch {text!r}: not a WGS84 latitude and longitude")
+    return lat, lon
+
+
+def _print_fleet(fleet: dict[str, Any]) -> None:
+    minutes = fleet["mission_time_predicted_s"] / 60
+    sorties = fleet["sorties"]
+    print(f"  {fleet['drones']} drones, {fleet['endurance_s']:g} s batteries, swaps of "
+          f"{fleet['swap_time_s']:g} s by {fleet['crews']} crew(s): mission {minutes:.1f} min, "
+          f"{sum(sorties.values())} sorties ({', '.join(f'{d}: {n}' for d, n in sorties.items())})")
+    for drone in sorties:
+        due = [f"{s['landed_at_s'] / 60:.1f}" for s in fleet["swaps"] if s["drone"] == drone]
+        if due:
+            print(f"    drone {drone}: swaps due at {', '.join(due)} min")
+    for key, what in (("unflyable", "longer than a battery"), ("unassigned", "not assigned")):
+        if fleet[key]:
+            print(f"  {len(fleet[key])} passes {what}: {', '.join(fleet[key][:5])}")
