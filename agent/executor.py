@@ -50,6 +50,7 @@ from agent.kb.store import KnowledgeBase
 from agent.pass_pilot import PassPilot
 from agent.preflight import Preflight, PreflightRefused
 from agent.sorties import (
+    AWAITING_SWAP,
     FRESH_BATTERY_PCT,
     DroneStart,
     SortieSettings,
@@ -560,7 +561,7 @@ class MissionExecutor:
             self._log.info("landed_for_swap", sortie=self.sorties_flown,
                            battery_pct=round(t.battery_pct, 1))
             self._takeoff_at = None
-        self._set_state(f"awaiting battery swap (sortie {self.sorties_flown} done, "
+        self._set_state(f"{AWAITING_SWAP} (sortie {self.sorties_flown} done, "
                         f"battery {t.battery_pct:.0f} %)")
         fresh = not t.in_air and not t.armed and t.battery_pct >= FRESH_BATTERY_PCT
         if fresh or self._swapped_by_crew:

@@ -4,6 +4,9 @@ Who sends what:
 - `MissionStart`, `MissionAbort`: the operator (`ground/operator_link.py`, from `pvswarm
   mission start|abort`), to every drone; handled by `agent/sync.py` (start) and the
   executor (abort, wired in `agent/runtime.py`).
+- `BatterySwapped`: the operator (`pvswarm mission swapped DRONE`), to every drone: the crew
+  put a fresh battery in that drone; its executor (wired in `agent/runtime.py`) flies on,
+  as when its battery reading says so.
 - `FactsUpdate`: a drone, to every peer, with the facts its own events produced
   (captures accepted or rejected, assignments it converged on, its retirement); sent and
   handled by `agent/sync.py`.
@@ -41,6 +44,12 @@ class MissionAbort(Message, frozen=True):
     VERSION = 1
     mission_id: str
     reason: str = "operator abort"
+
+
+class BatterySwapped(Message, frozen=True):
+    TYPE = "mission.battery_swapped"
+    VERSION = 1
+    drone_id: Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
 
 
 class FactsUpdate(Message, frozen=True):
@@ -138,5 +147,5 @@ class FactsReply(Message, frozen=True):
 
 AGENT_MESSAGES: tuple[type[Message], ...] = (
     MissionStart, MissionAbort, FactsUpdate, DroneStatus, StateDigest, FactsRequest, FactsReply,
-    RejectThumbnail,
+    RejectThumbnail, BatterySwapped,
 )

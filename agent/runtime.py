@@ -39,7 +39,7 @@ from agent.executor import MissionExecutor
 from agent.fleet import FleetView
 from agent.kb.store import KnowledgeBase
 from agent.link_stats import LinkStatsFile
-from agent.messages import MissionAbort
+from agent.messages import BatterySwapped, MissionAbort
 from agent.payload import MavsdkPayload
 from agent.policy import PolicySettings, Stranded
 from agent.preflight import Preflight, PreflightRefused
@@ -205,6 +205,11 @@ class Behaviours:
         )
         self.client.register(MissionAbort, lambda msg, _s: self.executor.abort(msg.mission_id))
         self.link_stats = LinkStatsFile(node, agent.data_dir, config.drone_id, agent.incarnation)
+        self.client.register(BatterySwapped, self._on_battery_swapped)
+
+    def _on_battery_swapped(self, msg: BatterySwapped, _sender: str) -> None:
+        if msg.drone_id == self.config.drone_id:
+            self.executor.battery_swapped()
 
     def _describe(self) -> str:
         """The executor's state, and stranded work while there is some."""

@@ -41,6 +41,8 @@ from auction.exact import CM_PER_M
 from auction.passes import FIRST, SECOND
 from survey.geo import EnuFrame
 
+AWAITING_SWAP = "awaiting battery swap"
+"""How a drone's state line begins while it waits on its pad for a fresh battery."""
 FRESH_BATTERY_PCT = 95.0
 """A battery reading at least this high, landed and disarmed, is a fresh battery."""
 TAKEOFF_DONE_FRACTION = 0.8

@@ -18,13 +18,12 @@ from typing import Any
 import structlog
 
 from agent.messages import DroneStatus
+from agent.sorties import AWAITING_SWAP
 from fleetsim.fleet import SimFleet
 from mavlink_sim import control
 
 log = structlog.get_logger(__name__)
 
-AWAITING_SWAP = "awaiting battery swap"
-"""How an agent's state line begins while it waits on its pad for a fresh battery."""
 CONTROL_TIMEOUT_S = 2.0
 
 

@@ -21,7 +21,13 @@ import structlog
 
 from agent.kb.facts import MissionSpec
 from agent.kb.store import KnowledgeBase
-from agent.messages import DroneStatus, MissionAbort, MissionStart, RejectThumbnail
+from agent.messages import (
+    BatterySwapped,
+    DroneStatus,
+    MissionAbort,
+    MissionStart,
+    RejectThumbnail,
+)
 from agent.sync import MissionSync
 from swarmlink import Node, SwarmLinkConfig, SwarmLinkNode
 
@@ -121,6 +127,11 @@ class OperatorLink:
     def abort(self, mission_id: str, reason: str = "operator abort") -> None:
         self.client.forward(MissionAbort, MissionAbort(mission_id=mission_id, reason=reason))
         log.warning("mission_abort_sent", mission_id=mission_id, reason=reason)
+
+    def battery_swapped(self, drone_id: str) -> None:
+        """Tell `drone_id` the crew put a fresh battery in it."""
+        self.client.forward(BatterySwapped, BatterySwapped(drone_id=drone_id))
+        log.info("battery_swapped_sent", drone=drone_id)
 
     def current_mission_id(self) -> str:
         """The mission the drones report (the most common), or this replica's."""

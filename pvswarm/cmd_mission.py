@@ -72,6 +72,12 @@ def add_parser(subparsers: Any) -> None:
     common(watch)
     watch.set_defaults(handler=run_watch)
 
+    swapped = sub.add_parser("swapped", help="the crew put a fresh battery in DRONE: it "
+                                             "flies its next sortie")
+    swapped.add_argument("drone", metavar="DRONE", help="the drone's id")
+    common(swapped)
+    swapped.set_defaults(handler=run_swapped)
+
     abort = sub.add_parser("abort", help="every drone returns and lands")
     abort.add_argument("--mission", default=None, help="mission id (default: the current one)")
     common(abort)
@@ -302,6 +308,29 @@ async def _watch(link: Any, view: Any) -> int:
         finally:
             await view.stop()
     return 0
+
+
+def run_swapped(args: argparse.Namespace) -> int:
+    return asyncio.run(_swapped(_operator(args), args.drone, args.wait))
+
+
+async def _swapped(link: Any, drone: str, wait_s: float) -> int:
+    from agent.sorties import AWAITING_SWAP
+    from ground.operator_link import OperatorLink
+
+    async with OperatorLink(link, serve=False) as op:
+        await op.wait_until(lambda: drone in op.statuses, wait_s)
+        if drone not in op.statuses:
+            _fail(f"drone {drone} did not answer within {wait_s:g} s", 1)
+        if not op.statuses[drone].state.startswith(AWAITING_SWAP):
+            _fail(f"drone {drone} is not waiting for a battery swap "
+                  f"({op.statuses[drone].state})", 1)
+        op.battery_swapped(drone)
+        await op.wait_until(
+            lambda: not op.statuses[drone].state.startswith(AWAITING_SWAP), wait_s)
+        state = op.statuses[drone].state
+        print(f"drone {drone}: {state}")
+        return 1 if state.startswith(AWAITING_SWAP) else 0
 
 
 def run_abort(args: argparse.Namespace) -> int:
