@@ -575,15 +575,22 @@ class MissionExecutor:
         await self._vehicle_or_change(
             lambda: not t.armed and t.battery_pct >= FRESH_BATTERY_PCT)
 
-    def sorties_planned(self) -> int:
-        """Sorties flown so far plus those the rest of the route needs (`agent.sorties`)."""
+    def sortie_outlook(self) -> tuple[int, int, float | None]:
+        """(this sortie, sorties in all, vehicle seconds until the next landing for a swap)
+        from the rest of the route (`agent.sorties`); zeros without battery swaps."""
         t = self.vehicle.telemetry
-        if not self._has_site():
-            return self.sorties_flown
+        if not self.sorties or not self._has_site() or self.kb.state.spec is None:
+            return 0, 0, None
         site = (t.home_lat, t.home_lon)
-        start = DroneStart(self.drone_id, (t.lat, t.lon) if t.in_air else site, site,
-                           self.battery_pct(), t.in_air and not self._swap_due)
-        ahead = forecast(self.kb.state, {self.drone_id: self.route()}, [start],
-                         self.sortie_settings()).sorties.get(self.drone_id, ())
-        in_this = 1 if t.in_air and not self._swap_due and ahead else 0
-        return self.sorties_flown + len(ahead) - in_this
+        flying = t.in_air and not self._swap_due
+        start = DroneStart(self.drone_id, (t.lat, t.lon) if flying else site, site,
+                           self.battery_pct(), flying)
+        got = forecast(self.kb.state, {self.drone_id: self.route()}, [start],
+                       self.sortie_settings())
+        ahead = got.sorties.get(self.drone_id, ())
+        total = self.sorties_flown + len(ahead) - (1 if flying and ahead else 0)
+        swap = got.next_swap(self.drone_id)
+        return self.sorties_flown, total, None if swap is None else swap.landed_at
+
+    def sorties_planned(self) -> int:
+        return self.sortie_outlook()[1]

@@ -68,8 +68,10 @@ class DroneStatus(Message, frozen=True):
     would unblock it). `heading_deg` (compass, None: unknown) and `work` (the waypoint or pass
     it works on or heads for next, empty: none). On a coverage plan `frames_shot` and
     `frames_left` count the captures the drone has shot and still has to shoot on its passes
-    (`inspected` and `assigned` count passes). Fields added later carry defaults, so older
-    senders still decode.
+    (`inspected` and `assigned` count passes). With battery swaps, `sortie` is the sortie it
+    flies (or last flew), `sorties` how many its route needs in all (`agent.sorties`) and
+    `next_swap_s` the vehicle seconds until it lands for its next swap (None: no swap ahead).
+    Fields added later carry defaults, so older senders still decode.
     """
 
     TYPE = "mission.status"
@@ -94,6 +96,15 @@ class DroneStatus(Message, frozen=True):
     work: Annotated[str, msgspec.Meta(max_length=64)] = ""
     frames_shot: int = 0
     frames_left: int = 0
+    sortie: int = 0
+    sorties: int = 0
+    next_swap_s: float | None = None
+
+    def state_line(self) -> str:
+        """The state, with when the next battery swap is due."""
+        if self.next_swap_s is None:
+            return self.state
+        return f"{self.state}; next swap in {self.next_swap_s / 60:.1f} min"
 
 
 THUMBNAIL_MAX_BYTES = 12 * 1024

@@ -63,6 +63,7 @@ class Presence:
     def status(self) -> DroneStatus:
         t, executor, state = self.vehicle.telemetry, self.executor, self.kb.state
         route = executor.route()
+        sortie, sorties, next_swap_s = executor.sortie_outlook()
         return DroneStatus(
             drone_id=self.drone_id, incarnation=self.incarnation,
             mission_id=state.mission_id, state=self.state_text(),
@@ -75,6 +76,7 @@ class Presence:
             heading_deg=t.heading_deg % 360.0 if math.isfinite(t.heading_deg) else None,
             work=route[0] if route else "", frames_shot=executor.frames_shot,
             frames_left=executor.frames_left() if state.passes else 0,
+            sortie=sortie, sorties=sorties, next_swap_s=next_swap_s,
         )
 
     async def run_status(self) -> None:

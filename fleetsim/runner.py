@@ -358,7 +358,7 @@ async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
         _note_merges(run, statuses)
         if on_progress is not None:
             on_progress(SimProgress(mission_s, total, done, {
-                d: (s.state, s.inspected, s.assigned, s.battery_pct)
+                d: (s.state_line(), s.inspected, s.assigned, s.battery_pct)
                 for d, s in op.statuses.items()
             } | {d: ("killed", 0, 0, 0.0) for d, x in fleet.drones.items() if not x.alive},
                 run.events))

@@ -225,6 +225,8 @@ async def _status(link: Any, wait_s: float, once: bool, as_json: bool) -> int:
                 "mission_id": op.current_mission_id(), "waypoints": counts,
                 "stranded": stranded,
                 "drones": {d: {"state": s.state, "battery_pct": round(s.battery_pct, 1),
+                               "sortie": s.sortie, "sorties": s.sorties,
+                               "next_swap_s": s.next_swap_s,
                                "inspected": s.inspected, "assigned": s.assigned,
                                "in_air": s.in_air, "lat": s.lat, "lon": s.lon,
                                "reachable": d in op.drones}
@@ -233,7 +235,8 @@ async def _status(link: Any, wait_s: float, once: bool, as_json: bool) -> int:
 
         def table() -> Any:
             snap = snapshot()
-            rows = {d: (v["state"] if v["reachable"] else f"unreachable ({v['state']})",
+            line = {d: s.state_line() for d, s in op.statuses.items()}
+            rows = {d: (line[d] if v["reachable"] else f"unreachable ({v['state']})",
                         v["inspected"], v["assigned"], v["battery_pct"])
                     for d, v in snap["drones"].items()}
             counts = snap["waypoints"]
