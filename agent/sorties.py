@@ -323,9 +323,15 @@ def sortie_takes(state: MissionState, flown: Sequence[str], item: str, *,
 def forecast(state: MissionState, routes: Mapping[str, Sequence[str]],
              starts: Sequence[DroneStart], settings: SortieSettings) -> Forecast:
     """Every drone's sorties over its route, the crews' swap queue, and the mission time."""
-    planned = {s.drone_id: (s, *cut_sorties(state, routes.get(s.drone_id, ()), s, settings))
+    planned = {s.drone_id: cut_sorties(state, routes.get(s.drone_id, ()), s, settings)
                for s in starts}
-    unflyable = tuple(w for _, _, bad in planned.values() for w in bad)
+    unflyable = tuple(w for _, bad in planned.values() for w in bad)
+    return schedule({d: trips for d, (trips, _) in planned.items()}, settings, unflyable)
+
+
+def schedule(planned: Mapping[str, Sequence[Trip]], settings: SortieSettings,
+             unflyable: tuple[str, ...] = ()) -> Forecast:
+    """Each drone's sorties in turn, the landings queued for the crews: the timeline."""
     crews = [(0.0, k) for k in range(max(1, settings.crews))]
     heapq.heapify(crews)
     sorties: dict[str, list[Sortie]] = {d: [] for d in planned}
@@ -334,7 +340,7 @@ def forecast(state: MissionState, routes: Mapping[str, Sequence[str]],
     # so the crews serve drones in the order they land
     events: list[tuple[float, int, str, int, bool]] = []
     order = {d: i for i, d in enumerate(planned)}
-    for drone_id, (_, trips, _) in planned.items():
+    for drone_id, trips in planned.items():
         if not trips:
             continue
         if trips[0].from_ground and trips[0].after_swap:
@@ -345,7 +351,7 @@ def forecast(state: MissionState, routes: Mapping[str, Sequence[str]],
     end = 0.0
     while events:
         at, rank, drone_id, index, landed = heapq.heappop(events)
-        trips = planned[drone_id][1]
+        trips = planned[drone_id]
         if landed:
             if index + 1 < len(trips):
                 ready = _swap(drone_id, at, crews, swaps, settings)
