@@ -129,6 +129,9 @@ class MissionExecutor:
         self._swap_due = False
         self._swap_early = False
         self._swapped_by_crew = False
+        self._reading_trusted = True
+        """False after the crew said a pack is fresh that does not read so: until the next
+        landing the model alone counts."""
         self._takeoff_at: float | None = None
         self._takeoff_pct = 100.0
         self._sortie_items: list[str] = []
@@ -280,7 +283,8 @@ class MissionExecutor:
         self._commanded_return = False
         self._speed = None
         self._takeoff_at = self.clock.monotonic()
-        self._takeoff_pct = self.vehicle.telemetry.battery_pct
+        self._takeoff_pct = (self.vehicle.telemetry.battery_pct if self._reading_trusted
+                             else 100.0)
         self._sortie_items = []
         self.sorties_flown += 1
         await self.vehicle.arm()
@@ -454,7 +458,8 @@ class MissionExecutor:
             link_lost_at = None
             if t.in_air and t.flight_mode in FAILSAFE_MODES and not self._commanded_return:
                 await self.retire(f"autopilot failsafe: {t.flight_mode}")
-            elif t.in_air and self.sorties and not self._swap_due and self._reading_below_model():
+            elif (t.in_air and self.sorties and not self._swap_due and self._reading_trusted
+                  and self._reading_below_model()):
                 route = self.route()  # the model's battery ends sorties between items (_step)
                 if route and self._has_site() and not fits(
                         self.kb.state, (t.lat, t.lon), route[0], site=(t.home_lat, t.home_lon),
@@ -494,13 +499,15 @@ class MissionExecutor:
         """The model's battery: the reading at take-off less 100 % per `endurance_s` flown."""
         t = self.vehicle.telemetry
         if not t.in_air or self._takeoff_at is None or not math.isfinite(self._takeoff_pct):
-            return t.battery_pct
+            return t.battery_pct if self._reading_trusted else 100.0
         flown_s = (self.clock.monotonic() - self._takeoff_at) * self.config.time_scale
         return self._takeoff_pct - 100.0 * flown_s / self.config.flight.endurance_s
 
     def battery_pct(self) -> float:
         """The battery the sorties are cut by: the model's, or the autopilot's reading when
         lower."""
+        if not self._reading_trusted:
+            return self._model_pct()
         return min(self._model_pct(), self.vehicle.telemetry.battery_pct)
 
     def _reading_below_model(self) -> bool:
@@ -531,7 +538,7 @@ class MissionExecutor:
                             takeoff_pct=self._takeoff_pct, settings=settings):
             self._swap(early=False, why=f"the sortie's plan ends before {target}")
             return False
-        if not fits(self.kb.state, (t.lat, t.lon), target, site=site,
+        if self._reading_trusted and not fits(self.kb.state, (t.lat, t.lon), target, site=site,
                     battery_pct=t.battery_pct, settings=settings):
             self._swap(early=True, why=f"battery {t.battery_pct:.0f} % too low for {target}")
             return False
@@ -561,11 +568,13 @@ class MissionExecutor:
             self._log.info("landed_for_swap", sortie=self.sorties_flown,
                            battery_pct=round(t.battery_pct, 1))
             self._takeoff_at = None
+            self._reading_trusted = True
         self._set_state(f"{AWAITING_SWAP} (sortie {self.sorties_flown} done, "
                         f"battery {t.battery_pct:.0f} %)")
         fresh = not t.in_air and not t.armed and t.battery_pct >= FRESH_BATTERY_PCT
         if fresh or self._swapped_by_crew:
             early, self._swap_early = self._swap_early, False
+            self._reading_trusted = fresh
             self._swap_due = self._swapped_by_crew = False
             self._log.info("battery_swapped", battery_pct=round(t.battery_pct, 1),
                            by_crew=not fresh, early=early)
