@@ -135,6 +135,8 @@ class MissionExecutor:
         self._takeoff_at: float | None = None
         self._takeoff_pct = 100.0
         self._sortie_items: list[str] = []
+        self._sortie_on_plan = True
+        """The sortie has flown its items in order from the site: the plan's cuts hold."""
         self.pilot = PassPilot(self)
         kb.on_change(lambda _new: self.changed.set())
 
@@ -286,6 +288,7 @@ class MissionExecutor:
         self._takeoff_pct = (self.vehicle.telemetry.battery_pct if self._reading_trusted
                              else 100.0)
         self._sortie_items = []
+        self._sortie_on_plan = True
         self.sorties_flown += 1
         await self.vehicle.arm()
         await self.vehicle.takeoff(altitude)
@@ -361,6 +364,7 @@ class MissionExecutor:
         if route and route[0] == target:
             return True
         self._log.info("route_changed_mid_leg", was=target, now=route[:1])
+        self._sortie_on_plan = False
         return False
 
     async def _inspect(self, target: str) -> None:
@@ -424,6 +428,7 @@ class MissionExecutor:
     async def _return_and_land(self) -> None:
         """Return home, but take any work the fleet gives meanwhile (e.g. after a merge)."""
         self._set_state("returning")
+        self._sortie_on_plan = self._sortie_on_plan and self._swap_due
         self._commanded_return = True
         await self.vehicle.return_to_launch()
         deadline = self.clock.monotonic() + self.wall(RETURN_S) + RETURN_MARGIN_S
@@ -532,14 +537,19 @@ class MissionExecutor:
         t = self.vehicle.telemetry
         if target in self._sortie_items or not self._has_site():
             return True
-        site = (t.home_lat, t.home_lon)
+        site, here = (t.home_lat, t.home_lon), (t.lat, t.lon)
         settings = self.sortie_settings()
-        if not sortie_takes(self.kb.state, self._sortie_items, target, site=site,
-                            takeoff_pct=self._takeoff_pct, settings=settings):
+        if self._sortie_on_plan:
+            planned = sortie_takes(self.kb.state, self._sortie_items, target, site=site,
+                                   takeoff_pct=self._takeoff_pct, settings=settings)
+        else:  # turned back or re-targeted: the plan's positions no longer hold, the model's do
+            planned = fits(self.kb.state, here, target, site=site,
+                           battery_pct=self._model_pct(), settings=settings)
+        if not planned:
             self._swap(early=False, why=f"the sortie's plan ends before {target}")
             return False
-        if self._reading_trusted and not fits(self.kb.state, (t.lat, t.lon), target, site=site,
-                    battery_pct=t.battery_pct, settings=settings):
+        if self._reading_trusted and not fits(self.kb.state, here, target, site=site,
+                                              battery_pct=t.battery_pct, settings=settings):
             self._swap(early=True, why=f"battery {t.battery_pct:.0f} % too low for {target}")
             return False
         self._sortie_items.append(target)
