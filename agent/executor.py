@@ -579,6 +579,10 @@ class MissionExecutor:
                            battery_pct=round(t.battery_pct, 1))
             self._takeoff_at = None
             self._reading_trusted = True
+        if not self.route():  # nothing left to fly: no swap needed
+            self._swap_due = self._swap_early = False
+            self._set_state(self._resting_state())
+            return
         self._set_state(f"{AWAITING_SWAP} (sortie {self.sorties_flown} done, "
                         f"battery {t.battery_pct:.0f} %)")
         fresh = not t.in_air and not t.armed and t.battery_pct >= FRESH_BATTERY_PCT
