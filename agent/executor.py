@@ -463,13 +463,8 @@ class MissionExecutor:
             link_lost_at = None
             if t.in_air and t.flight_mode in FAILSAFE_MODES and not self._commanded_return:
                 await self.retire(f"autopilot failsafe: {t.flight_mode}")
-            elif (t.in_air and self.sorties and not self._swap_due and self._reading_trusted
-                  and self._reading_below_model()):
-                route = self.route()  # the model's battery ends sorties between items (_step)
-                if route and self._has_site() and not fits(
-                        self.kb.state, (t.lat, t.lon), route[0], site=(t.home_lat, t.home_lon),
-                        battery_pct=t.battery_pct, settings=self.sortie_settings()):
-                    self._swap(early=True, why=f"battery {t.battery_pct:.0f} % short mid-item")
+            elif t.in_air and self.sorties and not self._swap_due:
+                self._check_mid_item()
             elif t.in_air and not self.sorties and self._battery_short():
                 await self.retire(f"low battery: {t.battery_pct:.0f} %")
 
@@ -535,7 +530,8 @@ class MissionExecutor:
         """Take `target` into this sortie if the sortie's plan does (`agent.sorties`) and the
         battery reading agrees; else end the sortie (a reading that disagrees: early)."""
         t = self.vehicle.telemetry
-        if target in self._sortie_items or not self._has_site():
+        resumed = bool(self._sortie_items) and target == self._sortie_items[-1]
+        if (resumed and self._sortie_on_plan) or not self._has_site():
             return True
         site, here = (t.home_lat, t.home_lon), (t.lat, t.lon)
         settings = self.sortie_settings()
@@ -552,8 +548,23 @@ class MissionExecutor:
                                               battery_pct=t.battery_pct, settings=settings):
             self._swap(early=True, why=f"battery {t.battery_pct:.0f} % too low for {target}")
             return False
-        self._sortie_items.append(target)
+        if not resumed:
+            self._sortie_items.append(target)
         return True
+
+    def _check_mid_item(self) -> None:
+        """Mid-item, end the sortie when what is left of the item and the return no longer
+        fit: by the reading when it runs below the model, by the model too once the sortie is
+        off its plan (on plan, the plan's cut already holds the item)."""
+        early = self._reading_trusted and self._reading_below_model()
+        route = self.route()
+        if not (early or not self._sortie_on_plan) or not route or not self._has_site():
+            return
+        t = self.vehicle.telemetry
+        if not fits(self.kb.state, (t.lat, t.lon), route[0], site=(t.home_lat, t.home_lon),
+                    battery_pct=self.battery_pct(), settings=self.sortie_settings()):
+            self._swap(early=early, why=f"battery {t.battery_pct:.0f} % "
+                                        f"(model {self._model_pct():.0f} %) short mid-item")
 
     def _swap(self, *, early: bool, why: str) -> None:
         """End this sortie: return, land, and wait for a fresh battery (the route is kept)."""
