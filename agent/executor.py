@@ -592,7 +592,7 @@ class MissionExecutor:
             self._reading_trusted = True
         if not self.route():  # nothing left to fly: no swap needed
             self._swap_due = self._swap_early = False
-            self._set_state(self._resting_state())
+            self._set_state(self.resting_state())
             return
         self._set_state(f"{AWAITING_SWAP} (sortie {self.sorties_flown} done, "
                         f"battery {t.battery_pct:.0f} %)")
