@@ -145,3 +145,21 @@ def test_the_installed_command_plans_and_tells_the_operator(tmp_path: Path) -> N
     assert "thermal-640 at 32.5 m for 3 cm/px" in done.stdout
     assert "planned coverage 100.0000%" in done.stdout
     assert read_plan(out).frame.origin[1] < -33.8
+
+
+def test_with_drones_the_plan_reports_the_predicted_mission_sorties_and_swaps(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    plant, out = tmp_path / "plant.geojson", tmp_path / "plan.geojson"
+    assert _run(capsys, "plant", "example", "fixed-tilt", "--out", str(plant))[0] == 0
+    two = _plan_json(capsys, plant, out, "--drones", "2", "--endurance", "300",
+                     "--swap-time", "60", "--crews", "1")["fleet"]
+    four = _plan_json(capsys, plant, out, "--drones", "4", "--endurance", "300",
+                      "--swap-time", "60", "--crews", "1")["fleet"]
+    assert set(two["sorties"]) == {"1", "2"}
+    assert sum(two["sorties"].values()) == len(two["swaps"]) + 2  # a swap between sorties
+    assert all(s["done_at_s"] == pytest.approx(s["starts_at_s"] + 60.0) for s in two["swaps"])
+    assert two["unflyable"] == [] and two["unassigned"] == []
+    assert 0 < four["mission_time_predicted_s"] < two["mission_time_predicted_s"]
+    code, _, err = _run(capsys, "plan", str(plant), "--camera", "thermal-640", "--gsd-cm", "3",
+                        "--out", str(out), "--drones", "0")
+    assert code == 2 and "--drones" in err
