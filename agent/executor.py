@@ -535,18 +535,21 @@ class MissionExecutor:
             return True
         site, here = (t.home_lat, t.home_lon), (t.lat, t.lon)
         settings = self.sortie_settings()
-        if self._sortie_on_plan:
-            planned = sortie_takes(self.kb.state, self._sortie_items, target, site=site,
-                                   takeoff_pct=self._takeoff_pct, settings=settings)
+        model_ok = fits(self.kb.state, here, target, site=site, battery_pct=self._model_pct(),
+                        settings=settings)
+        if self._sortie_on_plan:  # the plan decides; where it has drifted, the model too
+            planned = model_ok and sortie_takes(self.kb.state, self._sortie_items, target,
+                                                site=site, takeoff_pct=self._takeoff_pct,
+                                                settings=settings)
         else:  # turned back or re-targeted: the plan's positions no longer hold, the model's do
-            planned = fits(self.kb.state, here, target, site=site,
-                           battery_pct=self._model_pct(), settings=settings)
+            planned = model_ok
         if not planned:
             self._swap(early=False, why=f"the sortie's plan ends before {target}")
             return False
         if self._reading_trusted and not fits(self.kb.state, here, target, site=site,
                                               battery_pct=t.battery_pct, settings=settings):
-            self._swap(early=True, why=f"battery {t.battery_pct:.0f} % too low for {target}")
+            self._swap(early=self._reading_below_model(),
+                       why=f"battery {t.battery_pct:.0f} % too low for {target}")
             return False
         if not resumed:
             self._sortie_items.append(target)
