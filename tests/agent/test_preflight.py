@@ -70,7 +70,8 @@ async def test_a_dangerous_failsafe_set_never_arms_and_hands_the_work_off(
 ) -> None:
     async with preflight_rig(tmp_path, mission("fenced"), ["w1", "w2"], NAV_DLL_ACT=0) as (
             rig, _):
-        assert await rig.clock.run_until(lambda: bool(rig.kb.state.retired(ME)))
+        assert await rig.clock.run_until(lambda: bool(rig.kb.state.retired(ME))
+                                         and rig.executor.state != "idle")
         await rig.clock.settle()
         reason = rig.kb.state.retired(ME)
         assert reason.startswith("pre-flight: NAV_DLL_ACT = 0: refuse (data-link-loss action")
