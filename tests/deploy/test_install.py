@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from agent.config import load_config, read_secret_file
-from tests.deploy.conftest import INSTALL_SH, InstallRunner, requires_root
+from tests.deploy.conftest import INSTALL_SH, InstallRunner, requires_root, run_install_sh
 from tests.support import REPO_ROOT
 
 UNIT_DIR = "usr/local/lib/systemd/system"
@@ -63,12 +63,23 @@ def account(root: Path, db: str, name: str) -> list[str] | None:
     return None
 
 
-@pytest.fixture
-def staged(tmp_path: Path, run_install: InstallRunner, pvswarm_wheel: Path) -> Path:
-    root = tmp_path / "root"
+@pytest.fixture(scope="module")
+def staged_once(tmp_path_factory: pytest.TempPathFactory, dependency_path: Path,
+                pvswarm_wheel: Path) -> Path:
+    """One install into a staging root; each test gets its own copy (`staged`)."""
+    scratch = tmp_path_factory.mktemp("staged")
+    root = scratch / "root"
     root.mkdir()
-    run_install("--root", root, "--wheel", pvswarm_wheel, "--drone-id", "d1",
-                "--fleet-id", "plant-a")
+    run_install_sh("--root", root, "--wheel", pvswarm_wheel, "--drone-id", "d1",
+                   "--fleet-id", "plant-a", dependency_path=dependency_path, scratch=scratch)
+    return root
+
+
+@pytest.fixture
+def staged(tmp_path: Path, staged_once: Path) -> Path:
+    """A fresh staging root holding that install: owners, modes, times and links kept."""
+    root = tmp_path / "root"
+    subprocess.run(["cp", "-a", str(staged_once), str(root)], check=True)
     return root
 
 
