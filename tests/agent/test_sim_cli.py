@@ -108,21 +108,6 @@ def small(tmp_path: Path, speedup: float = 20) -> list[str]:
     return ["--drones", "3", "--plan", str(cluster_plan(tmp_path)), "--speedup", f"{speedup:g}"]
 
 
-def test_a_killed_drone_s_work_is_finished_by_the_survivors(
-    procs: ProcessGroup, tmp_path: Path,
-) -> None:
-    summary = run_sim(procs, tmp_path, *small(tmp_path), "--kill", "2@0.4")
-    assert summary["faults_not_applied"] == []
-    assert summary["completed"]
-    assert summary["waypoints_inspected"] == 12
-    assert summary["waypoints_duplicated"] == 0
-    assert summary["per_drone"]["2"]["state"] == "killed"
-    assert {d["state"] for k, d in summary["per_drone"].items() if k != "2"} == {"done"}
-    assert summary["detection_latency_s"]["2"] < 2.0
-    assert "2" in summary["recovery_latency_s"]
-    assert summary["knowledge_bases_equal"]
-
-
 def test_blurred_captures_are_reassigned_until_the_camera_is_judged_bad(
     procs: ProcessGroup, tmp_path: Path,
 ) -> None:
@@ -141,9 +126,11 @@ def test_blurred_captures_are_reassigned_until_the_camera_is_judged_bad(
 
 
 def test_low_battery_hands_off_and_returns(procs: ProcessGroup, tmp_path: Path) -> None:
+    # No spare batteries (`--swap-time 0`): the drone cannot finish, so it hands its rows off.
     # A slower clock: the drop must land while drone 2 still has most of its cluster to fly,
     # however far ahead of the others a loaded machine lets it run (a tenth of the rows).
-    summary = run_sim(procs, tmp_path, *small(tmp_path, speedup=10), "--battery", "2@0.1:30")
+    summary = run_sim(procs, tmp_path, *small(tmp_path, speedup=10), "--battery", "2@0.1:30",
+                      "--swap-time", "0")
     assert summary["completed"]  # completed includes: every living drone back on the ground
     assert summary["waypoints_inspected"] == 12
     assert summary["waypoints_duplicated"] == 0
@@ -172,17 +159,25 @@ def test_an_agent_killed_and_restarted_resumes_from_its_knowledge_base(
     assert ready[1] > 0 and events[ready[1]].get("incarnation") == 1
 
 
-def test_a_fault_aimed_at_a_drone_already_dead_is_skipped_and_the_run_goes_on(
+def test_a_killed_drone_s_work_is_finished_and_a_fault_aimed_at_it_later_is_skipped(
     procs: ProcessGroup, tmp_path: Path,
 ) -> None:
-    # Both fall due at the same poll; the kill comes first in the plan.
+    # Both fall due at the same poll; the kill comes first in the plan. At a quarter of the
+    # mission drone 2 still has rows of its cluster for the survivors to take over.
     summary = run_sim(procs, tmp_path, *small(tmp_path), "--kill", "2@0.25",
                       "--battery", "2@0.25:26")
+    assert summary["faults_not_applied"] == []
     assert summary["faults_skipped"] == [{"fault": "battery 2@0.25:26",
                                           "why": "drone 2 is already dead"}]
     assert summary["outcome"] == "complete"
+    assert summary["completed"]
     assert summary["waypoints_inspected"] == 12
+    assert summary["waypoints_duplicated"] == 0
     assert summary["per_drone"]["2"]["state"] == "killed"
+    assert {d["state"] for k, d in summary["per_drone"].items() if k != "2"} == {"done"}
+    assert summary["detection_latency_s"]["2"] < 2.0
+    assert "2" in summary["recovery_latency_s"]
+    assert summary["knowledge_bases_equal"]
 
 
 def test_work_no_live_drone_can_take_is_reported_stranded_at_once(
