@@ -14,6 +14,17 @@ from typing import Any
 from fleetsim.faults import DRONE_FAULTS, FaultSpecError, parse_drone_fault, parse_partition
 
 FAULT_HELP = "ID@F: drone ID, when it has done fraction F (0..1) of its work"
+SIM_SWAP_TIME_S = 60.0
+"""A battery swap by the sim's crews unless told otherwise: a plant that does not fit the
+packs is flown in sorties, as a field crew would fly it."""
+
+
+def sim_swap_time(asked: float | None, *, stubs: bool) -> float:
+    """The swap time the sim runs with: the one asked, else the crews' default on stub
+    autopilots (the crews swap through their control sockets), else none."""
+    if asked is not None:
+        return asked
+    return SIM_SWAP_TIME_S if stubs else 0.0
 
 
 def add_parser(subparsers: Any) -> None:
@@ -59,9 +70,11 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--endurance", type=float, default=None, metavar="S",
                    help="flight time on a full battery, s (the stubs' packs and the agents' "
                         "[flight] endurance_s; default: the agent's)")
-    p.add_argument("--swap-time", type=float, default=0.0, metavar="S",
+    p.add_argument("--swap-time", type=float, default=None, metavar="S",
                    help="batteries are swapped on the ground in S simulated seconds: the "
-                        "drones fly their routes in sorties (default 0: no swaps)")
+                        "drones fly their routes in sorties (default: "
+                        f"{SIM_SWAP_TIME_S:g} s with stub autopilots, none with --autopilot; "
+                        "0: no swaps)")
     p.add_argument("--crews", type=int, default=1, metavar="K",
                    help="people swapping batteries at once (default 1)")
     p.add_argument("--camera", choices=["rgb", "thermal"], default="rgb",
@@ -111,10 +124,11 @@ def _options(args: argparse.Namespace) -> Any:
         raise ValueError("--speedup must be > 0")
     if args.endurance is not None and not 60 <= args.endurance <= 36_000:
         raise ValueError("--endurance must be 60..36000 s")
-    if args.swap_time < 0 or args.crews < 1:
-        raise ValueError("--swap-time must be >= 0 and --crews >= 1")
-    if args.swap_time > 0 and args.autopilot:
+    if args.swap_time is not None and args.swap_time > 0 and args.autopilot:
         raise ValueError("--swap-time needs stub autopilots (the crews swap through them)")
+    swap_time_s = sim_swap_time(args.swap_time, stubs=not args.autopilot)
+    if swap_time_s < 0 or args.crews < 1:
+        raise ValueError("--swap-time must be >= 0 and --crews >= 1")
     ids = {str(i + 1) for i in range(args.drones)}
     faults = [parse_drone_fault(kind, text, ids)
               for kind in DRONE_FAULTS for text in getattr(args, kind)]
@@ -146,7 +160,7 @@ def _options(args: argparse.Namespace) -> Any:
             objective=args.objective, on_stranded=args.on_stranded,
             camera_model=work.plan.camera if work.plan is not None else None,
             mavlink_camera=args.mavlink_camera,
-            endurance_s=args.endurance, swap_time_s=args.swap_time, crews=args.crews,
+            endurance_s=args.endurance, swap_time_s=swap_time_s, crews=args.crews,
         ),
         name=str(args.plan.name) if args.plan else f"generated plant, seed {args.seed}",
         coverage=work.coverage, plan=work.plan,
