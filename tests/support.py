@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -11,6 +12,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 from fleetsim.ports import free_loopback_port, free_loopback_ports
 
@@ -101,3 +103,16 @@ def process_group() -> Iterator[ProcessGroup]:
         yield group
     finally:
         group.close()
+
+
+def run_sim(procs: ProcessGroup, out: Path, *args: str, timeout: float = 240) -> dict[str, Any]:
+    """`pvswarm sim --json --out OUT ARGS...` to its end: its summary; it must exit 0."""
+    proc = procs.pvswarm("--log-format", "json", "sim", "--json", "--out", str(out), *args)
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        procs.kill(proc)
+        raise
+    assert proc.returncode == 0, stderr.decode()[-3000:]
+    summary: dict[str, Any] = json.loads(stdout)
+    return summary

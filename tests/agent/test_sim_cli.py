@@ -3,33 +3,16 @@
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
-from typing import Any
 
 import pymap3d
 import pytest
 
 from tests.exiftool import read_tags
-from tests.support import ProcessGroup
+from tests.support import ProcessGroup, run_sim
 
 pytestmark = pytest.mark.slow
-
-
-def run_sim(procs: ProcessGroup, out: Path, *args: str, timeout: float = 240) -> dict[str, Any]:
-    proc = procs.start([
-        sys.executable, "-m", "pvswarm", "--log-format", "json", "sim", "--json",
-        "--out", str(out), *args,
-    ])
-    try:
-        stdout, stderr = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        procs.kill(proc)
-        raise
-    assert proc.returncode == 0, stderr.decode()[-3000:]
-    summary: dict[str, Any] = json.loads(stdout)
-    return summary
 
 
 def test_three_drones_inspect_twelve_waypoints(procs: ProcessGroup, tmp_path: Path) -> None:

@@ -25,6 +25,7 @@ from survey.camera import PRESETS
 from survey.files import write_plan
 from survey.footprints import polygon_from_ring
 from survey.planner import CoveragePlan
+from tests import support
 from tests.agent.plans import small_plan
 from tests.exiftool import read_tags
 from tests.support import REPO_ROOT, ProcessGroup, free_port_block
@@ -55,16 +56,7 @@ def trackers() -> CoveragePlan:
 
 
 def run_sim(procs: ProcessGroup, out: Path, *args: str) -> dict[str, Any]:
-    proc = procs.start([sys.executable, "-m", "pvswarm", "--log-format", "json", "sim",
-                        "--json", "--out", str(out), *args])
-    try:
-        stdout, stderr = proc.communicate(timeout=SIM_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        procs.kill(proc)
-        raise
-    assert proc.returncode == 0, stderr.decode()[-3000:]
-    summary: dict[str, Any] = json.loads(stdout)
-    return summary
+    return support.run_sim(procs, out, *args, timeout=SIM_TIMEOUT_S)
 
 
 def sidecars(summary: dict[str, Any]) -> list[tuple[Path, dict[str, Any]]]:

@@ -3,14 +3,12 @@ links cut mid-mission by the launcher's relays, under each policy, healed or not
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from tests import support
 from tests.support import ProcessGroup
 
 pytestmark = pytest.mark.slow
@@ -19,15 +17,7 @@ FLEET = ["--drones", "5", "--waypoints", "30", "--speedup", "20"]
 
 
 def run_sim(procs: ProcessGroup, out: Path, *args: str) -> dict[str, Any]:
-    proc = procs.start([sys.executable, "-m", "pvswarm", "--log-format", "json", "sim",
-                        "--json", "--out", str(out), *FLEET, *args])
-    try:
-        stdout, stderr = proc.communicate(timeout=240)
-    except subprocess.TimeoutExpired:
-        procs.kill(proc)
-        raise
-    assert proc.returncode == 0, stderr.decode()[-3000:]
-    summary: dict[str, Any] = json.loads(stdout)
+    summary = support.run_sim(procs, out, *FLEET, *args)
     assert summary["partitions"] == 1 and summary["faults_not_applied"] == []
     assert summary["completed"]
     assert summary["waypoints_inspected"] == 30 and summary["waypoints_failed"] == 0
