@@ -1,7 +1,8 @@
 """The coverage plan file: one GeoJSON FeatureCollection (RFC 7946, [lon, lat]) holding the
-passes as LineStrings, the target tables as Polygons, and the plan's settings in the
-top-level member `pvswarm_plan`. `plan_to_document` writes it; `plan_from_document` reads a
-decoded one back into a CoveragePlan, refusing anything malformed with where and why.
+passes as LineStrings, the target tables as Polygons, the launch sites as Points
+(`survey.launch_sites`), and the plan's settings in the top-level member `pvswarm_plan`.
+`plan_to_document` writes it; `plan_from_document` reads a decoded one back into a
+CoveragePlan, refusing anything malformed with where and why.
 
 Altitudes are metres above the home (take-off) point, flat ground assumed
 (`alt_ref: "home"`); they are properties, never a third coordinate (which RFC 7946 reserves
@@ -20,6 +21,14 @@ import numpy as np
 from survey.camera import CAMERA_KEYS, CameraModel, camera_from_mapping
 from survey.footprints import LONLAT_DECIMALS
 from survey.geo import EnuFrame
+from survey.launch_sites import (
+    ROLE_LAUNCH,
+    LaunchSite,
+    LaunchSiteError,
+    check_sites,
+    site_feature,
+    site_from_feature,
+)
 from survey.limits import MAX_FEATURES, MAX_ID_CHARS
 from survey.passes import Pass
 from survey.planner import (
@@ -175,9 +184,11 @@ def _lists(node: Any) -> Any:
 
 
 def plan_to_document(plan: CoveragePlan) -> dict[str, Any]:
-    """The plan file's content: passes first (in plan order), then the targets."""
+    """The plan file's content: passes first (in plan order), then the targets, then the
+    launch sites."""
     features = [pass_feature(plan.frame, p) for p in plan.passes]
     features += [_target_feature(t) for t in plan.targets]
+    features += [site_feature(s) for s in plan.launch_sites]
     return {"type": "FeatureCollection", PLAN_MEMBER: _header(plan), "features": features}
 
 
@@ -305,6 +316,7 @@ def plan_from_document(doc: Any) -> CoveragePlan:
         _refuse(f"'features' must be a list of at most {MAX_FEATURES} features")
     passes: list[Pass] = []
     targets: list[Target] = []
+    sites: list[LaunchSite] = []
     for index, feature in enumerate(features):
         where = f"feature {index}"
         if not isinstance(feature, dict) or feature.get("type") != "Feature":
@@ -315,12 +327,32 @@ def plan_from_document(doc: Any) -> CoveragePlan:
             passes.append(_pass(frame, feature, where, header, camera))
         elif role == ROLE_TARGET:
             targets.append(_target(frame, feature, where))
+        elif role == ROLE_LAUNCH:
+            sites.append(_site(feature, where, len(sites)))
         else:
-            _refuse(f"{where}: properties.role {role!r} is not 'pass' or 'target'")
+            _refuse(f"{where}: properties.role {role!r} is not 'pass', 'target' or 'launch'")
     _check_ids(passes, targets)
+    _check_sites(frame, sites, passes)
     return CoveragePlan(camera, settings, frame, tuple(targets), tuple(passes),
                         header.altitude_m, header.speed_m_s, header.speed_limited_by,
-                        header.footprint_m, header.line_spacing_m, header.capture_spacing_m)
+                        header.footprint_m, header.line_spacing_m, header.capture_spacing_m,
+                        tuple(sites))
+
+
+def _site(feature: dict[str, Any], where: str, index: int) -> LaunchSite:
+    try:
+        return site_from_feature(feature, where, index)
+    except LaunchSiteError as exc:
+        raise PlanDocumentError(str(exc)) from None
+
+
+def _check_sites(frame: EnuFrame, sites: list[LaunchSite], passes: list[Pass]) -> None:
+    """The sites as `survey.launch_sites.check_sites` wants them, near the passes' ends."""
+    ends = frame.to_lonlat([end for p in passes for end in (p.start, p.end)])
+    try:
+        check_sites(sites, [(float(lat), float(lon)) for lon, lat in ends])
+    except LaunchSiteError as exc:
+        raise PlanDocumentError(str(exc)) from None
 
 
 def _check_ids(passes: list[Pass], targets: list[Target]) -> None:

@@ -29,6 +29,7 @@ from survey.defaults import (
     DEFAULT_SIDE_OVERLAP,
 )
 from survey.geo import EnuFrame
+from survey.launch_sites import LaunchSite
 from survey.layout import BlockFrame, block_lines
 from survey.limits import MAX_CAPTURES
 from survey.passes import Pass, PassGeometry, axis_of_heading, block_passes
@@ -87,6 +88,9 @@ class CoveragePlan:
     footprint_m: tuple[float, float]
     line_spacing_m: float
     capture_spacing_m: float
+    launch_sites: tuple[LaunchSite, ...] = ()
+    """Where the drones take off and land (`survey.launch_sites`); none: the operator's
+    choice (the simulation's default beside the plant)."""
 
     @property
     def blur_limit_m_s(self) -> float:

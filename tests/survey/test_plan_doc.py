@@ -104,7 +104,7 @@ BROKEN: list[tuple[str, Edit, str]] = [
      "pvswarm_plan.camera.focal_mm"),
     ("origin", lambda d: d[PLAN_MEMBER].update(origin=[200, 0]), "pvswarm_plan.origin[0]"),
     ("role", lambda d: _first_pass(d)["properties"].pop("role"),
-     "feature 0: properties.role None is not 'pass' or 'target'"),
+     "feature 0: properties.role None is not 'pass', 'target' or 'launch'"),
     ("speed", lambda d: _first_pass(d)["properties"].update(speed_m_s=0),
      "feature 0.speed_m_s: expected `float` > 0"),
     ("captures", lambda d: _first_pass(d)["properties"].update(captures=2.5),
