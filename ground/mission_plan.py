@@ -10,9 +10,11 @@ tables stay on the ground side (the report judges coverage from them); a drone j
 frames against the passes' cells.
 
 A QGroundControl plan's Survey or Corridor Scan (`ground.plan_survey`) is a coverage plan the
-same way. Whatever the file, the work carries the plan's geofence and rally points, its home
-and its notes (items not flown as written: `ground.plan_contents`); a caller sends nothing
-until `ground.plan_file.flyable` passes it.
+same way. Whatever the file, the work carries the plan's geofence and rally points, its home,
+its launch sites (`sites`: the plan's `role: "launch"` Points, else its home as the one site;
+`with_sites` puts the command line's in their place, checked) and its notes (items not flown
+as written: `ground.plan_contents`); a caller sends nothing until `ground.plan_file.flyable`
+passes it.
 """
 
 from __future__ import annotations
@@ -29,12 +31,14 @@ from ground.plan_contents import Home, ItemNote
 from ground.plan_file import PlanError, read_plan_contents
 from survey.files import FileProblem
 from survey.files import read_plan as read_coverage_plan
+from survey.launch_sites import LaunchSite, LaunchSiteError, check_sites
 from survey.plan_doc import PLAN_MEMBER
 from survey.planner import CoveragePlan
 
 COVERAGE_SUFFIXES = (".geojson", ".json")
 SNIFF_BYTES = 4096
 """`pvswarm plan` writes its member before the features: it is in the first few KiB."""
+HOME_SITE_NAME = "home"
 
 
 @dataclass(frozen=True)
@@ -47,6 +51,34 @@ class MissionPlan:
     safety: SafetyVolumes = field(default_factory=SafetyVolumes)
     home: Home | None = None
     notes: tuple[ItemNote, ...] = ()
+    launch_sites: tuple[LaunchSite, ...] = ()
+
+    @property
+    def sites(self) -> tuple[LaunchSite, ...]:
+        """Where the drones take off and land: the plan's launch sites, else its home as the
+        one site, else none (the caller's default)."""
+        if self.launch_sites:
+            return self.launch_sites
+        if self.home is not None:
+            return (LaunchSite(HOME_SITE_NAME, self.home.lat, self.home.lon),)
+        return ()
+
+    def work_points(self) -> list[tuple[float, float]]:
+        """(lat, lon) of every point of the work: the points, both ends of each pass."""
+        points = [(t.lat, t.lon) for t in self.targets]
+        if self.coverage is not None:
+            points += [(p.end_lat, p.end_lon) for p in self.coverage.passes]
+        return points
+
+    def with_sites(self, sites: tuple[LaunchSite, ...]) -> MissionPlan:
+        """The work with `sites` as its launch sites (none: as it is), checked against the
+        work (`survey.launch_sites.check_sites`); PlanError says which site and why."""
+        chosen = sites or self.launch_sites
+        try:
+            check_sites(chosen, self.work_points())
+        except LaunchSiteError as exc:
+            raise PlanError(str(exc)) from None
+        return replace(self, launch_sites=chosen)
 
     @property
     def refused(self) -> tuple[ItemNote, ...]:
@@ -87,7 +119,7 @@ def coverage_work(plan: CoveragePlan) -> MissionPlan:
         camera=CameraSpec(camera.name, camera.kind, camera.width_px, camera.height_px,
                           camera.pixel_pitch_um, camera.focal_mm, camera.exposure_ms),
         passes=tuple(passes))
-    return MissionPlan(tuple(targets), coverage, plan)
+    return MissionPlan(tuple(targets), coverage, plan, launch_sites=plan.launch_sites)
 
 
 def is_coverage_plan(path: Path) -> bool:
@@ -115,7 +147,7 @@ def read_mission_plan(path: str | Path) -> MissionPlan:
             if spec_problem:
                 raise PlanError(f"{p}: the survey's passes: {spec_problem}")
         return replace(work, safety=contents.safety, home=contents.home,
-                       notes=contents.notes)
+                       notes=contents.notes, launch_sites=contents.launch_sites).with_sites(())
     try:
         plan = read_coverage_plan(p)
     except FileProblem as exc:

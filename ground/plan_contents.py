@@ -1,9 +1,9 @@
 """What a plan file holds for the fleet, beyond its waypoints: the safety volumes, the home it
-was planned from, a coverage plan (from a QGroundControl Survey or Corridor Scan), and a note
-per item that is not flown as written: `ignored` (the fleet does it its own way, e.g. a
-take-off item or a region of interest) or `refused` (it asks for something the fleet cannot
-fly, with the reason). Nothing with a refused item is sent unless the operator asks to leave
-those items out.
+was planned from, its launch sites, a coverage plan (from a QGroundControl Survey or Corridor
+Scan), and a note per item that is not flown as written: `ignored` (the fleet does it its own
+way, e.g. a take-off item or a region of interest) or `refused` (it asks for something the
+fleet cannot fly, with the reason). Nothing with a refused item is sent unless the operator
+asks to leave those items out.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from typing import Literal
 
 from agent.kb.facts import Target
 from agent.kb.safety import SafetyVolumes
+from survey.launch_sites import LaunchSite
 from survey.planner import CoveragePlan
 
 NoteAction = Literal["planned", "ignored", "refused"]
@@ -49,6 +50,7 @@ class PlanContents:
     home: Home | None = None
     notes: tuple[ItemNote, ...] = ()
     coverage: CoveragePlan | None = None
+    launch_sites: tuple[LaunchSite, ...] = ()
 
     @property
     def refused(self) -> tuple[ItemNote, ...]:

@@ -9,6 +9,8 @@ volumes and home, told apart by `properties.role`.
 * `role: "rally"`: a Point where a return may end (its altitude as below).
 * `role: "home"`: the Point the plan was made from; its third coordinate is the ellipsoid
   height the others are referred to.
+* `role: "launch"`: a launch site (`survey.launch_sites`): a Point, an optional `name` and an
+  optional `drones` list of the drone ids pinned to it.
 
 Altitudes: `properties.alt_m` is metres above home. A third coordinate is, as RFC 7946 says,
 height above the WGS84 ellipsoid: it becomes metres above home by the home Point's own
@@ -36,6 +38,7 @@ from ground.plan_values import (
     point,
     where_id,
 )
+from survey.launch_sites import ROLE_LAUNCH, LaunchSite, LaunchSiteError, site_from_feature
 from survey.plant import PlantError, check_crs
 
 ROLE_FENCE, ROLE_RALLY, ROLE_HOME = "fence", "rally", "home"
@@ -68,6 +71,7 @@ class _Reader:
         self.circles: list[FenceCircle] = []
         self.rally: list[RallyPoint] = []
         self.home: Home | None = None
+        self.sites: list[LaunchSite] = []
 
     def read(self, doc: Any) -> PlanContents:
         entries = []
@@ -96,15 +100,22 @@ class _Reader:
                 self._fence(where, props, geom)
             elif role == ROLE_RALLY:
                 self._rally(where, props, geom)
+            elif role == ROLE_LAUNCH:
+                try:
+                    self.sites.append(site_from_feature(
+                        {"properties": props, "geometry": geom}, where, len(self.sites)))
+                except LaunchSiteError as exc:
+                    raise PlanError(str(exc)) from None
             elif role != ROLE_HOME:
                 raise PlanError(f"{where}: role {clip(role)} is not one of target, fence, "
-                                "rally, home")
+                                "rally, home, launch")
         volumes = SafetyVolumes(tuple(self.polygons), tuple(self.circles), tuple(self.rally))
         try:
             volumes.check()
         except ValueError as exc:
             raise PlanError(str(exc)) from None
-        return PlanContents(tuple(self.targets), volumes, self.home, tuple(self.notes))
+        return PlanContents(tuple(self.targets), volumes, self.home, tuple(self.notes),
+                            launch_sites=tuple(self.sites))
 
     # -- altitudes -------------------------------------------------------------------------
 

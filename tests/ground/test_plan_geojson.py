@@ -3,6 +3,8 @@ and fence, rally and home features are the mission's safety volumes and referenc
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -53,3 +55,43 @@ def test_fence_and_rally_features_are_the_safety_volumes() -> None:
     with pytest.raises(PlanError, match="feature 1: a fence ring needs"):
         read_geojson(collection(feature("Point", [8.546, 47.3975]),
                                 feature("Polygon", [ring[:3]], role="fence")))
+
+
+def test_launch_features_are_the_mission_s_sites_and_a_lone_home_is_one(tmp_path: Path) -> None:
+    from ground.mission_plan import read_mission_plan
+
+    doc = collection(
+        feature("Point", [8.546, 47.3975], id="a"),
+        feature("Point", [8.5455, 47.397], role="launch", name="west", drones=["2"]),
+        feature("Point", [8.5475, 47.397], role="launch"))
+    sites = read_geojson(doc).launch_sites
+    assert [(s.name, s.lat, s.lon, s.drones) for s in sites] == [
+        ("west", 47.397, 8.5455, ("2",)), ("launch-2", 47.397, 8.5475, ())]
+    path = tmp_path / "plan.geojson"
+    path.write_text(json.dumps(doc))
+    assert read_mission_plan(path).sites == sites
+    path.write_text(json.dumps(collection(feature("Point", [8.546, 47.3975], id="a"),
+                                          feature("Point", [8.5455, 47.397], role="home"))))
+    assert [(s.name, s.lat_lon) for s in read_mission_plan(path).sites] == [
+        ("home", (47.397, 8.5455))]
+
+
+@pytest.mark.parametrize(("sites", "why"), [
+    ([feature("Point", [8.5455, 47.397], role="launch", drones=["1"]),
+      feature("Point", [8.5465, 47.397], role="launch", drones=["1"])],
+     "drone '1' is pinned to two launch sites (launch-1 and launch-2)"),
+    ([feature("Point", [8.5455, 47.45], role="launch")], "km from the nearest work"),
+    ([feature("Point", [8.5455, 91], role="launch")], "feature 1: launch site"),
+    ([feature("Point", [8.5455, 47.397], role="launch")] * 33, "33 launch sites: at most 32"),
+])
+def test_bad_launch_sites_in_a_plan_are_refused_with_why(tmp_path: Path, sites: list[Any],
+                                                        why: str) -> None:
+    from ground.mission_plan import read_mission_plan
+
+    path = tmp_path / "plan.geojson"
+    names = [dict(s, properties=dict(s["properties"], name=f"s{k}")) if len(sites) > 2 else s
+             for k, s in enumerate(sites)]
+    path.write_text(json.dumps(collection(feature("Point", [8.546, 47.3975], id="a"), *names)))
+    with pytest.raises(PlanError) as err:
+        read_mission_plan(path)
+    assert why in str(err.value)
