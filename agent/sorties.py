@@ -19,8 +19,10 @@ and PX4's return: climb to RTL_RETURN_ALT, fly home at MPC_XY_CRUISE, descend to
 RTL_DESCEND_ALT, land with the landing profile, disarm. The defaults are PX4 v1.16's
 parameters, which the stub autopilot flies too.
 
-The swap queue: a drone that lands for a swap queues for one of `crews` people, first landed
-first served; a swap takes `swap_time_s`; the drone takes off again `rejoin_s` after it.
+The swap queue: a drone that lands for a swap queues for one of the `crews` people of its
+launch site (`DroneStart.crews_at`: each site has its own crews; drones of one site share
+them), first landed first served; a swap takes `swap_time_s`; the drone takes off again
+`rejoin_s` after it.
 """
 
 from __future__ import annotations
@@ -120,7 +122,9 @@ class SortieSettings:
 
 @dataclass(frozen=True)
 class DroneStart:
-    """Where a drone is when the forecast starts, its site and its battery (the model's)."""
+    """Where a drone is when the forecast starts, where it lands (its own pad: PX4's home,
+    where it armed), its battery (the model's), and the launch site whose crews swap its
+    batteries (drones with the same `crews_at` share the crews)."""
 
     drone_id: str
     position: tuple[float, float]
@@ -128,6 +132,7 @@ class DroneStart:
     battery_pct: float = 100.0
     in_air: bool = False
     sorties_flown: int = 0
+    crews_at: str = ""
 
 
 @dataclass(frozen=True)
@@ -326,14 +331,19 @@ def forecast(state: MissionState, routes: Mapping[str, Sequence[str]],
     planned = {s.drone_id: cut_sorties(state, routes.get(s.drone_id, ()), s, settings)
                for s in starts}
     unflyable = tuple(w for _, bad in planned.values() for w in bad)
-    return schedule({d: trips for d, (trips, _) in planned.items()}, settings, unflyable)
+    return schedule({d: trips for d, (trips, _) in planned.items()}, settings, unflyable,
+                    {s.drone_id: s.crews_at for s in starts})
 
 
 def schedule(planned: Mapping[str, Sequence[Trip]], settings: SortieSettings,
-             unflyable: tuple[str, ...] = ()) -> Forecast:
-    """Each drone's sorties in turn, the landings queued for the crews: the timeline."""
-    crews = [(0.0, k) for k in range(max(1, settings.crews))]
-    heapq.heapify(crews)
+             unflyable: tuple[str, ...] = (), crews_at: Mapping[str, str] | None = None
+             ) -> Forecast:
+    """Each drone's sorties in turn, the landings queued for the crews of the drone's site
+    (`crews_at`: drone -> site; none given, one site): the timeline."""
+    sites = crews_at or {}
+    crews_of: dict[str, list[tuple[float, int]]] = {
+        site: [(0.0, k) for k in range(max(1, settings.crews))]
+        for site in {sites.get(d, "") for d in planned}}
     sorties: dict[str, list[Sortie]] = {d: [] for d in planned}
     swaps: list[Swap] = []
     # (time, drone order, drone, trip index, landed?): take-offs and landings in time order,
@@ -354,7 +364,8 @@ def schedule(planned: Mapping[str, Sequence[Trip]], settings: SortieSettings,
         trips = planned[drone_id]
         if landed:
             if index + 1 < len(trips):
-                ready = _swap(drone_id, at, crews, swaps, settings)
+                ready = _swap(drone_id, at, crews_of[sites.get(drone_id, "")], swaps,
+                              settings)
                 heapq.heappush(events, (ready, rank, drone_id, index + 1, False))
             continue
         trip = trips[index]

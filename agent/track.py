@@ -19,7 +19,9 @@ MIN_STEP_M = 0.5
 class TrackRecorder:
     """Appends `time,lat,lon,rel_alt_m,in_air,heading_deg,work` rows to
     `<data_dir>/track.csv` while flying, about once per simulated second: the heading shows
-    a pass flown at one, `work` names the pass being flown along (empty elsewhere)."""
+    a pass flown at one, `work` names the pass being flown along (empty elsewhere). Each
+    landing is one row with `in_air` 0 where the vehicle touched down, so a flight is the
+    rows from a take-off (its first row) to its landing row."""
 
     def __init__(self, data_dir: Path, vehicle: Vehicle, time_scale: float = 1.0,
                  work: Callable[[], str] = lambda: "") -> None:
@@ -41,6 +43,10 @@ class TrackRecorder:
                 await asyncio.sleep(self.interval_s)
                 t = self.vehicle.telemetry
                 if not (t.has_position and t.in_air):
+                    if self._last is not None and t.has_position:  # just landed
+                        writer.writerow([f"{time.time():.2f}", f"{t.lat:.7f}", f"{t.lon:.7f}",
+                                         f"{t.rel_alt_m:.1f}", 0, "", ""])
+                        handle.flush()
                     self._last = None
                     continue
                 if self._last is not None:
@@ -80,6 +86,30 @@ def read_track(path: Path) -> list[tuple[float, float]]:
         except (TypeError, ValueError):
             continue
     return points
+
+
+Flight = tuple[tuple[float, float], tuple[float, float] | None]
+"""(lat, lon) of a flight's first row (its take-off) and of its landing (None: not landed)."""
+
+
+def read_flights(path: Path) -> list[Flight]:
+    """Each flight of a track file in order: where it took off and where it landed."""
+    flights: list[Flight] = []
+    first: tuple[float, float] | None = None
+    for row in _rows(path):
+        try:
+            here = (_number(row, "lat"), _number(row, "lon"))
+        except (TypeError, ValueError):
+            continue
+        if row.get("in_air") == "0":
+            if first is not None:
+                flights.append((first, here))
+            first = None
+        elif first is None:
+            first = here
+    if first is not None:
+        flights.append((first, None))
+    return flights
 
 
 def read_pass_headings(path: Path) -> list[tuple[str, float]]:

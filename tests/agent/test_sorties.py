@@ -6,6 +6,7 @@ the last landing."""
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -120,6 +121,25 @@ def test_one_crew_serves_drones_in_landing_order_and_they_wait() -> None:
     assert any(s.starts_at > s.landed_at for s in one.swaps)  # someone queued
     assert two.mission_time_s < one.mission_time_s
     assert all(s.starts_at == s.landed_at for s in two.swaps)  # two people: nobody waits
+
+
+def test_each_launch_site_has_its_own_crews() -> None:
+    routes = {"1": PASSES, "2": PASSES[::-1]}
+    shared = forecast(state(), routes, [at_site("1"), at_site("2")], settings(crews=1))
+    own = forecast(state(), routes, [replace(at_site("1"), crews_at="west"),
+                                     replace(at_site("2"), crews_at="east")], settings(crews=1))
+    assert any(s.starts_at > s.landed_at for s in shared.swaps)
+    assert own.swaps and all(s.starts_at == s.landed_at for s in own.swaps)
+    assert own.mission_time_s < shared.mission_time_s
+
+
+def test_a_drone_takes_off_from_and_lands_at_its_own_site() -> None:
+    far_lonlat = PLAN.frame.to_lonlat([[170.0, -20.0]])[0]
+    far = (float(far_lonlat[1]), float(far_lonlat[0]))
+    near, _ = cut_sorties(state(), PASSES[:1], at_site(), settings())
+    # a site 200 m east: the same item costs the legs out from it and back to it
+    away, _ = cut_sorties(state(), PASSES[:1], DroneStart("1", far, far), settings())
+    assert away[0].seconds > near[0].seconds and away[0].landing_pct < near[0].landing_pct
 
 
 def test_the_mission_time_is_the_last_landing_and_counts_the_ground_time() -> None:
