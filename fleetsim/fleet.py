@@ -15,6 +15,7 @@ import os
 import secrets
 import signal
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -124,6 +125,9 @@ class FleetOptions:
     vehicle_params: dict[str, Path] = field(default_factory=dict)
     """Per drone id, a parameter file its stub starts with instead of the recommended
     failsafe set (`agent.failsafe_rules.RECOMMENDED`)."""
+    pads: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    """Per drone id, where its stub stands (lat, lon; its home, at `home`'s altitude); a
+    drone without one starts `instance` x 5 m east of `home`, as PX4's multi-SITL does."""
     telemetry: str | None = None
     """The stubs' stream rates: "px4", or "light" (fast streams at 10 Hz); None: light for a
     large fleet (a drone's MAVSDK and stub then cost about 2.7 % of a core less at idle at
@@ -232,12 +236,15 @@ on_stranded = "{a.on_stranded}"
 
     async def start_stub(self, drone: SimDrone) -> None:
         lat, lon, alt = self.options.home
+        pad = self.options.pads.get(drone.drone_id)
+        where = (["--home", f"{pad[0]},{pad[1]},{alt}", "--spacing", "0"] if pad
+                 else ["--home", f"{lat},{lon},{alt}"])
         endurance = self.options.agents.endurance_s
         drone.stub = await self._spawn([
             *PVSWARM, "stub-autopilot", "--instance", str(drone.instance),
             # instance i sends to BASE + i, as PX4 SITL does
             "--mavlink-port", str(drone.mavlink_port - drone.instance), "--local-port", "0",
-            "--speedup", f"{self.options.speedup:g}", "--home", f"{lat},{lon},{alt}",
+            "--speedup", f"{self.options.speedup:g}", *where,
             "--control", str(drone.control_path), *self._stub_camera(),
             "--telemetry", self.options.stream_rates,
             "--params", str(self.options.vehicle_params.get(drone.drone_id, self.params_file)),

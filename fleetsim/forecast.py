@@ -1,6 +1,6 @@
 """The mission time the fleet can promise at its first agreed auction: every drone's route cut
-into sorties and the crews' swap queue (`agent.sorties`), from the launch point, full
-batteries, the simulated drones' settings."""
+into sorties and the crews' swap queue (`agent.sorties`), each drone from its pad at its launch
+site (the site's crews swap its batteries), full batteries, the simulated drones' settings."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from agent.config import FlightConfig
 from agent.kb.state import MissionState
 from agent.sorties import DroneStart, Forecast, SortieSettings, forecast
 from fleetsim.fleet import AgentSettings
+from survey.launch_sites import LaunchSite, site_of
 
 
 def sortie_settings(agents: AgentSettings, altitude_m: float) -> SortieSettings:
@@ -24,9 +25,11 @@ def sortie_settings(agents: AgentSettings, altitude_m: float) -> SortieSettings:
 
 
 def predict(state: MissionState, routes: Mapping[str, Sequence[str]],
-            launch: tuple[float, float], agents: AgentSettings) -> Forecast | None:
+            sites: Sequence[LaunchSite], pads: Mapping[str, tuple[float, float]],
+            agents: AgentSettings) -> Forecast | None:
     """The forecast of the agreed `routes` (None for a mission without a spec)."""
     if state.spec is None:
         return None
-    starts = [DroneStart(d, launch, launch) for d in routes]
+    at = site_of(sites)
+    starts = [DroneStart(d, pads[d], pads[d], crews_at=at[d].name) for d in routes]
     return forecast(state, routes, starts, sortie_settings(agents, state.spec.altitude_m))

@@ -43,13 +43,15 @@ from agent.coverage import from_ranges
 from agent.kb.facts import FACT_KINDS
 from agent.kb.state import MissionState, WaypointState
 from agent.link_stats import read_link_records
-from agent.track import read_track
+from agent.track import read_flights, read_track
 from fleetsim.heading import heading_keys
 from fleetsim.link_load import link_load
+from fleetsim.pads import metres_between
 from fleetsim.runner import MAX_ATTEMPTS, SimRun
 from ground.report import Conditions
 from ground.report import write_report as write_mission_report
 from ground.report_map import CoverageLayer, draw_routes
+from survey.launch_sites import site_of
 from survey.planner import CoveragePlan
 
 
@@ -140,6 +142,7 @@ def summarise(run: SimRun) -> dict[str, Any]:
             "inspected": sum(1 for s in statuses if drone_id in s.inspected_by),
             "distance_m": round(float(status.get("distance_m", 0.0)), 1),
             "digest": status.get("digest", ""),
+            **site_keys(run, drone_id),
         }
     distances = [p["distance_m"] for p in per_drone.values()]
     digests = {s.get("digest") for d, s in run.statuses.items() if run.fleet.drones[d].alive}
@@ -168,6 +171,7 @@ def summarise(run: SimRun) -> dict[str, Any]:
         "total_distance_m": round(sum(distances), 1),
         "makespan_m": round(max(distances, default=0.0), 1),
         "per_drone": per_drone,
+        "launch_sites": [site.to_json() for site in run.sites],
         "faults": [{"fault": e.description, "mission_s": round(e.mission_s, 1)}
                    for e in run.events],
         "faults_not_applied": run.not_applied,
@@ -184,6 +188,21 @@ def summarise(run: SimRun) -> dict[str, Any]:
         **link_load(run.link_baseline, [record for drone in run.fleet.drones.values()
                                         for record in read_link_records(drone.folder)]),
         **sortie_keys(run),
+    }
+
+
+def site_keys(run: SimRun, drone_id: str) -> dict[str, Any]:
+    """A drone's launch site, and from its flown track how far each take-off and landing was
+    from its pad there (the worst of each, metres; null before any) and how many landings."""
+    pad = run.pads[drone_id]
+    flights = read_flights(run.fleet.drones[drone_id].folder / "track.csv")
+    takeoffs = [metres_between(pad, up) for up, _ in flights]
+    landings = [metres_between(pad, down) for _, down in flights if down is not None]
+    return {
+        "site": site_of(run.sites)[drone_id].name,
+        "landings": len(landings),
+        "takeoff_offset_m_max": round(max(takeoffs), 1) if takeoffs else None,
+        "landing_offset_m_max": round(max(landings), 1) if landings else None,
     }
 
 
@@ -248,7 +267,7 @@ def draw_map(run: SimRun, state: MissionState, path: Path,
     flown = {d: read_track(drone.folder / "track.csv") for d, drone in run.fleet.drones.items()}
     failed = {d: track[-1] for d, track in flown.items()
               if not run.fleet.drones[d].alive and track}
-    starts = {d: track[0] if track else run.launch for d, track in flown.items()}
+    starts = {d: track[0] if track else run.pads[d] for d, track in flown.items()}
     unassigned = [s.waypoint_id for s in state.statuses(MAX_ATTEMPTS)
                   if s.state is WaypointState.FAILED]
     return draw_routes(

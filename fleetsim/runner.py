@@ -44,11 +44,13 @@ from fleetsim.faults import DroneFault, PartitionFault
 from fleetsim.fleet import AgentSettings, FleetOptions, SimDrone, SimFleet
 from fleetsim.forecast import predict
 from fleetsim.inject import FaultEvent, FaultInjector, FaultSkipped
+from fleetsim.pads import pads
 from fleetsim.partition import PartitionSwitch
 from fleetsim.recovery import RecoveryWatch
 from fleetsim.schedule import DroneProgress, FaultSchedule, Skip
 from fleetsim.sides import PartitionLedger
 from ground.operator_link import OperatorLink
+from survey.launch_sites import LaunchSite, assign_drones, site_of
 from survey.planner import CoveragePlan
 
 log = structlog.get_logger(__name__)
@@ -59,6 +61,8 @@ SETTLE_WAIT_S = 15.0
 FLEET_UP_S = 90.0  # every agent connected and on the swarm link within this
 RESEND_MISSION_S = 2.0  # a drone still without the mission gets it again this often
 LAUNCH_OFFSET_M = 15.0  # the fleet takes off this far south and west of the plant
+DEFAULT_SITE_NAME = "launch"
+HOME_ALT_M = 50.0  # the stubs' home altitude, m AMSL
 
 
 @dataclass(frozen=True)
@@ -79,8 +83,10 @@ class SimOptions:
     """A coverage plan's passes (the mission's) and the plan (its tables, for the cameras)."""
     safety: SafetyVolumes | None = None
     """The plan's geofence and rally points (every drone uploads them before it arms)."""
-    launch: tuple[float, float] | None = None
-    """Where the fleet takes off (a plan's home); None: beside the plant (`launch_point`)."""
+    sites: tuple[LaunchSite, ...] = ()
+    """Where the fleet takes off and lands (a plan's launch sites or home, or `--launch`),
+    each drone at one (`survey.launch_sites.assign_drones`, on its pad: `fleetsim.pads`);
+    none: one site beside the plant (`launch_point`)."""
     vehicle_params: dict[str, Path] = field(default_factory=dict)
     """Per drone id, the parameter file its stub starts with instead of the recommended
     failsafe set (to see a drone refuse a dangerous one)."""
@@ -106,7 +112,10 @@ class SimRun:
     options: SimOptions
     fleet: SimFleet
     spec: MissionSpec
-    launch: tuple[float, float]
+    sites: tuple[LaunchSite, ...]
+    """The launch sites with the drones at each."""
+    pads: dict[str, tuple[float, float]]
+    """Per drone, where it takes off and lands (lat, lon)."""
     started_at: float = 0.0
     ended_at: float = 0.0
     completed: bool = False
@@ -127,6 +136,11 @@ class SimRun:
     crews: Crews | None = None  # battery swaps on the ground, when the drones fly sorties
     forecast: Forecast | None = None  # the first agreed auction's sorties and swaps
     predicted_s: float | None = None  # mission time promised then (mission seconds)
+
+    @property
+    def launch(self) -> tuple[float, float]:
+        """The first site (lat, lon)."""
+        return self.sites[0].lat_lon
 
     def observe_facts(self, msg: FactsUpdate | FactsReply, _sender: str) -> None:
         """Every fact the launcher hears also goes to the open partitions' side replicas."""
@@ -150,9 +164,13 @@ async def run_simulation(
     live view follows the link inside it)."""
     work = options.out.resolve() / "fleet"
     _clear_previous_run(options.out)
-    launch = options.launch or launch_point(options.waypoints)
+    sites = assign_drones(options.sites or (LaunchSite(DEFAULT_SITE_NAME,
+                                                       *launch_point(options.waypoints)),),
+                          [str(i + 1) for i in range(options.drones)])
+    at = pads(sites)
     fleet = SimFleet(work, FleetOptions(
-        drones=options.drones, speedup=options.speedup, home=(launch[0], launch[1], 50.0),
+        drones=options.drones, speedup=options.speedup,
+        home=(sites[0].lat, sites[0].lon, HOME_ALT_M), pads=at,
         agents=options.agents, autopilots=options.autopilots,
         gossip=not options.partitions, vehicle_params=options.vehicle_params,
         telemetry=options.telemetry,
@@ -168,7 +186,7 @@ async def run_simulation(
     spec = MissionSpec.create("sim", options.name, time.time(), options.altitude_m,
                               options.waypoints, coverage=options.coverage,
                               safety=options.safety)
-    run = SimRun(options, fleet, spec, launch)
+    run = SimRun(options, fleet, spec, sites, at)
     run.state = MissionState()
     run.state.merge(Facts(spec.mission_id, spec=spec))
     operator_toml = work / "operator.toml"
@@ -273,7 +291,8 @@ async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
     partitions = list(run.options.partitions)
     agents = run.options.agents
     if agents.swap_time_s > 0 and not run.options.autopilots:
-        run.crews = Crews(run.fleet, agents.crews, agents.swap_time_s)
+        run.crews = Crews(run.fleet, agents.crews, agents.swap_time_s,
+                          {d: site.name for d, site in site_of(run.sites).items()})
     deadline = time.monotonic() + run.options.timeout_s
     try:
         await _poll(run, op, switch, on_progress, schedule=schedule, injector=injector,
@@ -326,7 +345,8 @@ async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
             run.planned_routes = {
                 d: op.kb.state.route_of(d, MAX_ATTEMPTS) for d in fleet.drones
             }
-            run.forecast = predict(op.kb.state, run.planned_routes, run.launch, options.agents)
+            run.forecast = predict(op.kb.state, run.planned_routes, run.sites, run.pads,
+                                   options.agents)
             if run.forecast is not None:
                 run.predicted_s = mission_s + run.forecast.mission_time_s
         if run.crews is not None:

@@ -40,6 +40,10 @@ def add_parser(subparsers: Any) -> None:
                         help="a plan file: a coverage plan (pvswarm plan), GeoJSON points or "
                              "rows, CSV, QGC .plan")
     p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
+    p.add_argument("--launch", action="append", default=[], metavar="LAT,LON",
+                   help="a launch site (repeat for more; in place of the plan's): the drones "
+                        "are spread over the sites, each takes off, swaps and lands at its own "
+                        "(default: the plan's sites or home, else beside the plant)")
     p.add_argument("--speedup", type=float, default=10.0,
                    help="simulated time runs this many times faster (default 10)")
     p.add_argument("--altitude", type=float, default=20.0,
@@ -76,7 +80,7 @@ def add_parser(subparsers: Any) -> None:
                         f"{SIM_SWAP_TIME_S:g} s with stub autopilots, none with --autopilot; "
                         "0: no swaps)")
     p.add_argument("--crews", type=int, default=1, metavar="K",
-                   help="people swapping batteries at once (default 1)")
+                   help="people swapping batteries at once at each launch site (default 1)")
     p.add_argument("--camera", choices=["rgb", "thermal"], default="rgb",
                    help="frame kind of a point mission (a coverage plan's drones fly its camera)")
     p.add_argument("--skip-refused", action="store_true",
@@ -114,6 +118,7 @@ def _options(args: argparse.Namespace) -> Any:
     from ground.plan_file import PlanError, check_sendable
     from ground.pv_layout import pv_plant_layout
     from pvswarm.plan_input import reviewed_plan
+    from survey.launch_sites import LaunchSiteError, assign_drones, sites_from_options
     from swarmlink.config import DEFAULT_MAX_PAYLOAD
 
     if args.drones < 1:
@@ -141,7 +146,12 @@ def _options(args: argparse.Namespace) -> Any:
                 else MissionPlan(tuple(pv_plant_layout(args.waypoints, args.seed))))
     except PlanError as exc:
         raise ValueError(f"{exc}; nothing was flown") from None
-    launch = (work.home.lat, work.home.lon) if work.home is not None else None
+    try:
+        work = work.with_sites(sites_from_options(args.launch))
+        if work.sites:  # a pin names a drone of this fleet
+            assign_drones(work.sites, sorted(ids, key=int))
+    except (PlanError, LaunchSiteError) as exc:
+        raise ValueError(f"{exc}; nothing was flown") from None
     try:
         check_sendable(MissionSpec.create("sim", "check", 0.0, work.altitude_m or args.altitude,
                                           work.targets, coverage=work.coverage,
@@ -164,7 +174,7 @@ def _options(args: argparse.Namespace) -> Any:
         ),
         name=str(args.plan.name) if args.plan else f"generated plant, seed {args.seed}",
         coverage=work.coverage, plan=work.plan,
-        safety=work.safety, launch=launch, vehicle_params=vehicle_params,
+        safety=work.safety, sites=work.sites, vehicle_params=vehicle_params,
         telemetry=args.telemetry,
     )
 

@@ -9,14 +9,42 @@ from pathlib import Path
 import pymap3d
 import pytest
 
+from agent.testing import distance_m
+from agent.track import read_flights
+from fleetsim.pads import PAD_SPACING_M
+from fleetsim.runner import launch_point
+from ground.pv_layout import pv_plant_layout
 from tests.exiftool import read_tags
 from tests.support import ProcessGroup, run_sim
 
 pytestmark = pytest.mark.slow
 
+SITES_APART_M = 150.0
+LANDED_ON_PAD_M = 3.0
+NEAR_OWN_SITE_M = PAD_SPACING_M + LANDED_ON_PAD_M  # a site's second drone stands 5 m east
 
-def test_three_drones_inspect_twelve_waypoints(procs: ProcessGroup, tmp_path: Path) -> None:
-    summary = run_sim(procs, tmp_path, "--drones", "3", "--waypoints", "12", "--speedup", "20")
+
+def test_three_drones_from_two_launch_sites_inspect_twelve_waypoints(
+        procs: ProcessGroup, tmp_path: Path) -> None:
+    west = launch_point(tuple(pv_plant_layout(12)))
+    lat, lon, _ = pymap3d.enu2geodetic(SITES_APART_M, 0.0, 0.0, *west, 0.0)
+    east = (float(lat), float(lon))
+    summary = run_sim(procs, tmp_path, "--drones", "3", "--waypoints", "12", "--speedup", "20",
+                      "--launch", f"{west[0]},{west[1]}", "--launch", f"{east[0]},{east[1]}")
+    assert [(s["name"], s["drones"]) for s in summary["launch_sites"]] == [
+        ("launch-1", ["1", "2"]), ("launch-2", ["3"])]
+    for drone, own, other in (("1", west, east), ("2", west, east), ("3", east, west)):
+        flights = read_flights(tmp_path / "fleet" / f"drone-{drone}" / "track.csv")
+        assert flights and all(down is not None for _, down in flights), drone
+        for up, down in flights:  # from its pad at its own site, back to it
+            assert down is not None
+            assert distance_m(up, own) <= NEAR_OWN_SITE_M and distance_m(down, own) <= (
+                NEAR_OWN_SITE_M), (drone, up, down)
+            assert distance_m(down, other) > SITES_APART_M / 2
+        keys = summary["per_drone"][drone]
+        assert keys["landings"] == len(flights)
+        assert keys["landing_offset_m_max"] <= LANDED_ON_PAD_M, keys
+        assert keys["takeoff_offset_m_max"] <= LANDED_ON_PAD_M, keys
     assert summary["completed"]
     assert summary["waypoints_total"] == 12
     assert summary["waypoints_inspected"] == 12
@@ -49,6 +77,9 @@ def test_three_drones_inspect_twelve_waypoints(procs: ProcessGroup, tmp_path: Pa
         (["--drones", "3", "--waypoints", "5", "--battery", "2@0.5"], "ID@F:PCT"),
         (["--drones", "3", "--waypoints", "5", "--partition", "1,2@0.5"], "two non-empty"),
         (["--drones", "0", "--waypoints", "5"], "at least 1"),
+        (["--drones", "2", "--waypoints", "5", "--launch", "37.4"], "expected LAT,LON"),
+        (["--drones", "2", "--waypoints", "5", "--launch", "47.0,8.0"],
+         "km from the nearest work"),
     ],
 )
 def test_bad_fault_plans_are_refused_before_anything_starts(
