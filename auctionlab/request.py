@@ -8,14 +8,17 @@ from typing import Any, Literal
 
 import msgspec
 
-from auction.model import Participant, Waypoint, sort_drones
+from auction.model import Participant, Waypoint, drone_order_key, sort_drones
 from auction.registry import DEFAULT_COST, DEFAULT_PLUGIN
 from auction.run import CoreConfig
 from auction.scope import Scope
+from survey.launch_sites import LaunchSite
 
 Transport = Literal["inproc", "zenoh"]
 KillAt = int | Literal["start", "digest", "agreed"]
 KILL_MOMENTS = ("start", "digest", "agreed")
+DRONE_PREFIX = "d"
+"""An offline run's drones are d1..dN."""
 
 
 @dataclass(frozen=True)
@@ -43,8 +46,19 @@ class RunRequest:
 
 def fleet_at(launch: tuple[float, float], n: int, **state: Any) -> tuple[Participant, ...]:
     """`n` drones d1..dn at `launch` (state: battery_pct, speed_m_s, ... for every drone)."""
-    return tuple(msgspec.structs.replace(Participant(f"d{i + 1}", launch[0], launch[1]), **state)
+    return tuple(msgspec.structs.replace(Participant(f"{DRONE_PREFIX}{i + 1}", launch[0],
+                                                     launch[1]), **state)
                  for i in range(n))
+
+
+def fleet_at_sites(assigned: Sequence[LaunchSite], prefix: str = "",
+                   **state: Any) -> tuple[Participant, ...]:
+    """Every drone of `assigned` (`survey.launch_sites.assign_drones`' sites) at its site,
+    its home there, in the fleet's order (ids: `prefix` + the site's drone id)."""
+    drones = [(d, site) for site in assigned for d in site.drones]
+    return tuple(msgspec.structs.replace(
+        Participant(f"{prefix}{d}", site.lat, site.lon, home=(site.lat, site.lon, 0.0)), **state)
+        for d, site in sorted(drones, key=lambda pair: drone_order_key(pair[0])))
 
 
 def fleet_spread(waypoints: Sequence[Waypoint], n: int, **state: Any) -> tuple[Participant, ...]:

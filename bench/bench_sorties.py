@@ -33,6 +33,7 @@ from auctionlab.forecast import forecast_fleet, mission_state
 from fleetsim.runner import launch_point
 from ground.mission_plan import coverage_work
 from survey.camera import PRESETS
+from survey.launch_sites import LaunchSite
 from survey.planner import PlanSettings, plan_coverage
 from survey.plant import plant_from_geojson
 from survey.synth import EXAMPLES
@@ -141,7 +142,7 @@ def main() -> None:
     first: float | None = None
     for n in FLEETS:
         started = time.perf_counter()
-        fleet = asyncio.run(forecast_fleet(work_plan, n, site, s)).forecast
+        fleet = asyncio.run(forecast_fleet(work_plan, n, [LaunchSite("launch", *site)], s)).forecast
         auction_s = time.perf_counter() - started
         bound = lower_bound(work, passes, n, s)
         reference, trips = ortools_multi_trip(work, passes, site, n, s)

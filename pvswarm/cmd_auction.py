@@ -26,9 +26,11 @@ def add_parser(subparsers: Any) -> None:
     run.add_argument("--drones", type=int, required=True, metavar="N")
     run.add_argument("--seed", type=int, default=0, help="layout seed for --random")
     starts = run.add_mutually_exclusive_group()
-    starts.add_argument("--launch", metavar="LAT,LON",
-                        help="where every drone starts (default: the plan's home, else the "
-                             "south-west corner of the waypoints)")
+    starts.add_argument("--launch", action="append", default=[], metavar="LAT,LON",
+                        help="a launch site (repeat for more; in place of the plan's): the "
+                             "drones are spread over the sites, each starting and returning to "
+                             "its own (default: the plan's sites or home, else the south-west "
+                             "corner of the waypoints)")
     starts.add_argument("--spread", action="store_true",
                         help="drones start spread over the plant (drone i below waypoint i*M/N), "
                              "as at a re-auction")
@@ -85,12 +87,13 @@ def _run(args: argparse.Namespace) -> int:
     from agent.kb.facts import UNREACHABLE
     from auction.geo import south_west_corner
     from auction.registry import COSTS, PLUGINS, plugin_for_objective
-    from auctionlab.request import RunRequest, fleet_at, fleet_spread
+    from auctionlab.request import DRONE_PREFIX, RunRequest, fleet_at_sites, fleet_spread
     from auctionlab.runner import run_auction_offline
     from ground.mission_plan import MissionPlan
     from ground.plan_file import PlanError
     from ground.pv_layout import pv_plant_layout
     from pvswarm.plan_input import reviewed_plan
+    from survey.launch_sites import LaunchSite, LaunchSiteError, assign_drones, sites_from_options
 
     if not 1 <= args.drones <= 256:
         return _fail("--drones must be in 1..256")
@@ -99,35 +102,30 @@ def _run(args: argparse.Namespace) -> int:
         return _fail(f"unknown plugin {plugin!r}; known: {', '.join(sorted(PLUGINS))}")
     if args.cost not in COSTS:
         return _fail(f"unknown cost {args.cost!r}; known: {', '.join(sorted(COSTS))}")
-    home = None
     try:
+        sites = sites_from_options(args.launch)
         if args.plan:
             work = reviewed_plan(args.plan, skip_refused=args.skip_refused)
-            home = work.home
         else:
             if not 0 <= args.random <= 1500:
                 return _fail("--random must be in 0..1500")
             work = MissionPlan(tuple(pv_plant_layout(args.random, seed=args.seed)))
+        work = work.with_sites(sites)
         kills = _parse_kills(args.kill, args.drones)
     except (PlanError, ValueError) as exc:
         return _fail(str(exc))
     waypoints = work.auction_items(args.alt)
-    if args.launch:
-        try:
-            lat_text, lon_text = args.launch.split(",")
-            launch = (float(lat_text), float(lon_text))
-            if not (-90 <= launch[0] <= 90 and -180 <= launch[1] <= 180):
-                raise ValueError
-        except ValueError:
-            return _fail(f"--launch {args.launch!r}: expected LAT,LON in degrees")
-    elif home is not None:
-        launch = (home.lat, home.lon)
-    elif waypoints:
-        launch = south_west_corner((w.lat, w.lon) for w in waypoints)
-    else:
+    if not work.sites and not waypoints:
         return _fail("no waypoints and no --launch")
-    drones = fleet_spread(waypoints, args.drones) if args.spread else fleet_at(launch,
-                                                                              args.drones)
+    sites = work.sites or (LaunchSite("launch", *south_west_corner(
+        (w.lat, w.lon) for w in waypoints)),)
+    try:  # the plan's pins name drones 1..N: auction run's d1..dN
+        assigned = assign_drones(sites, [str(i + 1) for i in range(args.drones)])
+    except LaunchSiteError as exc:
+        return _fail(str(exc))
+    launch = assigned[0].lat_lon
+    drones = (fleet_spread(waypoints, args.drones) if args.spread
+              else fleet_at_sites(assigned, prefix=DRONE_PREFIX))
     starters = tuple(s.strip() for s in args.starters.split(",")) if args.starters else ()
     unknown = [s for s in starters if s not in {d.id for d in drones}]
     if unknown:
@@ -147,7 +145,9 @@ def _run(args: argparse.Namespace) -> int:
                   f"{result.makespan_m:.0f} m, total {result.total_distance_m:.0f} m",
         )
     if args.json:
-        sys.stdout.write(json.dumps(result.to_json()) + "\n")
+        listed = [] if args.spread else [
+            s.to_json() | {"drones": [f"{DRONE_PREFIX}{d}" for d in s.drones]} for s in assigned]
+        sys.stdout.write(json.dumps(result.to_json() | {"launch_sites": listed}) + "\n")
     else:
         _print_table(result)
     for waypoint in result.unassigned:

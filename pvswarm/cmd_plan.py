@@ -57,10 +57,11 @@ def add_parser(subparsers: Any) -> None:
     fleet.add_argument("--swap-time", type=float, default=60.0, metavar="S",
                        help="seconds a battery swap takes (default 60)")
     fleet.add_argument("--crews", type=int, default=1, metavar="K",
-                       help="people swapping batteries at once (default 1)")
-    fleet.add_argument("--launch", default=None, metavar="LAT,LON",
-                       help="where the drones take off and land (default: 15 m south-west of "
-                            "the plant, as the simulation)")
+                       help="people swapping batteries at once at each launch site (default 1)")
+    parser.add_argument("--launch", action="append", default=[], metavar="LAT,LON",
+                        help="a launch site, written into the plan (repeat for more); with "
+                             "--drones the drones are spread over the sites (default: 15 m "
+                             "south-west of the plant, as the simulation)")
     parser.add_argument("--out", required=True, metavar="PLAN.geojson")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.set_defaults(handler=_plan, quiet_log_level="WARNING")
@@ -71,7 +72,12 @@ def _fail(message: str) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from ground.mission_plan import coverage_work
+    from ground.plan_values import PlanError
     from survey.files import FileProblem, read_camera, read_plant, write_plan
+    from survey.launch_sites import LaunchSiteError, sites_from_options
     from survey.planner import PlanRefused, PlanSettings, plan_coverage
     from survey.summary import plan_summary
 
@@ -84,13 +90,17 @@ def _plan(args: argparse.Namespace) -> int:
                                         and args.swap_time > 0):
         return _fail("--drones must be 1..100, --crews >= 1 and --swap-time > 0")
     try:
+        sites = sites_from_options(args.launch)
         camera = read_camera(args.camera)
         plant = read_plant(args.plant)
         plan = plan_coverage(plant, camera, settings)
+        plan = replace(plan, launch_sites=coverage_work(plan).with_sites(sites).launch_sites)
         write_plan(args.out, plan)
-    except (FileProblem, PlanRefused) as exc:
+    except (FileProblem, PlanRefused, PlanError, LaunchSiteError) as exc:
         return _fail(str(exc))
     summary = {"plan": str(args.out), **plan_summary(plan)}
+    if plan.launch_sites:
+        summary["launch_sites"] = [s.to_json() for s in plan.launch_sites]
     if args.drones is not None:
         try:
             summary["fleet"] = _fleet_forecast(args, plan)
@@ -111,7 +121,10 @@ def _plan(args: argparse.Namespace) -> int:
           f"on the passes; planned coverage {summary['planned_coverage']:.4%}")
     if "fleet" in summary:
         _print_fleet(summary["fleet"])
+    elif plan.launch_sites:
+        print(f"  launch sites: {', '.join(s.describe() for s in plan.launch_sites)}")
     return 0
+
 
 
 def _fleet_forecast(args: argparse.Namespace, plan: Any) -> dict[str, Any]:
@@ -121,39 +134,32 @@ def _fleet_forecast(args: argparse.Namespace, plan: Any) -> dict[str, Any]:
     from agent.config import FlightConfig
     from agent.sorties import SortieSettings
     from auctionlab.forecast import forecast_fleet
-    from fleetsim.runner import launch_point
+    from fleetsim.runner import DEFAULT_SITE_NAME, launch_point
     from ground.mission_plan import coverage_work
+    from survey.launch_sites import LaunchSite, site_of
 
     work = coverage_work(plan)
-    launch = _lat_lon(args.launch) if args.launch else launch_point(work.targets)
+    sites = work.sites or (LaunchSite(DEFAULT_SITE_NAME, *launch_point(work.targets)),)
     flight = FlightConfig()
     settings = SortieSettings(
         endurance_s=args.endurance or flight.endurance_s, reserve_pct=flight.battery_reserve_pct,
         cruise_m_s=flight.cruise_speed_m_s, hover_s=flight.capture_hover_s,
         altitude_m=plan.altitude_m, swap_time_s=args.swap_time, crews=args.crews)
-    got = asyncio.run(forecast_fleet(work, args.drones, launch, settings))
+    got = asyncio.run(forecast_fleet(work, args.drones, sites, settings))
     f = got.forecast
+    at = site_of(got.sites)
     return {
         "drones": args.drones, "endurance_s": settings.endurance_s,
         "swap_time_s": settings.swap_time_s, "crews": settings.crews,
-        "launch": list(launch), "mission_time_predicted_s": round(f.mission_time_s, 1),
+        "launch": list(got.sites[0].lat_lon), "launch_sites": [s.to_json() for s in got.sites],
+        "mission_time_predicted_s": round(f.mission_time_s, 1),
         "sorties": {d: len(s) for d, s in f.sorties.items()},
-        "swaps": [{"drone": s.drone_id, "landed_at_s": round(s.landed_at, 1),
-                   "starts_at_s": round(s.starts_at, 1), "done_at_s": round(s.done_at, 1),
-                   "crew": s.crew} for s in f.swaps],
+        "swaps": [{"drone": s.drone_id, "site": at[s.drone_id].name,
+                   "landed_at_s": round(s.landed_at, 1), "starts_at_s": round(s.starts_at, 1),
+                   "done_at_s": round(s.done_at, 1), "crew": s.crew} for s in f.swaps],
         "ground_time_s": {d: round(f.ground_time_s(d), 1) for d in f.sorties},
         "unflyable": list(f.unflyable), "unassigned": list(got.unassigned),
     }
-
-
-def _lat_lon(text: str) -> tuple[float, float]:
-    try:
-        lat, lon = (float(v) for v in text.split(","))
-    except ValueError:
-        raise ValueError(f"--launch {text!r}: expected LAT,LON") from None
-    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
-        raise ValueError(f"--launch {text!r}: not a WGS84 latitude and longitude")
-    return lat, lon
 
 
 def _print_fleet(fleet: dict[str, Any]) -> None:
@@ -162,6 +168,9 @@ def _print_fleet(fleet: dict[str, Any]) -> None:
     print(f"  {fleet['drones']} drones, {fleet['endurance_s']:g} s batteries, swaps of "
           f"{fleet['swap_time_s']:g} s by {fleet['crews']} crew(s): mission {minutes:.1f} min, "
           f"{sum(sorties.values())} sorties ({', '.join(f'{d}: {n}' for d, n in sorties.items())})")
+    for site in fleet["launch_sites"]:
+        drones = ", ".join(site["drones"]) or "none"
+        print(f"    site {site['name']} ({site['lat']:.6f}, {site['lon']:.6f}): drones {drones}")
     for drone in sorties:
         due = [f"{s['landed_at_s'] / 60:.1f}" for s in fleet["swaps"] if s["drone"] == drone]
         if due:

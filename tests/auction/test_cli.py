@@ -116,3 +116,32 @@ def test_an_unknown_objective_is_refused(capsys: pytest.CaptureFixture[str]) -> 
         main(["auction", "run", "--random", "5", "--drones", "2", "--objective", "fastest"])
     assert exc.value.code == 2
     assert "invalid choice: 'fastest'" in capsys.readouterr().err
+
+
+def test_drones_start_at_their_launch_sites_and_take_the_work_beside_them(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    plan = tmp_path / "rows.csv"
+    plan.write_text("id,lat,lon\nw1,47.0001,8.0001\nw2,47.0003,8.0001\n"
+                    "e1,47.0001,8.0031\ne2,47.0003,8.0031\n")
+    assert main(["auction", "run", "--plan", str(plan), "--drones", "2", "--json",
+                 "--launch", "47.0,8.0", "--launch", "47.0,8.0032"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [(s["name"], s["drones"]) for s in out["launch_sites"]] == [
+        ("launch-1", ["d1"]), ("launch-2", ["d2"])]
+    assert sorted(out["routes"]["d1"]) == ["w1", "w2"]
+    assert sorted(out["routes"]["d2"]) == ["e1", "e2"]
+
+
+@pytest.mark.parametrize(("launch", "message"), [
+    (["47.0,8.0", "47.0,9.0"], "km from the nearest work of the plan"),
+    (["47.0,8.0", "47.0;8.0"], "--launch '47.0;8.0': expected LAT,LON"),
+])
+def test_a_bad_launch_site_is_refused_before_any_auction(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, launch: list[str],
+        message: str) -> None:
+    plan = tmp_path / "rows.csv"
+    plan.write_text("id,lat,lon\na,47.0001,8.0001\nb,47.0002,8.0002\n")
+    args = [a for x in launch for a in ("--launch", x)]
+    assert main(["auction", "run", "--plan", str(plan), "--drones", "2", *args]) == 2
+    captured = capsys.readouterr()
+    assert message in captured.err and captured.out == ""

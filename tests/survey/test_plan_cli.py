@@ -163,3 +163,47 @@ def test_with_drones_the_plan_reports_the_predicted_mission_sorties_and_swaps(
     code, _, err = _run(capsys, "plan", str(plant), "--camera", "thermal-640", "--gsd-cm", "3",
                         "--out", str(out), "--drones", "0")
     assert code == 2 and "--drones" in err
+
+
+def test_launch_sites_are_written_into_the_plan_and_each_drone_is_predicted_from_its_own(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    plant, out = tmp_path / "plant.geojson", tmp_path / "plan.geojson"
+    assert _run(capsys, "plant", "example", "fixed-tilt", "--out", str(plant))[0] == 0
+    _plan_json(capsys, plant, out)
+    plan = read_plan(out)
+    east = max(float(p.end[0]) for p in plan.passes) + 20.0
+    (west_lon, west_lat), (east_lon, east_lat) = plan.frame.to_lonlat([(-20.0, -20.0),
+                                                                       (east, -20.0)])
+    sites = ["--launch", f"{west_lat},{west_lon}", "--launch", f"{east_lat},{east_lon}"]
+    fleet = _plan_json(capsys, plant, out, "--drones", "3", "--endurance", "300",
+                       "--swap-time", "60", "--crews", "1", *sites)["fleet"]
+    assert [(s["name"], s["drones"]) for s in fleet["launch_sites"]] == [
+        ("launch-1", ["1", "2"]), ("launch-2", ["3"])]
+    written = read_plan(out).launch_sites
+    assert [(s.name, round(s.lat, 6), round(s.lon, 6)) for s in written] == [
+        ("launch-1", round(west_lat, 6), round(west_lon, 6)),
+        ("launch-2", round(east_lat, 6), round(east_lon, 6))]
+    own = {"1": "launch-1", "2": "launch-1", "3": "launch-2"}
+    assert fleet["swaps"] and all(s["site"] == own[s["drone"]] for s in fleet["swaps"])
+    alone = [s for s in fleet["swaps"] if s["drone"] == "3"]
+    assert alone and all(s["starts_at_s"] == s["landed_at_s"] for s in alone)  # its own crew
+    code, text, _ = _run(capsys, "plan", str(plant), "--camera", "thermal-640", "--gsd-cm",
+                         "3", "--out", str(out), "--drones", "3", "--endurance", "300", *sites)
+    assert code == 0
+    assert f"site launch-2 ({east_lat:.6f}, {east_lon:.6f}): drones 3" in text
+
+
+@pytest.mark.parametrize(("launch", "why"), [
+    (["north"], "--launch 'north': expected LAT,LON"),
+    (["37.5,200"], "not a WGS84 latitude"),
+    (["10,10"], "km from the nearest work of the plan"),
+])
+def test_a_bad_launch_site_exits_2_and_writes_nothing(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, launch: list[str],
+        why: str) -> None:
+    plant, out = tmp_path / "plant.geojson", tmp_path / "plan.geojson"
+    assert _run(capsys, "plant", "example", "fixed-tilt", "--out", str(plant))[0] == 0
+    code, _, err = _run(capsys, "plan", str(plant), "--camera", "thermal-640", "--gsd-cm",
+                        "3", "--out", str(out), *[a for x in launch for a in ("--launch", x)])
+    assert code == 2 and why in err and err.count("\n") == 1
+    assert not out.exists()
