@@ -126,7 +126,6 @@ def _plan(args: argparse.Namespace) -> int:
     return 0
 
 
-
 def _fleet_forecast(args: argparse.Namespace, plan: Any) -> dict[str, Any]:
     """The predicted mission of `args.drones` drones on `plan` (`auctionlab.forecast`)."""
     import asyncio
@@ -166,7 +165,8 @@ def _print_fleet(fleet: dict[str, Any]) -> None:
     minutes = fleet["mission_time_predicted_s"] / 60
     sorties = fleet["sorties"]
     print(f"  {fleet['drones']} drones, {fleet['endurance_s']:g} s batteries, swaps of "
-          f"{fleet['swap_time_s']:g} s by {fleet['crews']} crew(s): mission {minutes:.1f} min, "
+          f"{fleet['swap_time_s']:g} s by {fleet['crews']} crew(s) per site: "
+          f"mission {minutes:.1f} min, "
           f"{sum(sorties.values())} sorties ({', '.join(f'{d}: {n}' for d, n in sorties.items())})")
     for site in fleet["launch_sites"]:
         drones = ", ".join(site["drones"]) or "none"
