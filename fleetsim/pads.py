@@ -5,7 +5,6 @@ there, PX4's return brings it back there, and the sortie model lands it there.""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 
 from survey.geo import EnuFrame
@@ -24,8 +23,3 @@ def pads(assigned: Iterable[LaunchSite]) -> dict[str, tuple[float, float]]:
             out[drone] = (float(lat), float(lon))
     return out
 
-
-def metres_between(a: tuple[float, float], b: tuple[float, float]) -> float:
-    """Ground metres between two (lat, lon) points of one site's neighbourhood."""
-    east, north = EnuFrame(a[1], a[0]).to_enu([(b[1], b[0])])[0]
-    return float(math.hypot(east, north))

@@ -46,12 +46,11 @@ from agent.link_stats import read_link_records
 from agent.track import read_flights, read_track
 from fleetsim.heading import heading_keys
 from fleetsim.link_load import link_load
-from fleetsim.pads import metres_between
 from fleetsim.runner import MAX_ATTEMPTS, SimRun
 from ground.report import Conditions
 from ground.report import write_report as write_mission_report
 from ground.report_map import CoverageLayer, draw_routes
-from survey.launch_sites import site_of
+from survey.launch_sites import metres_between, site_of
 from survey.planner import CoveragePlan
 
 

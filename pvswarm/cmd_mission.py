@@ -131,7 +131,7 @@ def run_start(args: argparse.Namespace) -> int:
         check_sendable(spec, link.max_payload)
     except PlanError as exc:
         _fail(f"{args.plan}: {exc}; nothing was sent")
-    return asyncio.run(_start(link, spec, args.wait))
+    return asyncio.run(_start(link, spec, args.wait, work.launch_sites))
 
 
 CONDITION_PROMPTS = {"irradiance_w_m2": "irradiance in the module plane, W/m²",
@@ -171,7 +171,7 @@ def condition_warnings(conditions: Any) -> list[str]:
     return []
 
 
-async def _start(link: Any, spec: Any, wait_s: float) -> int:
+async def _start(link: Any, spec: Any, wait_s: float, sites: tuple[Any, ...] = ()) -> int:
     from ground.operator_link import OperatorLink
 
     async with OperatorLink(link) as op:
@@ -194,7 +194,29 @@ async def _start(link: Any, spec: Any, wait_s: float) -> int:
         missing = sorted(set(op.drones) - set(got))
         if missing:
             print(f"not confirmed yet: {', '.join(missing)} (they will get it from their peers)")
+        for line in site_lines(sites, {d: (s.lat, s.lon) for d, s in op.statuses.items()}):
+            print(line)
         return 0 if got else 1
+
+
+def site_lines(sites: tuple[Any, ...], positions: dict[str, tuple[float, float]]) -> list[str]:
+    """The plan's launch sites with the drones the rule puts at each (the drones that
+    answered, in id order), and a warning for each drone standing away from its own: the
+    crew swaps its batteries at its site."""
+    from auction.model import sort_drones
+    from survey.launch_sites import LaunchSiteError, assign_drones, misplaced
+
+    if not sites or not positions:
+        return []
+    try:
+        assigned = assign_drones(sites, sort_drones(positions))
+    except LaunchSiteError as exc:
+        return [f"warning: {exc}"]
+    lines = [f"launch site {s.describe()}: drones {', '.join(s.drones) or 'none'}"
+             for s in assigned]
+    lines += [f"warning: drone {d} stands {metres:.0f} m from its launch site {site.name}"
+              for d, site, metres in misplaced(assigned, positions)]
+    return lines
 
 
 def run_status(args: argparse.Namespace) -> int:

@@ -30,6 +30,8 @@ ROLE_LAUNCH = "launch"
 MAX_SITES = 32
 MAX_SITE_DISTANCE_M = 1000.0
 """A site farther than this from every item of its work is a typo, not a launch site."""
+MISPLACED_M = 50.0
+"""A drone standing farther than this from its site is likely at another one."""
 MAX_NAME_CHARS = 64
 MAX_DRONE_ID_CHARS = 64
 LAT_LIMIT, LON_LIMIT = 90.0, 180.0
@@ -205,3 +207,25 @@ def assign_drones(sites: Sequence[LaunchSite], drone_ids: Sequence[str]
 def site_of(assigned: Iterable[LaunchSite]) -> dict[str, LaunchSite]:
     """Drone id -> its site, from `assign_drones`' result."""
     return {d: site for site in assigned for d in site.drones}
+
+
+def misplaced(assigned: Iterable[LaunchSite], positions: Mapping[str, tuple[float, float]],
+              tolerance_m: float = MISPLACED_M) -> list[tuple[str, LaunchSite, float]]:
+    """(drone, its site, metres from it) of each drone whose position ((lat, lon), as it
+    reports it on the ground) is more than `tolerance_m` from the site it is assigned to:
+    what the crew is told before a mission leaves."""
+    out: list[tuple[str, LaunchSite, float]] = []
+    for drone, site in site_of(assigned).items():
+        where = positions.get(drone)
+        if where is None or not all(math.isfinite(v) for v in where):
+            continue
+        metres = metres_between(site.lat_lon, where)
+        if metres > tolerance_m:
+            out.append((drone, site, metres))
+    return out
+
+
+def metres_between(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """Ground metres between two (lat, lon) points of one site's neighbourhood."""
+    east, north = EnuFrame(a[1], a[0]).to_enu([(b[1], b[0])])[0]
+    return float(math.hypot(east, north))

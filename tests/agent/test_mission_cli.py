@@ -52,10 +52,19 @@ async def pvswarm(*args: str, limit_s: float = 60) -> tuple[int, str, str]:
     return proc.returncode, out.decode(), err.decode()
 
 
-def plan(tmp_path: Path) -> Path:
-    path = tmp_path / "rows.csv"
-    rows = [f"r{i},{HOME[0] + 0.0002 * (i + 1):.7f},{HOME[1] + 0.0001 * i:.7f}" for i in range(6)]
-    path.write_text("id,lat,lon\n" + "\n".join(rows) + "\n")
+def plan_with_sites(tmp_path: Path) -> Path:
+    """Six row points and two launch sites: the drones' own (drone 1's), and one 200 m north
+    where drone 2 (standing beside drone 1) is due."""
+    def point(lat: float, lon: float, **props: object) -> dict[str, object]:
+        return {"type": "Feature", "properties": props,
+                "geometry": {"type": "Point", "coordinates": [lon, lat]}}
+
+    rows = [point(HOME[0] + 0.0002 * (i + 1), HOME[1] + 0.0001 * i, id=f"r{i}")
+            for i in range(6)]
+    sites = [point(HOME[0], HOME[1], role="launch", name="pad"),
+             point(HOME[0] + 0.0018, HOME[1], role="launch", name="north")]
+    path = tmp_path / "rows.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": rows + sites}))
     return path
 
 
@@ -63,10 +72,12 @@ async def test_start_status_and_abort_a_mission(
     fleet: tuple[SimFleet, Path], tmp_path: Path,
 ) -> None:
     _, operator = fleet
-    code, out, err = await pvswarm("mission", "start", str(plan(tmp_path)), "--config",
-                                   str(operator), "--wait", "30")
+    code, out, err = await pvswarm("mission", "start", str(plan_with_sites(tmp_path)),
+                                   "--config", str(operator), "--wait", "30")
     assert code == 0, err[-2000:]
     assert "accepted by 2 drone(s)" in out
+    assert "launch site pad (37.441000, -5.988000): drones 1" in out
+    assert "warning: drone 2 stands 200 m from its launch site north" in out
 
     deadline = asyncio.get_running_loop().time() + 60
     while True:

@@ -10,6 +10,7 @@ from typing import cast
 
 from agent.track import TrackRecorder, read_flights, read_track
 from agent.vehicle import Telemetry, Vehicle
+from tests.support import eventually
 
 ROW_WAIT_S = 10.0
 PAD_A, PAD_B = (37.0, -6.0), (37.0, -5.998)
@@ -29,9 +30,10 @@ class Standing:
 
 async def rows_reach(path: Path, count: int) -> None:
     """Until the track file holds `count` rows besides its header."""
-    async with asyncio.timeout(ROW_WAIT_S):
-        while not path.exists() or len(path.read_text().splitlines()) - 1 < count:
-            await asyncio.sleep(0.02)
+    def written() -> bool:
+        return path.exists() and len(path.read_text().splitlines()) - 1 >= count
+
+    assert await eventually(written, ROW_WAIT_S), f"no row {count} in {path}"
 
 
 async def test_each_flight_is_its_take_off_and_its_landing(tmp_path: Path) -> None:

@@ -16,6 +16,7 @@ from survey.launch_sites import (
     LaunchSiteError,
     assign_drones,
     check_sites,
+    misplaced,
     parse_lat_lon,
     site_feature,
     site_from_feature,
@@ -154,3 +155,11 @@ def test_a_coverage_plan_keeps_its_launch_sites_through_the_file() -> None:
     far = replace(plan, launch_sites=(LaunchSite("far", float(lat) + 0.1, float(lon)),))
     with pytest.raises(PlanDocumentError, match=r"far .* km from the nearest work"):
         plan_from_document(plan_to_document(far))
+
+
+def test_a_drone_standing_away_from_its_site_is_named_with_how_far() -> None:
+    assigned = assign_drones([A, B], ["1", "2", "3"])  # 1, 2 at a; 3 at b (111 m north)
+    positions = {"1": (37.0, -6.0), "2": (37.001, -6.0), "3": (37.001, -6.0)}
+    [(drone, site, metres)] = misplaced(assigned, positions)
+    assert (drone, site.name) == ("2", "a") and metres == pytest.approx(111, abs=1)
+    assert misplaced(assigned, {"2": (math.nan, math.nan)}) == []
