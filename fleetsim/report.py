@@ -20,6 +20,10 @@ an accepted frame at the same planned capture. `pass_heading_error_deg` (worst p
 `pass_heading_error_deg_max` and `pass_heading_samples` measure the heading each pass was
 flown at in the drones' tracks (`fleetsim/heading.py`).
 
+Launch sites: `launch_sites` lists each site with its drones; per drone, `site`, `landings`,
+and from its flown track the worst `takeoff_offset_m_max` and `landing_offset_m_max` from
+its pad at its site (`fleetsim/pads.py`).
+
 Partitions: `waypoints_duplicated` counts waypoints with more than one accepted capture in
 the merged knowledge, whatever caused them; `merge_conflicts` counts waypoints that two
 sides of a partition each held for one of their own drones at once (fleetsim/sides.py
