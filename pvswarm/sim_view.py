@@ -109,11 +109,14 @@ class SimView:
                       f"{summary['messages_per_drone_min']:g} messages, "
                       f"{summary['bytes_per_drone_min'] / 1024:.1f} KiB (KiB: {top})")
         table = Table(title="per drone")
-        for column in ("drone", "state", "assigned", "inspected", "distance"):
+        for column in ("drone", "state", "assigned", "inspected", "distance", "site",
+                       "landed off pad"):
             table.add_column(column)
         for drone_id, row in summary["per_drone"].items():
+            offset = row["landing_offset_m_max"]
             table.add_row(drone_id, row["state"], str(row["assigned"]), str(row["inspected"]),
-                          f"{row['distance_m']:.0f} m")
+                          f"{row['distance_m']:.0f} m", row["site"],
+                          "-" if offset is None else f"{offset:.1f} m")
         out.print(table)
         out.print(f"Report: {summary['summary']}\nMap:    {summary['map']}\n"
                   f"Captures: {summary['captures']}")
