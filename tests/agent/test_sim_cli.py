@@ -106,6 +106,23 @@ def test_a_bad_plan_file_names_the_feature(procs: ProcessGroup, tmp_path: Path) 
     assert "feature 1: lat 137.44 outside" in stderr.decode()
 
 
+def test_a_launch_site_pinning_a_drone_the_fleet_lacks_is_refused(
+        procs: ProcessGroup, tmp_path: Path) -> None:
+    plan = tmp_path / "plan.geojson"
+    plan.write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": [-5.98, 37.44]}},
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": [-5.9802, 37.4398]},
+         "properties": {"role": "launch", "name": "gate", "drones": ["7"]}},
+    ]}))
+    proc = procs.start([sys.executable, "-m", "pvswarm", "sim", "--drones", "2",
+                        "--plan", str(plan), "--out", str(tmp_path / "out")])
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 2
+    assert ("launch site gate pins drone '7', which is not one of the fleet's (1, 2); "
+            "nothing was flown") in stderr.decode()
+    assert not (tmp_path / "out" / "fleet").exists()
+
+
 def cluster_plan(tmp_path: Path) -> Path:
     """Three clusters of four rows, far apart: every drone of three gets one cluster."""
     rows = []
