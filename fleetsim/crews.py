@@ -2,7 +2,7 @@
 S seconds a swap, the drones waiting on their pads served by their own site's crews first
 come, first served; and each drone's sorties as its vehicle flew them.
 
-`SwapQueue` and `SortieLog` are sans-IO (times are the mission's simulated seconds);
+`SwapQueue`, `SiteCrews` and `SortieLog` are sans-IO (times are the mission's simulated seconds);
 `Crews` is the launcher's side: it reads each stub's state over its control socket, queues a
 drone that has landed and says it awaits a swap, and drives the stub's `swap-battery` when the
 crew is done.
@@ -97,15 +97,42 @@ class SortieLog:
         self._in_air = in_air
 
 
+class SiteCrews:
+    """K crews at each launch site: a drone's swap is queued with its own site's crews
+    (`site_of`: drone -> site; a drone not in it is at the one unnamed site)."""
+
+    def __init__(self, crews: int, swap_time_s: float, site_of: Mapping[str, str]) -> None:
+        self.site_of = dict(site_of)
+        self.queues = {site: SwapQueue(crews, swap_time_s)
+                       for site in {*self.site_of.values(), ""}}
+
+    def queue(self, drone_id: str) -> SwapQueue:
+        return self.queues[self.site_of.get(drone_id, "")]
+
+    def request(self, drone_id: str, at: float) -> None:
+        self.queue(drone_id).request(drone_id, at)
+
+    def cancel(self, drone_id: str) -> None:
+        self.queue(drone_id).cancel(drone_id)
+
+    def due(self, now: float) -> list[SwapRecord]:
+        """The swaps finished by `now` at every site."""
+        return [r for q in self.queues.values() for r in q.due(now)]
+
+    @property
+    def done(self) -> list[SwapRecord]:
+        """Every swap done, at every site, in the order they started."""
+        return sorted((r for q in self.queues.values() for r in q.done),
+                      key=lambda r: (r.starts_at, r.drone_id))
+
+
 class Crews:
     """The launcher's crews over the simulated fleet (see the module docstring)."""
 
     def __init__(self, fleet: SimFleet, crews: int, swap_time_s: float,
                  site_of: Mapping[str, str] | None = None) -> None:
         self.fleet = fleet
-        self.site_of = dict(site_of or {})
-        self.queues = {site: SwapQueue(crews, swap_time_s)
-                       for site in {self.site_of.get(d, "") for d in fleet.drones}}
+        self.queue = SiteCrews(crews, swap_time_s, site_of or {})
         self.logs: dict[str, SortieLog] = {d: SortieLog() for d in fleet.drones}
         self.refused: list[str] = []
 
@@ -123,7 +150,7 @@ class Crews:
         """Once per poll: note each vehicle's state, queue who waits, swap what is done."""
         alive = [d for d, drone in self.fleet.drones.items() if drone.alive]
         for drone_id in set(self.fleet.drones) - set(alive):
-            self._queue(drone_id).cancel(drone_id)
+            self.queue.cancel(drone_id)
         states = await asyncio.gather(*(self._state(d) for d in alive))
         for drone_id, state in zip(alive, states, strict=True):
             if state is None:
@@ -133,20 +160,9 @@ class Crews:
             status = statuses.get(drone_id)
             if (status is not None and status.state.startswith(AWAITING_SWAP)
                     and not state["in_air"] and not state["armed"]):
-                self._queue(drone_id).request(drone_id, mission_s)
-        for queue in self.queues.values():
-            for record in queue.due(mission_s):
-                await self._swap(record)
-
-    def _queue(self, drone_id: str) -> SwapQueue:
-        """The swap queue of the drone's site."""
-        return self.queues[self.site_of.get(drone_id, "")]
-
-    @property
-    def done(self) -> list[SwapRecord]:
-        """Every swap done, at every site, in the order they started."""
-        return sorted((r for q in self.queues.values() for r in q.done),
-                      key=lambda r: (r.starts_at, r.drone_id))
+                self.queue.request(drone_id, mission_s)
+        for record in self.queue.due(mission_s):
+            await self._swap(record)
 
     async def _swap(self, record: SwapRecord) -> None:
         drone = self.fleet.drones[record.drone_id]
@@ -166,10 +182,10 @@ class Crews:
     def summary(self) -> dict[str, Any]:
         return {
             "sorties": {d: s.sorties for d, s in self.logs.items()},
-            "swaps": len(self.done),
+            "swaps": len(self.queue.done),
             "ground_time_s": {d: round(s.ground_time_s, 1) for d, s in self.logs.items()},
             "sortie_landing_pct_min": {d: round(min(s.landing_pct), 1) if s.landing_pct
                                        else None for d, s in self.logs.items()},
-            "swap_waits_s": [round(r.starts_at - r.requested_at, 1) for r in self.done],
+            "swap_waits_s": [round(r.starts_at - r.requested_at, 1) for r in self.queue.done],
             "swaps_refused": self.refused,
         }

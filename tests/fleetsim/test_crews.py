@@ -1,10 +1,10 @@
-"""The simulation's ground crews, sans-IO: K people serve the drones waiting on their pads
+"""The simulation's ground crews, sans-IO: K people at each launch site serve the drones
 first come first served, S seconds a swap; each drone's sorties, landing battery and time on
 the ground come from its vehicle's state."""
 
 from __future__ import annotations
 
-from fleetsim.crews import SortieLog, SwapQueue
+from fleetsim.crews import SiteCrews, SortieLog, SwapQueue
 
 
 def test_one_crew_serves_the_drones_in_the_order_they_asked_one_at_a_time() -> None:
@@ -39,6 +39,16 @@ def test_a_dead_drone_leaves_the_queue() -> None:
     queue.due(1.0)
     queue.cancel("1")
     assert [r.drone_id for r in queue.due(200.0)] == ["2"]
+
+
+def test_each_site_s_crew_serves_its_own_drones() -> None:
+    crews = SiteCrews(crews=1, swap_time_s=60.0,
+                      site_of={"1": "west", "2": "west", "3": "east"})
+    for drone in ("1", "2", "3"):
+        crews.request(drone, 0.0)
+    assert sorted(r.drone_id for r in crews.due(60.0)) == ["1", "3"]  # one at each site
+    assert [(r.drone_id, r.starts_at) for r in crews.due(120.0)] == [("2", 60.0)]
+    assert [r.drone_id for r in crews.done] == ["1", "3", "2"]
 
 
 def test_the_sortie_log_counts_take_offs_landing_battery_and_ground_time() -> None:
