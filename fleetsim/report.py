@@ -22,7 +22,7 @@ flown at in the drones' tracks (`fleetsim/heading.py`).
 
 Launch sites: `launch_sites` lists each site with its drones; per drone, `site`, `landings`,
 and from its flown track the worst `takeoff_offset_m_max` and `landing_offset_m_max` from
-its pad at its site (`fleetsim/pads.py`).
+its pad at its site (`fleetsim/pads.py`; with `--autopilot`, from its first take-off).
 
 Partitions: `waypoints_duplicated` counts waypoints with more than one accepted capture in
 the merged knowledge, whatever caused them; `merge_conflicts` counts waypoints that two
@@ -196,9 +196,11 @@ def summarise(run: SimRun) -> dict[str, Any]:
 
 def site_keys(run: SimRun, drone_id: str) -> dict[str, Any]:
     """A drone's launch site, and from its flown track how far each take-off and landing was
-    from its pad there (the worst of each, metres; null before any) and how many landings."""
-    pad = run.pads[drone_id]
+    from its pad there (the worst of each, metres; null before any) and how many landings.
+    Vehicles the sim did not start (`--autopilot`) stand where they are: their first take-off
+    is the pad."""
     flights = read_flights(run.fleet.drones[drone_id].folder / "track.csv")
+    pad = (flights[0][0] if run.options.autopilots and flights else run.pads[drone_id])
     takeoffs = [metres_between(pad, up) for up, _ in flights]
     landings = [metres_between(pad, down) for _, down in flights if down is not None]
     return {
