@@ -8,5 +8,6 @@ planning:      rows (blocks), layout (lines), passes (cutting, cells), captures 
                footprints, planner, summary, defaults
 accounting:    accounting (coverage, worst GSD, gaps as re-fly passes)
 plan file:     plan_doc (document <-> CoveragePlan), files (the only I/O)
+launch sites:  launch_sites (LAT,LON, the checks, which drone is at which site)
 examples:      synth (synthetic plants)
 """

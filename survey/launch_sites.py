@@ -10,9 +10,9 @@ drone is pinned to one site at most.
 Which drone is at which site (`assign_drones`): the pinned drones at their sites; each site is
 due `floor(N / S)` drones, the first `N mod S` sites one more (N drones, S sites, in site
 order); the drones not pinned, in the fleet's order, fill the sites in site order up to what
-each is still due. Without pins, drones 1..k are at the first site, the next at the second:
-the neighbours of a pad share a crew and a site's drones are a contiguous run of ids, which is
-how crews label them in the field.
+each is still due. Without pins, drones 1..k are at the first site, the next ones at the
+second: a site's drones are a contiguous run of ids, easy to label and to tell apart on the
+pads, and the shares differ by one drone at most.
 """
 
 from __future__ import annotations
