@@ -40,6 +40,7 @@ from agent.fleet import FleetView
 from agent.kb.facts import Facts, FailureFact, agreed_facts
 from agent.kb.store import KnowledgeBase
 from agent.policy import AgreedAuction, Decision, PolicySettings, Stranded, Trigger
+from agent.sorties import auction_terms
 from agent.sync import MissionSync
 from auction.behaviour import AuctionBehaviour, AuctionEvent, AuctionFailed
 from auction.events import AuctionConverged, AuctionEnded, AuctionStarted
@@ -228,6 +229,7 @@ class Coordinator:
                 plan.waypoints, plan.participants, reason, epoch=self._next_epoch(),
                 plugin=(self.config.auction.plugin
                         or plugin_for_objective(self.config.auction.objective)),
+                sorties=auction_terms(self.config.flight, self.kb.state),
             )
             self._failures = 0
         except AuctionFailed as exc:

@@ -484,12 +484,8 @@ class MissionExecutor:
     # -- sorties ----------------------------------------------------------------------------
 
     def sortie_settings(self) -> SortieSettings:
-        flight = self.config.flight
         altitude = self.kb.state.spec.altitude_m if self.kb.state.spec else DEFAULT_ALTITUDE_M
-        return SortieSettings(
-            endurance_s=flight.endurance_s, reserve_pct=flight.battery_reserve_pct,
-            cruise_m_s=flight.cruise_speed_m_s, hover_s=flight.capture_hover_s,
-            altitude_m=altitude, swap_time_s=flight.swap_time_s, crews=flight.crews)
+        return SortieSettings.of(self.config.flight, altitude)
 
     def _has_site(self) -> bool:
         t = self.vehicle.telemetry

@@ -29,81 +29,26 @@ from __future__ import annotations
 
 import heapq
 import itertools
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
+from agent.config import FlightConfig
 from agent.coverage import plan_geometry
 from agent.kb.state import MissionState
 from agent.work import RUN_OUT_M, RUN_UP_M
 from auction.exact import CM_PER_M
+from auction.flight import FlightModel
 from auction.passes import FIRST, SECOND
+from auction.sortie_clock import SortieTerms
 from survey.geo import EnuFrame
 
 AWAITING_SWAP = "awaiting battery swap"
 """How a drone's state line begins while it waits on its pad for a fresh battery."""
 FRESH_BATTERY_PCT = 95.0
 """A battery reading at least this high, landed and disarmed, is a fresh battery."""
-TAKEOFF_DONE_FRACTION = 0.8
-"""The executor goes on once the climb reaches this share of the mission altitude."""
-
-
-@dataclass(frozen=True)
-class FlightModel:
-    """Vehicle seconds of the parts of a sortie that are not its route (PX4 defaults)."""
-
-    arm_s: float = 2.0
-    takeoff_m_s: float = 1.5  # MPC_TKO_SPEED
-    accel_m_s2: float = 3.0  # the position controller's horizontal acceleration
-    climb_m_s: float = 3.0  # MPC_Z_V_AUTO_UP
-    return_alt_m: float = 60.0  # RTL_RETURN_ALT
-    return_m_s: float = 5.0  # MPC_XY_CRUISE: RTL flies at it
-    descend_alt_m: float = 30.0  # RTL_DESCEND_ALT
-    descent_m_s: float = 1.5  # MPC_Z_V_AUTO_DN
-    land_m_s: float = 0.7  # MPC_LAND_SPEED
-    land_alt1_m: float = 10.0  # MPC_LAND_ALT1
-    land_alt2_m: float = 5.0  # MPC_LAND_ALT2
-    disarm_s: float = 2.0  # COM_DISARM_LAND
-    command_s: float = 0.5  # per command the executor sends (goto, speed): link and loop
-    rejoin_s: float = 4.0  # from the swap to the climb: the agent sees the fresh battery
-
-    def takeoff_s(self, altitude_m: float) -> float:
-        return self.arm_s + TAKEOFF_DONE_FRACTION * altitude_m / self.takeoff_m_s
-
-    def leg_s(self, metres: float, speed_m_s: float) -> float:
-        """A straight leg from stop to stop (trapezoidal speed profile)."""
-        if metres <= 0.0:
-            return 0.0
-        ramp = speed_m_s * speed_m_s / self.accel_m_s2
-        if metres >= ramp:
-            return metres / speed_m_s + speed_m_s / self.accel_m_s2
-        return 2.0 * math.sqrt(metres / self.accel_m_s2)
-
-    def landing_s(self, height_m: float) -> float:
-        """From `height_m` over the pad to disarmed, by PX4's landing speed profile."""
-        fast, slow = self.descent_m_s, self.land_m_s
-        alt1, alt2 = self.land_alt1_m, self.land_alt2_m
-        seconds = max(0.0, height_m - alt1) / fast
-        top, bottom = min(height_m, alt1), min(height_m, alt2)
-        if top > bottom and fast > slow:
-            rate = (fast - slow) / (alt1 - alt2)
-
-            def speed(h: float) -> float:
-                return slow + rate * (h - alt2)
-
-            seconds += math.log(speed(top) / speed(bottom)) / rate
-        return seconds + bottom / slow + self.disarm_s
-
-    def return_s(self, metres: float, altitude_m: float) -> float:
-        """PX4's return to launch from `altitude_m`, `metres` from the site, to disarmed."""
-        cruise = max(altitude_m, self.return_alt_m) if metres > 1.0 else altitude_m
-        descend = min(cruise, self.descend_alt_m)
-        return (self.command_s + (cruise - altitude_m) / self.climb_m_s
-                + self.leg_s(metres, self.return_m_s) + (cruise - descend) / self.descent_m_s
-                + self.landing_s(descend))
 
 
 @dataclass(frozen=True)
@@ -118,6 +63,30 @@ class SortieSettings:
     swap_time_s: float = 60.0
     crews: int = 1
     model: FlightModel = field(default_factory=FlightModel)
+
+    @classmethod
+    def of(cls, flight: FlightConfig, altitude_m: float) -> SortieSettings:
+        """A drone's sorties as its config's `[flight]` has them, at the plan's altitude."""
+        return cls(
+            endurance_s=flight.endurance_s, reserve_pct=flight.battery_reserve_pct,
+            cruise_m_s=flight.cruise_speed_m_s, hover_s=flight.capture_hover_s,
+            altitude_m=altitude_m, swap_time_s=flight.swap_time_s, crews=flight.crews)
+
+    def auction_terms(self) -> SortieTerms:
+        """What the fleet's auction prices routes with (`auction.sortie_clock`): these
+        figures, and a pass flown at speed from its run-up to its run-out."""
+        return SortieTerms(self.endurance_s, self.reserve_pct, self.swap_time_s,
+                           self.cruise_m_s, self.hover_s, self.altitude_m,
+                           RUN_UP_M - RUN_OUT_M, self.model)
+
+
+def auction_terms(flight: FlightConfig, state: MissionState) -> SortieTerms | None:
+    """What the fleet's auction prices routes flown in sorties with: with battery swaps on,
+    this drone's `[flight]` at the mission's altitude; None without swaps (or a mission),
+    so routes are priced by length as they always were."""
+    if flight.swap_time_s <= 0 or state.spec is None:
+        return None
+    return SortieSettings.of(flight, state.spec.altitude_m).auction_terms()
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,7 @@ from auction.model import Assignment, AuctionId, Participant, Waypoint
 from auction.plugin import CostRegistry, PluginRegistry
 from auction.registry import DEFAULT_COST, DEFAULT_PLUGIN
 from auction.run import CoreConfig
+from auction.sortie_clock import SortieTerms
 from swarmlink.client import SwarmLinkClient
 from swarmlink.membership import MembershipEvent
 
@@ -168,6 +169,7 @@ class AuctionBehaviour:
         cost: str = DEFAULT_COST,
         origin: tuple[float, float, float] | None = None,
         epoch: int | None = None,
+        sorties: SortieTerms | None = None,
     ) -> Assignment:
         """Start an auction over `waypoints` among `participants` (with their current positions
         and batteries) and return the agreed assignment.
@@ -183,7 +185,7 @@ class AuctionBehaviour:
         loop = asyncio.get_running_loop()
         out = self.core.handle(StartLocal(
             self._now(), waypoints, participants, reason=reason, plugin=plugin, cost=cost,
-            origin=origin, stamp=self._wall_ms(), epoch=epoch,
+            origin=origin, stamp=self._wall_ms(), epoch=epoch, sorties=sorties,
         ))
         first, rest = out[0], out[1:]
         if isinstance(first, AuctionEnded):  # an auction that takes precedence is on already

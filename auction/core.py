@@ -189,6 +189,7 @@ class AuctionCore:
             reason=ev.reason, plugin=ev.plugin, cost=ev.cost,
             origin=ev.origin or default_origin(ev.waypoints, ev.participants),
             waypoints=list(ev.waypoints), participants=list(ev.participants),
+            sorties=ev.sorties,
         ))
         run = self._run
         if run is not None and not start.auction.supersedes(run.id):
@@ -280,6 +281,7 @@ class AuctionCore:
             attempt=old.attempt + 1, reason=old.reason, plugin=old.plugin, cost=old.cost,
             origin=old.origin, waypoints=old.waypoints,
             participants=[p for p in old.participants if p.id not in run.excluded],
+            sorties=old.sorties,
         ))
         ended = AuctionEnded(run.id, "failed", f"disagreement ({detail}); re-auctioned",
                              start.auction)

@@ -10,6 +10,7 @@ from typing import Literal
 from auction.messages import AuctionMessage
 from auction.model import Assignment, AuctionId, Participant, Waypoint
 from auction.registry import DEFAULT_COST, DEFAULT_PLUGIN
+from auction.sortie_clock import SortieTerms
 
 # ---- inputs -------------------------------------------------------------------------------
 
@@ -34,6 +35,7 @@ class StartLocal:
     origin: tuple[float, float, float] | None = None
     stamp: int = 0
     epoch: int | None = None
+    sorties: SortieTerms | None = None
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ def run_lockstep(
     plugins = {m: factory(AuctionContext(
         auction_id=spec.auction_id, self_id=m, members=chosen, waypoint_ids=spec.waypoint_ids,
         waypoints_enu=spec.enu, states=states, my_state=own[m], cost=spec.cost,
-        pass_ends_enu=spec.pass_ends,
+        pass_ends_enu=spec.pass_ends, sorties=spec.start.sorties,
     )) for m in chosen}
     first = plugins[chosen[0]]
     rounds = 0

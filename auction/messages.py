@@ -24,6 +24,7 @@ from auction.model import (
     finite,
 )
 from auction.registry import DEFAULT_PLUGIN
+from auction.sortie_clock import SortieTerms
 from swarmlink.messages import Message
 
 MAX_WAYPOINTS = 5000
@@ -61,6 +62,7 @@ class StartAuction(Message, frozen=True, kw_only=True):
     participants: Annotated[
         list[Participant], msgspec.Meta(min_length=1, max_length=MAX_PARTICIPANTS)
     ]
+    sorties: SortieTerms | None = None
 
     def check(self) -> None:
         ids = [w.id for w in self.waypoints]
@@ -73,6 +75,8 @@ class StartAuction(Message, frozen=True, kw_only=True):
             raise ValueError(f"participant {dup!r} appears twice")
         if not finite(*self.origin):
             raise ValueError("origin is not finite")
+        if self.sorties is not None:
+            self.sorties.check()
 
     def spec_hash(self) -> str:
         """Short hash of this exact spec; later messages carry it to catch two specs, one id.
@@ -84,6 +88,8 @@ class StartAuction(Message, frozen=True, kw_only=True):
         fields = {f: getattr(self, f) for f in self.__struct_fields__}
         fields["waypoints"] = [w if w.end is not None else (w.id, w.lat, w.lon, w.alt_m)
                                for w in self.waypoints]
+        if self.sorties is None:  # an auction without sorties hashes as it did before them
+            del fields["sorties"]
         return hashlib.sha256(msgspec.msgpack.encode(fields)).hexdigest()[:16]
 
 

@@ -80,6 +80,7 @@ from auction.minmax_split import (
     rotations_for,
 )
 from auction.plugin import Allocation, AuctionContext, AuctionPlugin, BidChoice, ReceivedBid
+from auction.sortie_clock import SortieClock
 
 IMPROVE_ROUNDS = 6
 PAIR_BUDGET = 40
@@ -166,7 +167,8 @@ class MinMaxAuction(AuctionPlugin):
         self.ends = to_cm(ctx.ends_enu).reshape(-1, 2, 3)
         self.m = len(self.ends)
         self.round = 0
-        self.fleet = Fleet.of(self.ends, [Drone.of(ctx.states[m]) for m in ctx.members])
+        self.fleet = Fleet.of(self.ends, [Drone.of(ctx.states[m]) for m in ctx.members],
+                              _clocks(ctx))
         self.routes: list[Ints] = [np.zeros(0, dtype=np.int64) for _ in ctx.members]
         self.lengths: Ints = np.zeros(self.n, dtype=np.int64)
         self.left_out: Ints = np.arange(self.m, dtype=np.int64)
@@ -227,7 +229,7 @@ class MinMaxAuction(AuctionPlugin):
         if self.me < builders(self.n, self.m):
             drones = list(self.fleet.drones)
             drones[self.me] = mine
-            routes, _ = build_candidate(Fleet.of(self.ends, drones), self.me)
+            routes, _ = build_candidate(self.fleet.with_drones(drones), self.me)
             candidate = _routes_msg(dict(enumerate(routes)))
         return msgspec.msgpack.encode(_Opening(state, candidate))
 
@@ -246,8 +248,9 @@ class MinMaxAuction(AuctionPlugin):
                 openings.append(msgspec.msgpack.decode(extra, type=_Opening))
             except msgspec.DecodeError:
                 openings.append(None)
-        self.fleet = Fleet.of(self.ends, [
-            _drone(o.state) if o is not None and _sane(o.state) else self.fleet.drones[k]
+        self.fleet = self.fleet.with_drones([
+            _drone(o.state, self.fleet.drones[k].battery_pct)
+            if o is not None and _sane(o.state) else self.fleet.drones[k]
             for k, o in enumerate(openings)])
         best: tuple[Score, int, list[Ints], Ints] | None = None
         for k, o in enumerate(openings[:builders(self.n, self.m)]):
@@ -259,8 +262,8 @@ class MinMaxAuction(AuctionPlugin):
             lengths, fit = self.fleet.lengths_and_fit(routes)
             if not fit or len(np.unique(flat)) != len(flat):
                 continue
-            score = (self.m - len(flat), int(self.fleet.ticks(lengths).max(initial=0)),
-                     int(lengths.sum()))
+            score = (self.m - len(flat),
+                     int(self.fleet.times(routes, lengths).max(initial=0)), int(lengths.sum()))
             if best is None or (score, k) < (best[0], best[1]):
                 best = (score, k, routes, lengths)
         if best is None:  # no usable candidate arrived: every member builds the same one
@@ -294,7 +297,9 @@ class MinMaxAuction(AuctionPlugin):
                 self.history.failed(work)
                 continue
             lengths = [c.length for c in costs]
-            if self._pair_key(work, lengths) < self._pair_key(work, self.lengths[list(work)]):
+            old = [self.routes[i] for i in work]
+            if self._pair_key(work, new, lengths) < self._pair_key(work, old,
+                                                                   self.lengths[list(work)]):
                 for i, r, x in zip(work, new, lengths, strict=True):
                     self.routes[i] = r
                     self.lengths[i] = x
@@ -308,8 +313,14 @@ class MinMaxAuction(AuctionPlugin):
         return len(old) == len(new) and bool((old == new).all()) and len(np.unique(new)) == len(
             new)
 
-    def _pair_key(self, work: tuple[int, ...], lengths: Sequence[int] | Ints) -> tuple[int, int]:
-        return pair_key([self.fleet.drones[i] for i in work], lengths)
+    def _pair_key(self, work: tuple[int, ...], routes: Sequence[Ints],
+                  lengths: Sequence[int] | Ints) -> tuple[int, int]:
+        """(the longer time, the total length) of these routes of members `work`; with
+        sorties the time is their sorties'."""
+        if self.fleet.clocks is None:
+            return pair_key([self.fleet.drones[i] for i in work], lengths)
+        span = max(self.fleet.route_ticks(i, r) for i, r in zip(work, routes, strict=True))
+        return span, sum(int(x) for x in lengths)
 
     def _next_plan(self) -> None:
         plan = plan_round(self.fleet, self.routes, self.lengths, self.history)
@@ -325,8 +336,16 @@ class MinMaxAuction(AuctionPlugin):
             self.plan = plan
 
 
-def _drone(s: _State) -> Drone:
-    return Drone(s.start, s.home, s.range_cm, s.speed_mm_s, s.committed_cm)
+def _drone(s: _State, battery_pct: float) -> Drone:
+    return Drone(s.start, s.home, s.range_cm, s.speed_mm_s, s.committed_cm, battery_pct)
+
+
+def _clocks(ctx: AuctionContext) -> list[SortieClock] | None:
+    """Each member's sortie clock when the auction prices sorties (its passes at the speed
+    it states), else None."""
+    if ctx.sorties is None:
+        return None
+    return [SortieClock(ctx.sorties, ctx.states[m].speed_m_s) for m in ctx.members]
 
 
 def _sane(s: _State) -> bool:

@@ -34,21 +34,23 @@ from auction.passes import (
     sequence_legs,
 )
 from auction.routes import Graph
+from auction.sortie_clock import TICKS_PER_S, SortieClock
 
-TICKS_PER_S = 100_000
 MM_PER_M = 1000
 
 
 @dataclass(frozen=True)
 class Drone:
     """One member in integers: start and home (cm), range (cm of route plus the way home),
-    speed (mm/s) and committed distance (cm flown before this auction's route begins)."""
+    speed (mm/s) and committed distance (cm flown before this auction's route begins); with
+    sorties, the battery it states (its first sortie's)."""
 
     start: tuple[int, int, int]
     home: tuple[int, int, int]
     range_cm: int
     speed_mm_s: int
     committed_cm: int = 0
+    battery_pct: float = 100.0
 
     @classmethod
     def of(cls, state: DroneState) -> Drone:
@@ -60,6 +62,7 @@ class Drone:
             range_cm=int(min(state.range_m, 1e9) * CM_PER_M),
             speed_mm_s=max(1, round(state.speed_m_s * MM_PER_M)),
             committed_cm=round(max(0.0, state.committed_m) * CM_PER_M),
+            battery_pct=state.battery_pct,
         )
 
     def ticks(self, length_cm: Ints | int) -> Ints:
@@ -84,14 +87,40 @@ class RouteCost:
 
 @dataclass(frozen=True)
 class Fleet:
-    """Items (`ends[i]`: the two ends of item i, cm) and the members, in member order."""
+    """Items (`ends[i]`: the two ends of item i, cm) and the members, in member order; with
+    `clocks` (battery swaps) each member's route is timed as flown in sorties."""
 
     ends: Ints
     drones: tuple[Drone, ...]
+    clocks: tuple[SortieClock, ...] | None = None
 
     @classmethod
-    def of(cls, ends_cm: Ints, drones: Sequence[Drone]) -> Fleet:
-        return cls(np.asarray(ends_cm, dtype=np.int64).reshape(-1, 2, 3), tuple(drones))
+    def of(cls, ends_cm: Ints, drones: Sequence[Drone],
+           clocks: Sequence[SortieClock] | None = None) -> Fleet:
+        return cls(np.asarray(ends_cm, dtype=np.int64).reshape(-1, 2, 3), tuple(drones),
+                   None if clocks is None else tuple(clocks))
+
+    def with_drones(self, drones: Sequence[Drone]) -> Fleet:
+        """The same items and clocks, these members."""
+        return Fleet(self.ends, tuple(drones), self.clocks)
+
+    def route_ticks(self, k: int, route: Sequence[int] | Ints) -> int:
+        """Member k's time for `route` (ticks): its length at its speed, or with sorties the
+        time of its sorties (`auction.sortie_clock`), after its committed work."""
+        drone = self.drones[k]
+        if self.clocks is None:
+            return int(drone.ticks(self.length(k, route)))
+        r = np.asarray(route, dtype=np.int64)
+        return int(drone.ticks(0)) + self.clocks[k].route_ticks(
+            np.asarray(drone.start, dtype=np.int64), np.asarray(drone.home, dtype=np.int64),
+            drone.battery_pct, self.ends[r], self.own[r])
+
+    def times(self, routes: Sequence[Ints], lengths: Ints) -> Ints:
+        """Every member's time (ticks) for its route of length `lengths[k]`."""
+        if self.clocks is None:
+            return self.ticks(lengths)
+        return np.array([self.route_ticks(k, r) for k, r in enumerate(routes)],
+                        dtype=np.int64)
 
     @cached_property
     def points(self) -> Ints:
@@ -204,7 +233,10 @@ class Fleet:
     def score(self, routes: Sequence[Ints], unassigned: int = 0) -> Score:
         """(waypoints left out, makespan ticks, total cm): lower is better, in this order."""
         lengths = [self.length(k, r) for k, r in enumerate(routes)]
-        span = max((int(self.drones[k].ticks(x)) for k, x in enumerate(lengths)), default=0)
+        if self.clocks is None:
+            span = max((int(self.drones[k].ticks(x)) for k, x in enumerate(lengths)), default=0)
+        else:
+            span = max((self.route_ticks(k, r) for k, r in enumerate(routes)), default=0)
         return (unassigned, span, sum(lengths))
 
     # ---- local search graphs ------------------------------------------------------------------

@@ -86,9 +86,13 @@ def plan_round(fleet: Fleet, routes: Sequence[Ints], lengths: Ints,
                history: PlanHistory) -> Plan:
     """This round's plan from the agreed `routes` and their `lengths` (cm)."""
     n = len(routes)
-    ticks = fleet.ticks(lengths)
     gaps = route_gaps(fleet, routes) if n > 1 else np.zeros((n, n), dtype=np.int64)
-    reach_all = fleet.ticks(lengths[None, :] + gaps)  # [a, b]: b's time if it flew over to a
+    if fleet.clocks is None:
+        ticks = fleet.ticks(lengths)
+        reach_all = fleet.ticks(lengths[None, :] + gaps)  # [a, b]: b's time if it flew to a
+    else:  # the sorties' times, and the flight over at the speed stated
+        ticks = fleet.times(routes, lengths)
+        reach_all = ticks[None, :] + fleet.ticks(gaps) - fleet.ticks(np.zeros_like(gaps))
     paired = np.zeros(n, dtype=bool)
     pairs: list[tuple[int, int]] = []
     for a in sorted(range(n), key=lambda k: (-int(ticks[k]), k)):

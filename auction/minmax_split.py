@@ -22,12 +22,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from auction.exact import CM_PER_M, Ints, distances, rounded_root
-from auction.minmax_fleet import MM_PER_M, TICKS_PER_S, Drone, Fleet, Score
+from auction.minmax_fleet import MM_PER_M, Fleet, Score
 from auction.passes import SECOND, Cascade, entry_ends, pass_lengths, sequence_legs
+from auction.sortie_clock import ON_SITE_CM, TICKS_PER_S
 
 BIG = np.iinfo(np.int64).max // 4
 MAX_ROTATIONS = 24
 CANDIDATES = 8  # unused drones nearest to an arc's start that may take it
+FASTEST_MARGIN = 1.25
+"""With sorties, an arc within a time is at most this much longer than that time at the
+fastest speed (a bound on how far the cut looks: run-ups, rounding)."""
 
 
 def nearest_neighbour_tour(fleet: Fleet, nodes: Ints, first: Ints) -> Ints:
@@ -89,6 +93,7 @@ class _Cutter:
         self.exit_first = left_by  # [k, a]: end tour[a] is left by when drone k enters it
         self.back = distances(ends[None, :, :, :], fleet.homes[:, None, None, :])
         self.nearest = np.argsort(self.enter, axis=0, kind="stable").T  # [a]: drones by entry
+        self.sorties = None if fleet.clocks is None else _ArcSorties(fleet, tour, self)
 
     @staticmethod
     def fwd_gaps(ends: Ints) -> Ints:
@@ -104,8 +109,8 @@ class _Cutter:
         nobody can take is left out instead of failing the walk (then `limit` is ignored)."""
         fleet, m = self.fleet, len(self.tour)
         used = np.zeros(len(fleet.drones), dtype=bool)
-        caps = [d.range_cm if skip else min(d.range_cm, self._cm_within(d, limit))
-                for d in fleet.drones]
+        caps = [d.range_cm if skip else min(d.range_cm, self._cm_within(k, limit))
+                for k, d in enumerate(fleet.drones)]
         arcs: list[tuple[int, int, int, bool]] = []
         left_out: list[int] = []
         a = 0
@@ -115,7 +120,7 @@ class _Cutter:
             for k in self.nearest[a]:
                 if used[k]:
                     continue
-                arc = self._longest(int(k), a, caps[k])
+                arc = self._longest(int(k), a, caps[k], None if skip else limit)
                 if arc is not None:
                     chosen = (int(k), *arc)
                     break
@@ -134,15 +139,19 @@ class _Cutter:
             a = b + 1
         return arcs, left_out
 
-    @staticmethod
-    def _cm_within(drone: Drone, limit: int) -> int:
-        """The longest route (cm) drone flies within `limit` ticks (exact inverse of ticks)."""
+    def _cm_within(self, k: int, limit: int) -> int:
+        """The longest route (cm) member k flies within `limit` ticks (exact inverse of ticks;
+        with sorties a bound: nothing is flown faster than its fastest speed)."""
+        drone = self.fleet.drones[k]
+        if self.sorties is not None:
+            return self.sorties.cm_within(k, limit)
         per = TICKS_PER_S * MM_PER_M // CM_PER_M
         return ((limit + 1) * drone.speed_mm_s - 1) // per - drone.committed_cm
 
-    def _longest(self, k: int, a: int, cap: int) -> tuple[int, bool] | None:
-        """The farthest b such that drone k can fly the arc a..b (either way) within `cap` cm,
-        counting the way home against its range; and whether to fly it backwards."""
+    def _longest(self, k: int, a: int, cap: int, limit: int | None) -> tuple[int, bool] | None:
+        """The farthest b such that drone k can fly the arc a..b (either way) within `cap` cm
+        (with sorties: their time within `limit` ticks), counting the way home against its
+        range; and whether to fly it backwards."""
         if cap < 0:
             return None
         m = len(self.tour)
@@ -156,6 +165,10 @@ class _Cutter:
         span_r, end_r = self.bwd.stretch(m - 1 - bs, self.exit_first[k, bs], m - 1 - a)
         rev = self.enter[k, bs] + self.own[bs] + span_r
         ok_r = (rev <= cap) & (rev + self.back[k, a, end_r] <= home)
+        if self.sorties is not None and limit is not None:
+            timed = self.sorties.arc_ticks(k, a, bs)
+            ok_f &= timed <= limit
+            ok_r &= timed + self.sorties.cm_ticks(k, rev - fwd) <= limit
         ok = np.flatnonzero(ok_f | ok_r)
         if len(ok) == 0:
             return None
@@ -179,8 +192,11 @@ class _Cutter:
             empty = [np.zeros(0, dtype=np.int64) for _ in fleet.drones]
             return Split(tuple(empty), np.zeros(0, dtype=np.int64), fleet.score(empty))
         whole = max(int(self.fwd.stretch(0, end, len(self.tour) - 1)[0]) for end in (0, 1))
-        hi = max(int(d.ticks(whole + int(self.own[0]) + int(self.enter[k].max())))
-                 for k, d in enumerate(fleet.drones))
+        if self.sorties is None:
+            hi = max(int(d.ticks(whole + int(self.own[0]) + int(self.enter[k].max())))
+                     for k, d in enumerate(fleet.drones))
+        else:
+            hi = self.sorties.whole_ticks()
         if bound is not None and bound < hi:
             hi = bound
         arcs, _ = self.walk(hi, skip=False)
@@ -191,7 +207,11 @@ class _Cutter:
             routes = self.routes(arcs)
             out = self.tour[left]
             return Split(tuple(routes), out, fleet.score(routes, len(out)))
-        reach = np.stack([d.ticks(self.enter[k] + self.own) for k, d in enumerate(fleet.drones)])
+        if self.sorties is None:
+            reach = np.stack([d.ticks(self.enter[k] + self.own)
+                              for k, d in enumerate(fleet.drones)])
+        else:
+            reach = self.sorties.reach_ticks()
         lo = int(reach.min(axis=0).max())
         probe = lo
         while probe < hi:  # gallop up from the reach bound, then bisect
@@ -210,6 +230,72 @@ class _Cutter:
                 lo = mid + 1
         routes = self.routes(arcs)
         return Split(tuple(routes), np.zeros(0, dtype=np.int64), fleet.score(routes))
+
+
+class _ArcSorties:
+    """Arc times with sorties for the cut (`auction.sortie_clock`), as estimates: the
+    directions of the tour flown forwards, a backwards arc as long in time as forwards plus
+    its extra length at cruise. The split the cut returns is scored exactly."""
+
+    def __init__(self, fleet: Fleet, tour: Ints, cutter: _Cutter) -> None:
+        assert fleet.clocks is not None
+        self.fleet, self.clocks, self.cutter = fleet, fleet.clocks, cutter
+        ends, own, fwd = fleet.ends[tour], fleet.own[tour], cutter.fwd
+        m = len(tour)
+        idx = np.arange(m)
+        homes = fleet.homes
+        entries = ends[idx, fwd.entries]
+        self.items = np.stack([c.items(fwd.legs, own) for c in self.clocks])
+        self.restarts = np.stack([c.items(distances(entries, h), own)
+                                  for c, h in zip(self.clocks, homes, strict=True)])
+        self.exits_back = cutter.back[:, idx, fwd.exits] if m else np.zeros((len(homes), 0),
+                                                                             dtype=np.int64)
+        self.grounded = [int(distances(np.asarray(d.start), np.asarray(d.home))) <= ON_SITE_CM
+                         for d in fleet.drones]
+        speeds = [max(c.terms.cruise_m_s, c.pass_m_s, c.terms.model.return_m_s)
+                  for c in self.clocks]
+        self.cm_per_tick = [s * CM_PER_M * FASTEST_MARGIN / TICKS_PER_S for s in speeds]
+
+    def cm_within(self, k: int, limit: int) -> int:
+        return int(limit * self.cm_per_tick[k]) + 1
+
+    def cm_ticks(self, k: int, cm: Ints) -> Ints:
+        """Ticks of `cm` more at cruise."""
+        per_s = self.clocks[k].terms.cruise_m_s * CM_PER_M
+        return np.asarray(np.asarray(cm) * TICKS_PER_S // max(1, round(per_s)), dtype=np.int64)
+
+    def arc_ticks(self, k: int, a: int, bs: Ints) -> Ints:
+        """Member k's time (ticks, its sorties) for the arc a..b flown forwards, each b of
+        `bs` (ascending from a)."""
+        if not len(bs):
+            return np.zeros(0, dtype=np.int64)
+        stop = int(bs[-1]) + 1
+        clock, cutter = self.clocks[k], self.cutter
+        items = self.items[k, a:stop].copy()
+        items[0] = clock.items(cutter.enter[k, a:a + 1], cutter.own[a:a + 1])[0]
+        returns = clock.returns(self.exits_back[k, a:stop])
+        returns[0] = clock.returns(np.array([cutter.back[k, a, cutter.exit_first[k, a]]]))[0]
+        drone = self.fleet.drones[k]
+        out = clock.prefix_ticks(items, self.restarts[k, a:stop], returns, self.grounded[k],
+                                 drone.battery_pct) + int(drone.ticks(0))
+        return out[np.asarray(bs) - a]
+
+    def whole_ticks(self) -> int:
+        """The most any member takes for the whole tour forwards (an upper bound to search)."""
+        m = len(self.cutter.tour)
+        return max(int(self.arc_ticks(k, 0, np.array([m - 1]))[0])
+                   for k in range(len(self.clocks)))
+
+    def reach_ticks(self) -> Ints:
+        """[k, i]: member k's time for a route of item i alone (a lower bound to search)."""
+        cutter = self.cutter
+        rows = []
+        for k, (clock, drone) in enumerate(zip(self.clocks, self.fleet.drones, strict=True)):
+            back = cutter.back[k, np.arange(len(cutter.tour)), cutter.exit_first[k]]
+            base = clock.takeoff if self.grounded[k] else 0
+            rows.append(base + clock.items(cutter.enter[k], cutter.own)
+                        + clock.returns(back) + int(drone.ticks(0)))
+        return np.stack(rows)
 
 
 def cut_tour(fleet: Fleet, tour: Ints, rotations: Sequence[int]) -> Split:

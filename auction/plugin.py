@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from auction.costs import CostFunction, DroneState
 from auction.model import AuctionId
 from auction.passes import stack_ends
+from auction.sortie_clock import SortieTerms
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,7 @@ class AuctionContext:
     my_state: DroneState | None
     cost: CostFunction
     pass_ends_enu: NDArray[np.float64] | None = None
+    sorties: SortieTerms | None = None
 
     @property
     def is_member(self) -> bool:

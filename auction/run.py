@@ -150,6 +150,7 @@ class AuctionRun:
             my_state=self.spec.my_state if self.is_member else None,
             cost=self.spec.cost,
             pass_ends_enu=self.spec.pass_ends,
+            sorties=self.spec.start.sorties,
         ))
         if excluded:
             self.log.info("auction_view", excluded=self._excluded_wire, members=len(self.members))

@@ -50,7 +50,9 @@ async def forecast_fleet(work: MissionPlan, drones: int, sites: Sequence[LaunchS
     fleet = fleet_at_sites(assigned, battery_pct=100.0, speed_m_s=terms.speed_m_s,
                            endurance_s=terms.endurance(settings.endurance_s),
                            reserve_pct=terms.reserve_pct)
-    result: RunResult = await run_auction_offline(RunRequest(work.auction_items(0.0), fleet))
+    pricing = settings.auction_terms() if settings.swap_time_s > 0 else None
+    result: RunResult = await run_auction_offline(RunRequest(work.auction_items(0.0), fleet,
+                                                             sorties=pricing))
     if not result.agreed:
         raise RuntimeError(f"the auction did not agree: {result.detail}")
     starts = [DroneStart(d.id, at[d.id].lat_lon, at[d.id].lat_lon, crews_at=at[d.id].name)

@@ -99,7 +99,8 @@ class InProcLabFleet:
         try:
             await self.behaviours[d].run_auction(waypoints, participants, reason,
                                                  plugin=self.request.plugin,
-                                                 cost=self.request.cost, epoch=epoch)
+                                                 cost=self.request.cost, epoch=epoch,
+                                                 sorties=self.request.sorties)
         except (AuctionFailed, ValueError) as exc:
             self.events.put_nowait(Failed(drone=d, t=time.monotonic(), error=str(exc)))
 

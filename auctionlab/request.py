@@ -12,6 +12,7 @@ from auction.model import Participant, Waypoint, drone_order_key, sort_drones
 from auction.registry import DEFAULT_COST, DEFAULT_PLUGIN
 from auction.run import CoreConfig
 from auction.scope import Scope
+from auction.sortie_clock import SortieTerms
 from survey.launch_sites import LaunchSite
 
 Transport = Literal["inproc", "zenoh"]
@@ -38,6 +39,8 @@ class RunRequest:
     core: CoreConfig = field(default_factory=CoreConfig)
     timeout_s: float = 120.0
     lease_ms: int = 1000
+    sorties: SortieTerms | None = None
+    """With battery swaps: routes are priced as flown in sorties (`auction.sortie_clock`)."""
 
     @property
     def first_starters(self) -> tuple[str, ...]:

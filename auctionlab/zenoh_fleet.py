@@ -29,6 +29,7 @@ from typing import IO, Any
 import msgspec
 
 from auction.model import Participant, Waypoint
+from auction.sortie_clock import SortieTerms
 from auctionlab.events import (
     AnyLabEvent,
     Converged,
@@ -139,6 +140,7 @@ class ZenohLabFleet:
                 "connect": [f"tcp/127.0.0.1:{ports[o]}" for o in ids[:i]],
                 "peers": len(ids) - 1, "kill_at": kills.get(d),
                 "core": msgspec.to_builtins(req.core), "plugin": req.plugin, "cost": req.cost,
+                "sorties": msgspec.to_builtins(req.sorties),
             }
             path = self._dir / f"{d}.json"
             path.write_text(json.dumps(job))
@@ -244,6 +246,7 @@ async def _worker(job: dict[str, Any]) -> None:
     tasks: set[asyncio.Task[None]] = set()
     async with SwarmLinkNode(config) as node:
         beh = AuctionBehaviour(node.client(), config=msgspec.convert(job["core"], CoreConfig))
+        sorties = msgspec.convert(job.get("sorties"), SortieTerms | None)
 
         def on_event(ev: AuctionEvent) -> None:
             sent = beh.metrics.messages_sent
@@ -287,7 +290,8 @@ async def _worker(job: dict[str, Any]) -> None:
         async def go(cmd: Go) -> None:
             try:
                 await beh.run_auction(cmd.waypoints, cmd.participants, cmd.reason,
-                                      plugin=job["plugin"], cost=job["cost"], epoch=cmd.epoch)
+                                      plugin=job["plugin"], cost=job["cost"], epoch=cmd.epoch,
+                                      sorties=sorties)
             except (AuctionFailed, ValueError) as exc:
                 _emit(Failed(drone=drone, t=time.monotonic(), error=str(exc)))
 
