@@ -17,7 +17,7 @@ at the drone's home (a point resets the directions after it), so inserting one i
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -93,6 +93,8 @@ class Fleet:
     ends: Ints
     drones: tuple[Drone, ...]
     clocks: tuple[SortieClock, ...] | None = None
+    _timed: dict[tuple[int, bytes], int] = field(default_factory=dict, compare=False,
+                                                 repr=False)
 
     @classmethod
     def of(cls, ends_cm: Ints, drones: Sequence[Drone],
@@ -111,9 +113,14 @@ class Fleet:
         if self.clocks is None:
             return int(drone.ticks(self.length(k, route)))
         r = np.asarray(route, dtype=np.int64)
-        return int(drone.ticks(0)) + self.clocks[k].route_ticks(
-            np.asarray(drone.start, dtype=np.int64), np.asarray(drone.home, dtype=np.int64),
-            drone.battery_pct, self.ends[r], self.own[r])
+        key = (k, r.tobytes())
+        got = self._timed.get(key)
+        if got is None:  # routes are priced again and again as the rounds compare them
+            got = int(drone.ticks(0)) + self.clocks[k].route_ticks(
+                np.asarray(drone.start, dtype=np.int64), np.asarray(drone.home, dtype=np.int64),
+                drone.battery_pct, self.ends[r], self.own[r])
+            self._timed[key] = got
+        return got
 
     def times(self, routes: Sequence[Ints], lengths: Ints) -> Ints:
         """Every member's time (ticks) for its route of length `lengths[k]`."""

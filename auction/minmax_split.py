@@ -166,9 +166,10 @@ class _Cutter:
         rev = self.enter[k, bs] + self.own[bs] + span_r
         ok_r = (rev <= cap) & (rev + self.back[k, a, end_r] <= home)
         if self.sorties is not None and limit is not None:
-            timed = self.sorties.arc_ticks(k, a, bs)
+            shorter = self.sorties.cm_ticks(k, rev - fwd)  # backwards: this much more
+            timed = self.sorties.arc_ticks(k, a, bs, limit - min(0, int(shorter.min())))
             ok_f &= timed <= limit
-            ok_r &= timed + self.sorties.cm_ticks(k, rev - fwd) <= limit
+            ok_r &= timed + shorter <= limit
         ok = np.flatnonzero(ok_f | ok_r)
         if len(ok) == 0:
             return None
@@ -264,9 +265,9 @@ class _ArcSorties:
         per_s = self.clocks[k].terms.cruise_m_s * CM_PER_M
         return np.asarray(np.asarray(cm) * TICKS_PER_S // max(1, round(per_s)), dtype=np.int64)
 
-    def arc_ticks(self, k: int, a: int, bs: Ints) -> Ints:
+    def arc_ticks(self, k: int, a: int, bs: Ints, limit: int) -> Ints:
         """Member k's time (ticks, its sorties) for the arc a..b flown forwards, each b of
-        `bs` (ascending from a)."""
+        `bs` (ascending from a); over `limit`: more than `limit`."""
         if not len(bs):
             return np.zeros(0, dtype=np.int64)
         stop = int(bs[-1]) + 1
@@ -276,14 +277,18 @@ class _ArcSorties:
         returns = clock.returns(self.exits_back[k, a:stop])
         returns[0] = clock.returns(np.array([cutter.back[k, a, cutter.exit_first[k, a]]]))[0]
         drone = self.fleet.drones[k]
-        out = clock.prefix_ticks(items, self.restarts[k, a:stop], returns, self.grounded[k],
-                                 drone.battery_pct) + int(drone.ticks(0))
+        committed = int(drone.ticks(0))
+        out = clock.prefix_ticks(items, self.restarts[k, a:stop], returns,
+                                 first_from_ground=self.grounded[k],
+                                 battery_pct=drone.battery_pct, limit=limit - committed)
+        out += committed
         return out[np.asarray(bs) - a]
 
     def whole_ticks(self) -> int:
         """The most any member takes for the whole tour forwards (an upper bound to search)."""
         m = len(self.cutter.tour)
-        return max(int(self.arc_ticks(k, 0, np.array([m - 1]))[0])
+        unbounded = int(np.iinfo(np.int64).max // 4)
+        return max(int(self.arc_ticks(k, 0, np.array([m - 1]), unbounded)[0])
                    for k in range(len(self.clocks)))
 
     def reach_ticks(self) -> Ints:

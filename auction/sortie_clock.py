@@ -23,6 +23,7 @@ IEEE-exact operations (and one logarithm per auction, in the landing profile).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Annotated
 
 import msgspec
@@ -30,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from auction.exact import CM_PER_M, Ints, distances
-from auction.flight import FlightModel
+from auction.flight import RETURN_CLIMB_FROM_M, FlightModel
 from auction.model import Percent
 from auction.passes import route_walk
 
@@ -82,12 +83,17 @@ class SortieClock:
     terms: SortieTerms
     pass_m_s: float
 
-    @property
+    @cached_property
     def takeoff(self) -> int:
         t = self.terms
         return int(_ticks(t.model.takeoff_s(t.altitude_m)))
 
-    @property
+    @cached_property
+    def full(self) -> int:
+        """A full battery's `budget`."""
+        return self.budget(100.0)
+
+    @cached_property
     def turnaround(self) -> int:
         """From landing to the next take-off: the swap, then the rejoin."""
         return int(_ticks(self.terms.swap_time_s + self.terms.model.rejoin_s))
@@ -107,13 +113,18 @@ class SortieClock:
                         2 * m.command_s + m.legs_s(along, self.pass_m_s), t.hover_s)
         return _ticks(leg) + _ticks(item)
 
+    @cached_property
+    def _return_fixed(self) -> tuple[int, int]:
+        """The return's ticks without its leg: away from the site, and at it."""
+        t, m = self.terms, self.terms.model
+        return (int(_ticks(m.return_fixed_s(t.altitude_m, away=True))),
+                int(_ticks(m.return_fixed_s(t.altitude_m, away=False))))
+
     def returns(self, home_cm: Ints) -> Ints:
         """Ticks of PX4's return and landing from `home_cm` away from the site."""
-        t, m = self.terms, self.terms.model
+        m = self.terms.model
         metres = np.asarray(home_cm) / CM_PER_M
-        near = int(_ticks(m.return_fixed_s(t.altitude_m, away=False)))
-        far = int(_ticks(m.return_fixed_s(t.altitude_m, away=True)))
-        fixed = np.where(metres > 1.0, far, near)
+        fixed = np.where(metres > RETURN_CLIMB_FROM_M, *self._return_fixed)
         return np.asarray(fixed + _ticks(m.legs_s(metres, m.return_m_s)), dtype=np.int64)
 
     def route_ticks(self, start: Ints, home: Ints, battery_pct: float, ends: Ints,
@@ -127,7 +138,7 @@ class SortieClock:
         start, home = np.asarray(start, dtype=np.int64), np.asarray(home, dtype=np.int64)
         grounded = int(distances(start, home)) <= ON_SITE_CM
         budget, position, total, at = self.budget(battery_pct), start, 0, 0
-        full = self.budget(100.0)
+        full = self.full
         while at < k:
             rest = route_walk(position, ends[at:], own[at:])
             exits = ends[np.arange(at, k), 1 - rest.entries]
@@ -149,14 +160,15 @@ class SortieClock:
             position, grounded, budget = home, True, full
         return total
 
-    def prefix_ticks(self, items: Ints, restarts: Ints, returns: Ints,
-                     first_from_ground: bool, battery_pct: float) -> Ints:
+    def prefix_ticks(self, items: Ints, restarts: Ints, returns: Ints, *,
+                     first_from_ground: bool, battery_pct: float, limit: int) -> Ints:
         """For a sequence whose items take `items` ticks each as flown in order (`restarts`:
         the item entered from the site instead, after a swap) and `returns` ticks home from
         each: the ticks to the last landing if the sequence ended after each item, by the
-        executor's cut. The directions stay those of the sequence (an estimate, for search)."""
+        executor's cut (over `limit`: `limit` + 1). The directions stay those of the
+        sequence (an estimate, for search)."""
         k = len(items)
-        out = np.zeros(k, dtype=np.int64)
+        out = np.full(k, limit + 1, dtype=np.int64)
         total, at = 0, 0
         base = self.takeoff if first_from_ground else 0
         budget = self.budget(battery_pct)
@@ -170,5 +182,7 @@ class SortieClock:
             out[at:at + fit] = total + need[:fit]
             total += int(need[fit - 1]) + self.turnaround
             at += fit
-            base, budget = self.takeoff, self.budget(100.0)
+            base, budget = self.takeoff, self.full
+            if total > limit:
+                break
         return out

@@ -15,11 +15,11 @@ from agent.kb.state import MissionState
 from agent.sorties import DroneStart, SortieSettings, auction_terms, forecast
 from agent.work import work_items, work_speed_m_s
 from auction.exact import to_cm
+from auction.lockstep import run_lockstep
 from auction.messages import StartAuction
 from auction.minmax import MinMaxAuction
 from auction.minmax_fleet import Drone, Fleet
 from auction.model import AuctionId, Participant
-from auction.lockstep import run_lockstep
 from auction.plugin import CostRegistry, PluginRegistry
 from auction.registry import COSTS, PLUGINS
 from auction.sortie_clock import TICKS_PER_S, SortieClock, SortieTerms
