@@ -75,9 +75,11 @@ class SortieSettings:
     def auction_terms(self) -> SortieTerms:
         """What the fleet's auction prices routes with (`auction.sortie_clock`): these
         figures, and a pass flown at speed from its run-up to its run-out."""
-        return SortieTerms(self.endurance_s, self.reserve_pct, self.swap_time_s,
-                           self.cruise_m_s, self.hover_s, self.altitude_m,
-                           RUN_UP_M - RUN_OUT_M, self.model)
+        return SortieTerms(
+            endurance_s=self.endurance_s, reserve_pct=self.reserve_pct,
+            swap_time_s=self.swap_time_s, cruise_m_s=self.cruise_m_s, hover_s=self.hover_s,
+            altitude_m=self.altitude_m, trim_m=RUN_UP_M - RUN_OUT_M, crews=max(1, self.crews),
+            model=self.model)
 
 
 def auction_terms(flight: FlightConfig, state: MissionState) -> SortieTerms | None:

@@ -262,8 +262,7 @@ class MinMaxAuction(AuctionPlugin):
             lengths, fit = self.fleet.lengths_and_fit(routes)
             if not fit or len(np.unique(flat)) != len(flat):
                 continue
-            score = (self.m - len(flat),
-                     int(self.fleet.times(routes, lengths).max(initial=0)), int(lengths.sum()))
+            score = (self.m - len(flat), self.fleet.span(routes, lengths), int(lengths.sum()))
             if best is None or (score, k) < (best[0], best[1]):
                 best = (score, k, routes, lengths)
         if best is None:  # no usable candidate arrived: every member builds the same one
@@ -314,13 +313,18 @@ class MinMaxAuction(AuctionPlugin):
             new)
 
     def _pair_key(self, work: tuple[int, ...], routes: Sequence[Ints],
-                  lengths: Sequence[int] | Ints) -> tuple[int, int]:
+                  lengths: Sequence[int] | Ints) -> tuple[int, ...]:
         """(the longer time, the total length) of these routes of members `work`; with
-        sorties the time is their sorties'."""
+        sorties first the fleet's makespan with them (the crews' queue included), the times
+        their sorties'."""
         if self.fleet.clocks is None:
             return pair_key([self.fleet.drones[i] for i in work], lengths)
+        fleet_routes = list(self.routes)
+        for i, r in zip(work, routes, strict=True):
+            fleet_routes[i] = r
+        mission = self.fleet.span(fleet_routes, self.lengths)
         span = max(self.fleet.route_ticks(i, r) for i, r in zip(work, routes, strict=True))
-        return span, sum(int(x) for x in lengths)
+        return mission, span, sum(int(x) for x in lengths)
 
     def _next_plan(self) -> None:
         plan = plan_round(self.fleet, self.routes, self.lengths, self.history)

@@ -93,8 +93,8 @@ class Fleet:
     ends: Ints
     drones: tuple[Drone, ...]
     clocks: tuple[SortieClock, ...] | None = None
-    _timed: dict[tuple[int, bytes], int] = field(default_factory=dict, compare=False,
-                                                 repr=False)
+    _flown: dict[tuple[int, bytes], tuple[int, ...]] = field(default_factory=dict,
+                                                              compare=False, repr=False)
 
     @classmethod
     def of(cls, ends_cm: Ints, drones: Sequence[Drone],
@@ -112,15 +112,32 @@ class Fleet:
         drone = self.drones[k]
         if self.clocks is None:
             return int(drone.ticks(self.length(k, route)))
+        flights = self.flights(k, route)
+        return (int(drone.ticks(0)) + sum(flights)
+                + self.clocks[k].turnaround * max(0, len(flights) - 1))
+
+    def flights(self, k: int, route: Sequence[int] | Ints) -> tuple[int, ...]:
+        """With sorties: member k's sorties flying `route`, ticks each."""
+        assert self.clocks is not None
         r = np.asarray(route, dtype=np.int64)
         key = (k, r.tobytes())
-        got = self._timed.get(key)
+        got = self._flown.get(key)
         if got is None:  # routes are priced again and again as the rounds compare them
-            got = int(drone.ticks(0)) + self.clocks[k].route_ticks(
+            drone = self.drones[k]
+            got = self.clocks[k].flights(
                 np.asarray(drone.start, dtype=np.int64), np.asarray(drone.home, dtype=np.int64),
                 drone.battery_pct, self.ends[r], self.own[r])
-            self._timed[key] = got
+            self._flown[key] = got
         return got
+
+    def span(self, routes: Sequence[Ints], lengths: Ints) -> int:
+        """The makespan (ticks) of `routes` of lengths `lengths`: the longest time, or with
+        sorties the last landing with the landings queued for the crews."""
+        if self.clocks is None:
+            return int(self.ticks(lengths).max(initial=0))
+        offsets = [int(d.ticks(0)) for d in self.drones]
+        return self.clocks[0].mission_ticks([self.flights(k, r) for k, r in enumerate(routes)],
+                                            offsets) if self.drones else 0
 
     def times(self, routes: Sequence[Ints], lengths: Ints) -> Ints:
         """Every member's time (ticks) for its route of length `lengths[k]`."""
@@ -243,7 +260,7 @@ class Fleet:
         if self.clocks is None:
             span = max((int(self.drones[k].ticks(x)) for k, x in enumerate(lengths)), default=0)
         else:
-            span = max((self.route_ticks(k, r) for k, r in enumerate(routes)), default=0)
+            span = self.span(routes, np.asarray(lengths, dtype=np.int64))
         return (unassigned, span, sum(lengths))
 
     # ---- local search graphs ------------------------------------------------------------------

@@ -22,6 +22,8 @@ IEEE-exact operations (and one logarithm per auction, in the landing profile).
 
 from __future__ import annotations
 
+import heapq
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Annotated
@@ -56,6 +58,7 @@ class SortieTerms(msgspec.Struct, frozen=True, array_like=True):
     hover_s: Seconds
     altitude_m: Annotated[float, msgspec.Meta(ge=0.0, le=10_000.0)]
     trim_m: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)] = 0.0
+    crews: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 1
     model: FlightModel = msgspec.field(default_factory=FlightModel)
 
     def check(self) -> None:
@@ -130,43 +133,73 @@ class SortieClock:
     def route_ticks(self, start: Ints, home: Ints, battery_pct: float, ends: Ints,
                     own: Ints) -> int:
         """Ticks from now to the last landing of a drone at `start` flying items `ends`
-        (K, 2, 3, cm; their lengths `own`) in order, by the executor's cut (module docstring).
-        An item no battery can fly is flown as a sortie of its own."""
+        (K, 2, 3, cm; their lengths `own`) in order, by the executor's cut (module docstring),
+        with a turnaround between sorties and no wait for a crew."""
+        flights = self.flights(start, home, battery_pct, ends, own)
+        return sum(flights) + self.turnaround * max(0, len(flights) - 1)
+
+    def flights(self, start: Ints, home: Ints, battery_pct: float, ends: Ints,
+                own: Ints) -> tuple[int, ...]:
+        """The ticks of each sortie of `route_ticks`'s route, from its take-off (the first:
+        from now) to disarmed; a swap before the first sortie is a first flight of 0. An item
+        no battery can fly is flown as a sortie of its own."""
         k = len(ends)
         if k == 0:
-            return 0
+            return ()
         start, home = np.asarray(start, dtype=np.int64), np.asarray(home, dtype=np.int64)
         grounded = int(distances(start, home)) <= ON_SITE_CM
-        budget, position, total, at = self.budget(battery_pct), start, 0, 0
+        budget, position, at = self.budget(battery_pct), start, 0
         full = self.full
+        flights: list[int] = []
+        # the items alone, without their legs: no sortie holds more than their sum allows
+        floor = np.concatenate([[0], np.cumsum(self.items(np.zeros_like(own), own))])
         while at < k:
-            rest = route_walk(position, ends[at:], own[at:])
-            exits = ends[np.arange(at, k), 1 - rest.entries]
+            stop = max(at + 1, min(k, int(np.searchsorted(floor, floor[at] + budget,
+                                                          side="right"))))
+            rest = route_walk(position, ends[at:stop], own[at:stop])
+            exits = ends[np.arange(at, stop), 1 - rest.entries]
             base = self.takeoff if grounded else 0
-            within = base + np.cumsum(self.items(rest.legs, own[at:]))
+            within = base + np.cumsum(self.items(rest.legs, own[at:stop]))
             need = within + self.returns(distances(exits, home))
             over = np.flatnonzero(need > budget)
-            fit = int(over[0]) if len(over) else k - at
+            fit = int(over[0]) if len(over) else stop - at
             if fit == 0 and (budget < full or not grounded):  # land (if in the air), swap
-                if not grounded:
-                    total += int(self.returns(distances(position, home)))
+                flights.append(0 if grounded else int(self.returns(distances(position, home))))
             else:
                 fit = max(fit, 1)
-                total += int(need[fit - 1])
+                flights.append(int(need[fit - 1]))
                 at += fit
-                if at == k:
-                    break
-            total += self.turnaround
             position, grounded, budget = home, True, full
-        return total
+        return tuple(flights)
+
+    def mission_ticks(self, flights: Sequence[Sequence[int]], offsets: Sequence[int]) -> int:
+        """The last landing (ticks) of drones flying sorties of `flights` each from
+        `offsets[k]`, the landings queued for the crews (first landed first served, ties in
+        drone order; as `agent.sorties.schedule` does)."""
+        crews = [(0, c) for c in range(self.terms.crews)]
+        swap = int(_ticks(self.terms.swap_time_s))
+        rejoin = self.turnaround - swap
+        events = [(offsets[d] + f[0], d, 0) for d, f in enumerate(flights) if f]
+        heapq.heapify(events)
+        end = 0
+        while events:
+            landed, d, index = heapq.heappop(events)
+            end = max(end, landed)
+            if index + 1 == len(flights[d]):
+                continue
+            free, crew = heapq.heappop(crews)
+            done = max(free, landed) + swap
+            heapq.heappush(crews, (done, crew))
+            heapq.heappush(events, (done + rejoin + flights[d][index + 1], d, index + 1))
+        return end
 
     def prefix_ticks(self, items: Ints, restarts: Ints, returns: Ints, *,
                      first_from_ground: bool, battery_pct: float, limit: int) -> Ints:
         """For a sequence whose items take `items` ticks each as flown in order (`restarts`:
         the item entered from the site instead, after a swap) and `returns` ticks home from
         each: the ticks to the last landing if the sequence ended after each item, by the
-        executor's cut (over `limit`: `limit` + 1). The directions stay those of the
-        sequence (an estimate, for search)."""
+        executor's cut (over `limit`: `limit` + 1), with no wait for a crew. The directions
+        stay those of the sequence (an estimate, for search)."""
         k = len(items)
         out = np.full(k, limit + 1, dtype=np.int64)
         total, at = 0, 0

@@ -33,6 +33,7 @@ from auction.messages import Bid, StartAuction
 from auction.model import AuctionId
 from auction.plugin import AuctionContext, AuctionPlugin, BidChoice, PluginFactory, ReceivedBid
 from auction.registry import COSTS, PLUGINS
+from auction.sortie_clock import SortieTerms
 from auction.spec import default_origin, prepare
 from bench.auction_makespan import Row, convergence_table, measure, quality_table
 from bench.auction_reference import Instance, pass_instance
@@ -45,6 +46,10 @@ NO_REFERENCE_ABOVE = 1000
 SCALE = (("tracker", 20, "common"), ("fixed-tilt", 20, "spread"), ("tracker", 10, "common"),
          ("tracker", 2, "common"))
 SCALE_M = 3000
+SCALE_SORTIES = SortieTerms(endurance_s=1800.0, reserve_pct=25.0, swap_time_s=60.0,
+                            cruise_m_s=8.0, hover_s=1.0, altitude_m=30.0)
+"""The third row of each plant-scale instance: 30 min batteries swapped in 60 s, the routes
+priced as flown in sorties (`auction.sortie_clock`)."""
 LABEL_WIDTH = 28
 T = TypeVar("T")
 
@@ -67,12 +72,15 @@ class MemberCost:
     unassigned: int
 
 
-def member_costs(inst: Instance) -> tuple[MemberCost, int, float]:
-    """Each member's own cost in a minmax auction of `inst` computed in one process; the
-    StartAuction's bytes on the wire; the whole computation's seconds."""
+def member_costs(inst: Instance, sorties: SortieTerms | None = None
+                 ) -> tuple[MemberCost, int, float]:
+    """Each member's own cost in a minmax auction of `inst` (routes priced as flown in
+    `sorties`, if given) computed in one process; the StartAuction's bytes on the wire; the
+    whole computation's seconds."""
     start = StartAuction(auction=AuctionId(1, "d1"), origin=default_origin(inst.waypoints,
                                                                            inst.drones),
-                         waypoints=list(inst.waypoints), participants=list(inst.drones))
+                         waypoints=list(inst.waypoints), participants=list(inst.drones),
+                         sorties=sorties)
     registry = MessageRegistry()
     registry.add(StartAuction)
     size = len(registry.encode(start))
@@ -131,8 +139,10 @@ def scale_table() -> None:
           f"{'cpu max s':>9} {'cpu med s':>9} {'all s':>7} {'left out':>8}")
     for kind, n, launch in SCALE:
         inst = pass_instance(kind, n, SCALE_M, 5, launch)
-        for label, work in ((inst.label, inst), (f"{inst.label} 1 battery", _one_battery(inst))):
-            cost, size, took = member_costs(work)
+        variants = ((inst.label, inst, None), (f"{inst.label} 1 battery", _one_battery(inst), None),
+                    (f"{inst.label} sorties", inst, SCALE_SORTIES))
+        for label, work, sorties in variants:
+            cost, size, took = member_costs(work, sorties)
             times = list(cost.cpu_s.values())
             print(f"{label:<{LABEL_WIDTH}} {size / 1000:>8.1f} "
                   f"{_bid_bytes(cost.largest_extra) / 1000:>7.1f} {cost.rounds:>6} "

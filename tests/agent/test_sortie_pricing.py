@@ -103,6 +103,22 @@ def test_the_auction_prices_a_route_as_the_forecast_cuts_and_flies_it(order: str
                                                                rel=AGREE)
 
 
+def test_the_auction_queues_the_swaps_for_the_crews_as_the_forecast_does() -> None:
+    s = settings(crews=1)
+    start = start_auction(3, s.auction_terms())
+    routes = {"1": PASSES[:2], "2": PASSES[2:4], "3": PASSES[4:]}
+    spec = spec_of(start)
+    members = list(spec.participants)
+    fleet = Fleet.of(to_cm(spec.ends), [Drone.of(spec.states[m]) for m in members],
+                     [SortieClock(s.auction_terms(), spec.states[m].speed_m_s) for m in members])
+    indices = [np.array([spec.index[w] for w in routes[m]]) for m in members]
+    queued = fleet.span(indices, np.zeros(3, dtype=np.int64)) / TICKS_PER_S
+    alone = max(fleet.route_ticks(k, r) for k, r in enumerate(indices)) / TICKS_PER_S
+    flown = forecast(state(), routes, [DroneStart(m, SITE, SITE) for m in members], s)
+    assert flown.swaps and queued > alone  # one crew: drones wait for it
+    assert queued == pytest.approx(flown.mission_time_s, rel=AGREE)
+
+
 def test_two_drones_priced_by_their_sorties_finish_strictly_sooner_than_by_length() -> None:
     s = settings(endurance_s=225.0)  # the work is two batteries' short: by length one
     flat = allocate(start_auction(2, None))  # route takes a second sortie
@@ -139,7 +155,7 @@ def test_every_member_prices_and_allocates_alike() -> None:
 
 def test_bad_sortie_terms_from_a_peer_are_refused() -> None:
     bad = SortieTerms(300.0, 25.0, 60.0, 8.0, 1.0, 20.0, 3.0,
-                      settings().model.__class__(accel_m_s2=0.0))
+                      model=settings().model.__class__(accel_m_s2=0.0))
     with pytest.raises(ValueError, match="flight model"):
         start_auction(2, bad).check()
     assert np.isfinite(auction_price_s(start_auction(1, settings().auction_terms()), "1",
