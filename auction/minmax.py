@@ -53,6 +53,14 @@ bid 6.2 kB, 4 rounds, at most 0.5-1.5 s of one member's CPU on a desktop core (1
 batteries that bind and 1800 of the 3000 passes left out), 8-9 s over Zenoh with 20 processes
 on 2 cores.
 
+Sorties (a StartAuction with `sorties`, battery swaps on): a drone's time is its route
+flown in sorties (`auction.sortie_clock`: the executor's cut, every return, landing, swap and
+take-off) and the makespan the last landing with the swaps queued for the crews. The cut
+bisects on estimated sortie times (the tour's directions), candidates and pair exchanges are
+scored exactly; the pair search itself still ranks moves by length, its proposals are kept
+only if the sortie-priced makespan (then the pair's longer time, then the total) improves.
+bench/bench_sorties.py has the figures.
+
 Energy: a route is only kept if its drone can fly it and get home with its reserve; a
 waypoint that fits nowhere is left unassigned. Decisions use integer centimetres and ticks
 (`auction.exact`), so members on different CPUs agree bit for bit; the digest check
@@ -73,6 +81,7 @@ from auction.exact import Ints, distances, to_cm
 from auction.minmax_fleet import Drone, Fleet, Score, pair_key
 from auction.minmax_pairs import improve_pair, improve_route
 from auction.minmax_plan import Plan, PlanHistory, plan_round, settle_idle
+from auction.minmax_sorties import relieve_swaps
 from auction.minmax_split import (
     cut_tour,
     insert_left_out,
@@ -333,6 +342,7 @@ class MinMaxAuction(AuctionPlugin):
             if len(self.left_out):  # routes changed since: what fits now goes in
                 self.routes, self.left_out = insert_left_out(self.fleet, self.routes,
                                                              self.left_out)
+            self.routes = relieve_swaps(self.fleet, self.routes)
             self.lengths = self.fleet.lengths_and_fit(self.routes)[0]
             self.plan = None
             self._done = True

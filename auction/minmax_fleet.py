@@ -93,8 +93,8 @@ class Fleet:
     ends: Ints
     drones: tuple[Drone, ...]
     clocks: tuple[SortieClock, ...] | None = None
-    _flown: dict[tuple[int, bytes], tuple[int, ...]] = field(default_factory=dict,
-                                                              compare=False, repr=False)
+    _flown: dict[tuple[int, bytes], tuple[tuple[int, int], ...]] = field(
+        default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def of(cls, ends_cm: Ints, drones: Sequence[Drone],
@@ -118,6 +118,10 @@ class Fleet:
 
     def flights(self, k: int, route: Sequence[int] | Ints) -> tuple[int, ...]:
         """With sorties: member k's sorties flying `route`, ticks each."""
+        return tuple(t for t, _ in self.sorties(k, route))
+
+    def sorties(self, k: int, route: Sequence[int] | Ints) -> tuple[tuple[int, int], ...]:
+        """With sorties: member k's sorties flying `route`: (ticks, items) each."""
         assert self.clocks is not None
         r = np.asarray(route, dtype=np.int64)
         key = (k, r.tobytes())

@@ -136,13 +136,13 @@ class SortieClock:
         (K, 2, 3, cm; their lengths `own`) in order, by the executor's cut (module docstring),
         with a turnaround between sorties and no wait for a crew."""
         flights = self.flights(start, home, battery_pct, ends, own)
-        return sum(flights) + self.turnaround * max(0, len(flights) - 1)
+        return sum(t for t, _ in flights) + self.turnaround * max(0, len(flights) - 1)
 
     def flights(self, start: Ints, home: Ints, battery_pct: float, ends: Ints,
-                own: Ints) -> tuple[int, ...]:
-        """The ticks of each sortie of `route_ticks`'s route, from its take-off (the first:
-        from now) to disarmed; a swap before the first sortie is a first flight of 0. An item
-        no battery can fly is flown as a sortie of its own."""
+                own: Ints) -> tuple[tuple[int, int], ...]:
+        """Each sortie of `route_ticks`'s route: its ticks from take-off (the first: from now)
+        to disarmed, and how many items it flies; a swap before the first sortie is a first
+        flight of none. An item no battery can fly is flown as a sortie of its own."""
         k = len(ends)
         if k == 0:
             return ()
@@ -150,7 +150,7 @@ class SortieClock:
         grounded = int(distances(start, home)) <= ON_SITE_CM
         budget, position, at = self.budget(battery_pct), start, 0
         full = self.full
-        flights: list[int] = []
+        flights: list[tuple[int, int]] = []
         # the items alone, without their legs: no sortie holds more than their sum allows
         floor = np.concatenate([[0], np.cumsum(self.items(np.zeros_like(own), own))])
         while at < k:
@@ -164,10 +164,11 @@ class SortieClock:
             over = np.flatnonzero(need > budget)
             fit = int(over[0]) if len(over) else stop - at
             if fit == 0 and (budget < full or not grounded):  # land (if in the air), swap
-                flights.append(0 if grounded else int(self.returns(distances(position, home))))
+                flights.append(
+                    (0 if grounded else int(self.returns(distances(position, home))), 0))
             else:
                 fit = max(fit, 1)
-                flights.append(int(need[fit - 1]))
+                flights.append((int(need[fit - 1]), fit))
                 at += fit
             position, grounded, budget = home, True, full
         return tuple(flights)

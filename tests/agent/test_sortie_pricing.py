@@ -19,6 +19,7 @@ from auction.lockstep import run_lockstep
 from auction.messages import StartAuction
 from auction.minmax import MinMaxAuction
 from auction.minmax_fleet import Drone, Fleet
+from auction.minmax_sorties import relieve_swaps
 from auction.model import AuctionId, Participant
 from auction.plugin import CostRegistry, PluginRegistry
 from auction.registry import COSTS, PLUGINS
@@ -117,6 +118,25 @@ def test_the_auction_queues_the_swaps_for_the_crews_as_the_forecast_does() -> No
     flown = forecast(state(), routes, [DroneStart(m, SITE, SITE) for m in members], s)
     assert flown.swaps and queued > alone  # one crew: drones wait for it
     assert queued == pytest.approx(flown.mission_time_s, rel=AGREE)
+
+
+def test_a_drone_gives_its_last_sorties_away_where_the_crews_queue_would_hold_the_fleet(
+) -> None:
+    s = settings(crews=1)
+    spec = spec_of(start_auction(3, s.auction_terms()))
+    members = list(spec.participants)
+    drones = [Drone.of(spec.states[m]) for m in members]
+    clocks = [SortieClock(s.auction_terms(), spec.states[m].speed_m_s) for m in members]
+    fleet = Fleet.of(to_cm(spec.ends), drones, clocks)
+    one = np.array([spec.index[w] for w in PASSES])
+    routes = [one, one[:0], one[:0]]
+    none = np.zeros(3, dtype=np.int64)
+    got = relieve_swaps(fleet, routes)
+    assert sorted(int(w) for r in got for w in r) == sorted(int(w) for w in one)
+    assert len(fleet.sorties(0, got[0])) < len(fleet.sorties(0, one))
+    assert fleet.span(got, none) < fleet.span(routes, none)
+    flat = Fleet.of(to_cm(spec.ends), drones)
+    assert relieve_swaps(flat, routes) is routes
 
 
 def test_two_drones_priced_by_their_sorties_finish_strictly_sooner_than_by_length() -> None:
