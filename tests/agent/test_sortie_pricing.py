@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from agent.config import FlightConfig
-from agent.kb.facts import Facts
 from agent.kb.state import MissionState
 from agent.sorties import DroneStart, SortieSettings, auction_terms, forecast
 from agent.work import work_items, work_speed_m_s
@@ -25,30 +24,12 @@ from auction.plugin import CostRegistry, PluginRegistry
 from auction.registry import COSTS, PLUGINS
 from auction.sortie_clock import TICKS_PER_S, SortieClock, SortieTerms
 from auction.spec import Spec, default_origin, prepare
-from tests.agent.plans import coverage_mission, small_plan
+from tests.agent.test_sorties import PASSES, SITE, settings, state
 
-PLAN = small_plan(rows=6, tables=3)
-SPEC = coverage_mission(PLAN)
-PASSES = [p.id for p in PLAN.passes]
-SITE_LONLAT = PLAN.frame.to_lonlat([[-30.0, -20.0]])[0]
-SITE = (float(SITE_LONLAT[1]), float(SITE_LONLAT[0]))
 AGREE = 0.005
 """How far (a share) the auction's price of a route may be from the forecast's time for it:
 the executor leaves a pass at its run-out, a few metres short of the end the auction flies
 the next leg from."""
-
-
-def state() -> MissionState:
-    s = MissionState()
-    s.merge(Facts(SPEC.mission_id, spec=SPEC))
-    return s
-
-
-def settings(**changes: float) -> SortieSettings:
-    base = {"endurance_s": 300.0, "reserve_pct": 25.0, "altitude_m": SPEC.altitude_m,
-            "swap_time_s": 60.0, "crews": 2}
-    base.update(changes)
-    return SortieSettings(**base)  # type: ignore[arg-type]
 
 
 def start_auction(drones: int, sorties: SortieTerms | None,
