@@ -17,8 +17,9 @@ import numpy as np
 from auction.exact import Ints
 from auction.minmax_fleet import Fleet
 
-RELIEF_BUDGET = 400
-"""Insertions priced in sorties at most (every member prices them all)."""
+RELIEF_BUDGET = 20_000
+"""Route items priced in sorties at most, over all insertions tried (every member prices
+them all)."""
 
 
 class _Relief:
@@ -64,7 +65,7 @@ class _Relief:
         for j, r in enumerate(routes):
             if j == giver or self.budget <= 0 or self.floor[j][w] > self.room(j, r):
                 continue
-            self.budget -= 1
+            self.budget -= len(r) + 1
             at = np.arange(len(r) + 1, dtype=np.int64)
             length, _ = fleet.view(j, r).insertions(at, np.full(len(at), w, dtype=np.int64))
             route = np.insert(r, int(np.argmin(length)), w)

@@ -249,8 +249,14 @@ class _ArcSorties:
         self.items = np.stack([c.items(fwd.legs, own) for c in self.clocks])
         self.restarts = np.stack([c.items(distances(entries, h), own)
                                   for c, h in zip(self.clocks, homes, strict=True)])
-        self.exits_back = cutter.back[:, idx, fwd.exits] if m else np.zeros((len(homes), 0),
-                                                                             dtype=np.int64)
+        exits_back = cutter.back[:, idx, fwd.exits] if m else np.zeros((len(homes), 0),
+                                                                        dtype=np.int64)
+        self.returns = np.stack([c.returns(exits_back[k]) for k, c in enumerate(self.clocks)])
+        # [k, a]: an arc's first item as member k enters it from its start, and home from it
+        n = len(fleet.drones)
+        left = cutter.back[np.arange(n)[:, None], idx[None, :], cutter.exit_first]
+        self.first = np.stack([c.items(cutter.enter[k], own) for k, c in enumerate(self.clocks)])
+        self.first_back = np.stack([c.returns(left[k]) for k, c in enumerate(self.clocks)])
         self.grounded = [int(distances(np.asarray(d.start), np.asarray(d.home))) <= ON_SITE_CM
                          for d in fleet.drones]
         speeds = [max(c.terms.cruise_m_s, c.pass_m_s, c.terms.model.return_m_s)
@@ -271,11 +277,11 @@ class _ArcSorties:
         if not len(bs):
             return np.zeros(0, dtype=np.int64)
         stop = int(bs[-1]) + 1
-        clock, cutter = self.clocks[k], self.cutter
+        clock = self.clocks[k]
         items = self.items[k, a:stop].copy()
-        items[0] = clock.items(cutter.enter[k, a:a + 1], cutter.own[a:a + 1])[0]
-        returns = clock.returns(self.exits_back[k, a:stop])
-        returns[0] = clock.returns(np.array([cutter.back[k, a, cutter.exit_first[k, a]]]))[0]
+        items[0] = self.first[k, a]
+        returns = self.returns[k, a:stop].copy()
+        returns[0] = self.first_back[k, a]
         drone = self.fleet.drones[k]
         committed = int(drone.ticks(0))
         out = clock.prefix_ticks(items, self.restarts[k, a:stop], returns,

@@ -203,16 +203,18 @@ class SortieClock:
         stay those of the sequence (an estimate, for search)."""
         k = len(items)
         out = np.full(k, limit + 1, dtype=np.int64)
+        flown = np.concatenate([[0], np.cumsum(items)])  # [j]: items before j
         total, at = 0, 0
         base = self.takeoff if first_from_ground else 0
         budget = self.budget(battery_pct)
         while at < k:
-            seq = items[at:].copy()
-            if at:
-                seq[0] = restarts[at]
-            need = base + np.cumsum(seq) + returns[at:]
+            # need[j] = this sortie's ticks if it ended after item j, with its return
+            shift = base - int(flown[at]) + (int(restarts[at] - items[at]) if at else 0)
+            stop = max(at + 1, min(k, int(np.searchsorted(flown, budget - shift,
+                                                          side="right"))))
+            need = shift + flown[at + 1:stop + 1] + returns[at:stop]
             over = np.flatnonzero(need > budget)
-            fit = max(1, int(over[0]) if len(over) else k - at)
+            fit = max(1, int(over[0]) if len(over) else stop - at)
             out[at:at + fit] = total + need[:fit]
             total += int(need[fit - 1]) + self.turnaround
             at += fit
