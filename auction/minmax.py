@@ -324,8 +324,8 @@ class MinMaxAuction(AuctionPlugin):
     def _pair_key(self, work: tuple[int, ...], routes: Sequence[Ints],
                   lengths: Sequence[int] | Ints) -> tuple[int, ...]:
         """(the longer time, the total length) of these routes of members `work`; with
-        sorties first the fleet's makespan with them (the crews' queue included), the times
-        their sorties'."""
+        sorties (the fleet's makespan with them, the crews' queue included; the longer of
+        their sorties' times; the total length)."""
         if self.fleet.clocks is None:
             return pair_key([self.fleet.drones[i] for i in work], lengths)
         fleet_routes = list(self.routes)
