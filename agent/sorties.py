@@ -22,7 +22,8 @@ parameters, which the stub autopilot flies too.
 The swap queue: a drone that lands for a swap queues for one of the `crews` people of its
 launch site (`DroneStart.crews_at`: each site has its own crews; drones of one site share
 them), first landed first served; a swap takes `swap_time_s`; the drone takes off again
-`rejoin_s` after it.
+`rejoin_s` after it. The queue is `auction.crews`, the one the auction prices the makespan
+with and the simulated crews serve with.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from agent.config import FlightConfig
 from agent.coverage import plan_geometry
 from agent.kb.state import MissionState
 from agent.work import RUN_OUT_M, RUN_UP_M
+from auction.crews import CrewPool, crews_at_sites
 from auction.exact import CM_PER_M
 from auction.flight import FlightModel
 from auction.passes import FIRST, SECOND
@@ -312,9 +314,7 @@ def schedule(planned: Mapping[str, Sequence[Trip]], settings: SortieSettings,
     """Each drone's sorties in turn, the landings queued for the crews of the drone's site
     (`crews_at`: drone -> site; none given, one site): the timeline."""
     sites = crews_at or {}
-    crews_of: dict[str, list[tuple[float, int]]] = {
-        site: [(0.0, k) for k in range(max(1, settings.crews))]
-        for site in {sites.get(d, "") for d in planned}}
+    crews_of = crews_at_sites(settings.crews, 0.0, {sites.get(d, "") for d in planned})
     sorties: dict[str, list[Sortie]] = {d: [] for d in planned}
     swaps: list[Swap] = []
     # (time, drone order, drone, trip index, landed?): take-offs and landings in time order,
@@ -348,12 +348,10 @@ def schedule(planned: Mapping[str, Sequence[Trip]], settings: SortieSettings,
     return Forecast({d: tuple(s) for d, s in sorties.items()}, tuple(swaps), end, unflyable)
 
 
-def _swap(drone_id: str, landed: float, crews: list[tuple[float, int]], swaps: list[Swap],
+def _swap(drone_id: str, landed: float, crews: CrewPool[float], swaps: list[Swap],
           settings: SortieSettings) -> float:
-    """Queue a landed drone for the first free crew; when it flies again."""
-    free_at, crew = heapq.heappop(crews)
-    begins = max(free_at, landed)
+    """Queue a landed drone for the first free crew of its site; when it flies again."""
+    begins, crew = crews.serve(landed, settings.swap_time_s)
     done = begins + settings.swap_time_s
-    heapq.heappush(crews, (done, crew))
     swaps.append(Swap(drone_id, landed, begins, done, crew))
     return done + settings.model.rejoin_s

@@ -23,6 +23,7 @@ from functools import cached_property
 import numpy as np
 
 from auction.costs import DroneState
+from auction.crews import sites_of_homes
 from auction.exact import CM_PER_M, Ints, distances, matrix_with_end, to_cm
 from auction.passes import (
     SECOND,
@@ -136,12 +137,18 @@ class Fleet:
 
     def span(self, routes: Sequence[Ints], lengths: Ints) -> int:
         """The makespan (ticks) of `routes` of lengths `lengths`: the longest time, or with
-        sorties the last landing with the landings queued for the crews."""
+        sorties the last landing with the landings queued for each site's crews."""
         if self.clocks is None:
             return int(self.ticks(lengths).max(initial=0))
         offsets = [int(d.ticks(0)) for d in self.drones]
         return self.clocks[0].mission_ticks([self.flights(k, r) for k, r in enumerate(routes)],
-                                            offsets) if self.drones else 0
+                                            offsets, self.sites) if self.drones else 0
+
+    @cached_property
+    def sites(self) -> list[int]:
+        """Each member's launch site, from the homes the members state (`auction.crews`):
+        the drones of a site queue for its crews."""
+        return sites_of_homes(self.homes)
 
     def times(self, routes: Sequence[Ints], lengths: Ints) -> Ints:
         """Every member's time (ticks) for its route of length `lengths[k]`."""

@@ -9,7 +9,9 @@ reserve, else it returns, lands, waits `swap_time_s` for a fresh battery, takes 
 (`rejoin_s` later) and enters the item from its site. Items are flown as the executor flies
 them, with the one flight model (`auction.flight`): legs at cruise from stop to stop, a pass at
 its speed from its run-up to its run-out (`trim_m` short of its far end), a point with its
-hover. Not priced: the wait in the crews' queue (it depends on when the other drones land).
+hover. The return is to the drone's own home (its pad at its launch site). Not priced in a
+route: the wait in the crews' queue (it depends on when the other drones land); the fleet's
+makespan queues the landings for each site's crews (`mission_ticks`, `auction.crews`).
 
 What the auction assumes of a drone: on the ground at its site (its start within
 `ON_SITE_CM` of its home: the first sortie takes off) or else in the air; its first sortie
@@ -32,6 +34,7 @@ import msgspec
 import numpy as np
 from numpy.typing import NDArray
 
+from auction.crews import crews_at_sites
 from auction.exact import CM_PER_M, Ints, distances
 from auction.flight import RETURN_CLIMB_FROM_M, FlightModel
 from auction.model import Percent
@@ -173,11 +176,14 @@ class SortieClock:
             position, grounded, budget = home, True, full
         return tuple(flights)
 
-    def mission_ticks(self, flights: Sequence[Sequence[int]], offsets: Sequence[int]) -> int:
+    def mission_ticks(self, flights: Sequence[Sequence[int]], offsets: Sequence[int],
+                      sites: Sequence[int] | None = None) -> int:
         """The last landing (ticks) of drones flying sorties of `flights` each from
-        `offsets[k]`, the landings queued for the crews (first landed first served, ties in
-        drone order; as `agent.sorties.schedule` does)."""
-        crews = [(0, c) for c in range(self.terms.crews)]
+        `offsets[k]`, the landings queued for the crews of the drone's site (`sites[k]`; none
+        given, one site) first landed first served, ties in drone order (`auction.crews`, as
+        `agent.sorties.schedule` and the simulated crews queue them)."""
+        at = list(sites) if sites is not None else [0] * len(flights)
+        crews = crews_at_sites(self.terms.crews, 0, set(at))
         swap = int(_ticks(self.terms.swap_time_s))
         rejoin = self.turnaround - swap
         events = [(offsets[d] + f[0], d, 0) for d, f in enumerate(flights) if f]
@@ -188,10 +194,9 @@ class SortieClock:
             end = max(end, landed)
             if index + 1 == len(flights[d]):
                 continue
-            free, crew = heapq.heappop(crews)
-            done = max(free, landed) + swap
-            heapq.heappush(crews, (done, crew))
-            heapq.heappush(events, (done + rejoin + flights[d][index + 1], d, index + 1))
+            begins, _ = crews[at[d]].serve(landed, swap)
+            heapq.heappush(events, (begins + swap + rejoin + flights[d][index + 1], d,
+                                    index + 1))
         return end
 
     def prefix_ticks(self, items: Ints, restarts: Ints, returns: Ints, *,

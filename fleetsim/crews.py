@@ -1,6 +1,7 @@
 """The ground crews of a simulated mission: K people at each launch site swapping batteries,
 S seconds a swap, the drones waiting on their pads served by their own site's crews first
-come, first served; and each drone's sorties as its vehicle flew them.
+come, first served (`auction.crews`: the queue the forecast and the auction time the swaps
+with); and each drone's sorties as its vehicle flew them.
 
 `SwapQueue`, `SiteCrews` and `SortieLog` are sans-IO (times are the mission's simulated seconds);
 `Crews` is the launcher's side: it reads each stub's state over its control socket, queues a
@@ -11,7 +12,6 @@ crew is done.
 from __future__ import annotations
 
 import asyncio
-import heapq
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,6 +20,7 @@ import structlog
 
 from agent.messages import DroneStatus
 from agent.sorties import AWAITING_SWAP
+from auction.crews import CrewPool
 from fleetsim.fleet import SimFleet
 from mavlink_sim import control
 
@@ -38,11 +39,12 @@ class SwapRecord:
 
 
 class SwapQueue:
-    """K crews, first come first served: `request` a swap, `due` says which are done."""
+    """K crews, first come first served (`auction.crews.CrewPool`): `request` a swap, `due`
+    says which are done."""
 
     def __init__(self, crews: int, swap_time_s: float) -> None:
         self.swap_time_s = swap_time_s
-        self._free: list[tuple[float, int]] = [(0.0, k) for k in range(max(1, crews))]
+        self._crews = CrewPool(crews, 0.0)
         self._waiting: list[tuple[str, float]] = []
         self._working: list[SwapRecord] = []
         self.done: list[SwapRecord] = []
@@ -62,13 +64,11 @@ class SwapQueue:
 
     def due(self, now: float) -> list[SwapRecord]:
         """Start what free crews can start by `now`; the swaps finished by `now`."""
-        while self._waiting and self._free[0][0] <= now:
-            free_at, crew = heapq.heappop(self._free)
+        while self._waiting and self._crews.free_at <= now:
             drone_id, at = self._waiting.pop(0)
-            starts = max(free_at, at)
+            starts, crew = self._crews.serve(at, self.swap_time_s)
             record = SwapRecord(drone_id, at, starts, starts + self.swap_time_s, crew)
             self._working.append(record)
-            heapq.heappush(self._free, (record.done_at, crew))
         finished = [r for r in self._working if r.done_at <= now]
         self._working = [r for r in self._working if r.done_at > now]
         self.done.extend(finished)

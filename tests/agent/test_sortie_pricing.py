@@ -5,6 +5,7 @@ without swaps nothing changes; every member prices alike."""
 from __future__ import annotations
 
 import random
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ from auction.plugin import CostRegistry, PluginRegistry
 from auction.registry import COSTS, PLUGINS
 from auction.sortie_clock import TICKS_PER_S, SortieClock, SortieTerms
 from auction.spec import Spec, default_origin, prepare
-from tests.agent.test_sorties import PASSES, SITE, settings, state
+from tests.agent.test_sorties import PASSES, PLAN, SITE, settings, state
 
 AGREE = 0.005
 """How far (a share) the auction's price of a route may be from the forecast's time for it:
@@ -32,12 +33,20 @@ the executor leaves a pass at its run-out, a few metres short of the end the auc
 the next leg from."""
 
 
+FAR_LONLAT = PLAN.frame.to_lonlat([[170.0, -20.0]])[0]
+FAR = (float(FAR_LONLAT[1]), float(FAR_LONLAT[0]))
+"""A second launch site, 200 m east of the first."""
+
+
 def start_auction(drones: int, sorties: SortieTerms | None,
-                  order: list[int] | None = None) -> StartAuction:
+                  order: list[int] | None = None,
+                  sites: dict[str, tuple[float, float]] | None = None) -> StartAuction:
+    """`drones` drones on the ground at SITE (or each at its `sites` entry)."""
     s = state()
     items = work_items(s, PASSES)
     speed = work_speed_m_s(s, PASSES, 8.0)
-    fleet = [Participant(str(i + 1), SITE[0], SITE[1], 0.0, 100.0, speed, 1e6, 0.0)
+    at = sites or {}
+    fleet = [Participant(str(i + 1), *at.get(str(i + 1), SITE), 0.0, 100.0, speed, 1e6, 0.0)
              for i in (order or range(drones))]
     return StartAuction(auction=AuctionId(1, "1"), origin=default_origin(items, fleet),
                         waypoints=items, participants=fleet, sorties=sorties)
@@ -99,6 +108,52 @@ def test_the_auction_queues_the_swaps_for_the_crews_as_the_forecast_does() -> No
     flown = forecast(state(), routes, [DroneStart(m, SITE, SITE) for m in members], s)
     assert flown.swaps and queued > alone  # one crew: drones wait for it
     assert queued == pytest.approx(flown.mission_time_s, rel=AGREE)
+
+
+def fleet_of(start: StartAuction, s: SortieSettings) -> tuple[Fleet, list[str]]:
+    spec = spec_of(start)
+    members = list(spec.participants)
+    return Fleet.of(to_cm(spec.ends), [Drone.of(spec.states[m]) for m in members],
+                    [SortieClock(s.auction_terms(), spec.states[m].speed_m_s)
+                     for m in members]), members
+
+
+def test_a_drone_is_priced_out_from_and_back_to_its_own_launch_site() -> None:
+    s = settings(crews=1)
+    route = PASSES[:3]
+    start = start_auction(2, s.auction_terms(), sites={"2": FAR})
+    flown = forecast(state(), {"1": route, "2": route},
+                     [DroneStart("1", SITE, SITE, crews_at="west"),
+                      DroneStart("2", FAR, FAR, crews_at="east")], s)
+    near, far = (auction_price_s(start, d, route) for d in ("1", "2"))
+    assert far > near  # the legs out from and back to the site 200 m away
+    assert len(flown.sorties["2"]) >= 2  # a return to its site between sorties too
+    for drone, priced in (("1", near), ("2", far)):
+        assert priced == pytest.approx(flown.sorties[drone][-1].landed_at, rel=AGREE)
+
+
+def test_each_launch_site_s_crews_swap_its_own_drones_as_the_forecast_and_the_sim_queue_them(
+) -> None:
+    s = settings(crews=1)
+    routes = {"1": PASSES[:3], "2": PASSES[3:], "3": PASSES[::-1][:3]}
+    apart = {"2": FAR}
+    shared, members = fleet_of(start_auction(3, s.auction_terms()), s)
+    own, _ = fleet_of(start_auction(3, s.auction_terms(), sites=apart), s)
+    assert shared.sites == [0, 0, 0] and own.sites == [0, 1, 0]
+    spec = spec_of(start_auction(3, s.auction_terms()))
+    indices = [np.array([spec.index[w] for w in routes[m]]) for m in members]
+    none = np.zeros(3, dtype=np.int64)
+    starts = [DroneStart(m, apart.get(m, SITE), apart.get(m, SITE),
+                         crews_at="east" if m in apart else "west") for m in members]
+    flown = forecast(state(), routes, starts, s)
+    assert len({w.drone_id for w in flown.swaps}) == 3
+    assert all(w.starts_at == w.landed_at for w in flown.swaps if w.drone_id == "2")
+    assert any(w.starts_at > w.landed_at for w in flown.swaps)  # 1 and 3 share a crew
+    assert own.span(indices, none) / TICKS_PER_S == pytest.approx(flown.mission_time_s,
+                                                                  rel=AGREE)
+    together = forecast(state(), routes, [replace(d, crews_at="") for d in starts], s)
+    assert together.mission_time_s > flown.mission_time_s  # one crew for all three: longer
+    assert own.with_drones(shared.drones).span(indices, none) > own.span(indices, none)
 
 
 def test_a_drone_gives_its_last_sorties_away_where_the_crews_queue_would_hold_the_fleet(
