@@ -55,7 +55,8 @@ on 2 cores.
 
 Sorties (a StartAuction with `sorties`, battery swaps on): a drone's time is its route
 flown in sorties (`auction.sortie_clock`: the executor's cut, every return, landing, swap and
-take-off) and the makespan the last landing with the swaps queued for the crews. The cut
+take-off; returns to its own home) and the makespan the last landing with the swaps queued
+for the crews of each drone's launch site (`auction.crews`: the homes tell the sites). The cut
 bisects on estimated sortie times (the tour's directions), candidates and pair exchanges are
 scored exactly; the pair search itself still ranks moves by length, its proposals are kept
 only if the sortie-priced makespan (then the pair's longer time, then the total) improves.
