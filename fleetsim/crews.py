@@ -40,7 +40,8 @@ class SwapRecord:
 
 class SwapQueue:
     """K crews, first come first served (`auction.crews.CrewPool`): `request` a swap, `due`
-    says which are done."""
+    says which are done. A drone swapped is not queued again until it has `flown`: the status
+    it reports lags its battery, so it still says it awaits a swap for a moment after one."""
 
     def __init__(self, crews: int, swap_time_s: float) -> None:
         self.swap_time_s = swap_time_s
@@ -48,17 +49,23 @@ class SwapQueue:
         self._waiting: list[tuple[str, float]] = []
         self._working: list[SwapRecord] = []
         self.done: list[SwapRecord] = []
+        self._served: set[str] = set()
 
     def waiting_or_working(self, drone_id: str) -> bool:
         return (any(d == drone_id for d, _ in self._waiting)
                 or any(r.drone_id == drone_id for r in self._working))
 
     def request(self, drone_id: str, at: float) -> None:
-        if not self.waiting_or_working(drone_id):
+        if drone_id not in self._served and not self.waiting_or_working(drone_id):
             self._waiting.append((drone_id, at))
+
+    def flew(self, drone_id: str) -> None:
+        """The drone took off since its last swap: its next landing may ask for another."""
+        self._served.discard(drone_id)
 
     def cancel(self, drone_id: str) -> None:
         """The drone will not be served (it died)."""
+        self._served.discard(drone_id)
         self._waiting = [(d, t) for d, t in self._waiting if d != drone_id]
         self._working = [r for r in self._working if r.drone_id != drone_id]
 
@@ -72,6 +79,7 @@ class SwapQueue:
         finished = [r for r in self._working if r.done_at <= now]
         self._working = [r for r in self._working if r.done_at > now]
         self.done.extend(finished)
+        self._served.update(r.drone_id for r in finished)
         return finished
 
 
@@ -115,6 +123,9 @@ class SiteCrews:
     def cancel(self, drone_id: str) -> None:
         self.queue(drone_id).cancel(drone_id)
 
+    def flew(self, drone_id: str) -> None:
+        self.queue(drone_id).flew(drone_id)
+
     def due(self, now: float) -> list[SwapRecord]:
         """The swaps finished by `now` at every site."""
         return [r for q in self.queues.values() for r in q.due(now)]
@@ -157,6 +168,8 @@ class Crews:
                 continue
             self.logs[drone_id].sample(mission_s, bool(state["in_air"]),
                                        float(state["battery_pct"]))
+            if state["in_air"]:
+                self.queue.flew(drone_id)
             status = statuses.get(drone_id)
             if (status is not None and status.state.startswith(AWAITING_SWAP)
                     and not state["in_air"] and not state["armed"]):

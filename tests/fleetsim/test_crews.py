@@ -32,6 +32,18 @@ def test_two_crews_swap_two_drones_at_once_and_a_third_waits() -> None:
     assert len(queue.done) == 3
 
 
+def test_a_drone_swapped_is_not_queued_again_until_it_has_flown() -> None:
+    queue = SwapQueue(crews=1, swap_time_s=60.0)
+    queue.request("1", 0.0)
+    assert [r.drone_id for r in queue.due(60.0)] == ["1"]
+    queue.request("1", 61.0)  # its status still says it awaits a swap: it has one
+    queue.request("2", 62.0)
+    assert [r.drone_id for r in queue.due(122.0)] == ["2"]  # the crew did not swap "1" twice
+    queue.flew("1")
+    queue.request("1", 300.0)
+    assert [(r.drone_id, r.starts_at) for r in queue.due(360.0)] == [("1", 300.0)]
+
+
 def test_a_dead_drone_leaves_the_queue() -> None:
     queue = SwapQueue(crews=1, swap_time_s=60.0)
     queue.request("1", 0.0)
