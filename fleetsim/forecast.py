@@ -1,4 +1,4 @@
-"""The mission time the fleet can promise at its first agreed auction: every drone's route cut
+"""The mission time the fleet can promise at its first whole-fleet auction: every drone's route cut
 into sorties and the crews' swap queue (`agent.sorties`), each drone from its pad at its launch
 site (the site's crews swap its batteries), full batteries, the simulated drones' settings."""
 

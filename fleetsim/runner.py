@@ -21,7 +21,7 @@ import contextlib
 import json
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -134,7 +134,7 @@ class SimRun:
     link_baseline: list[dict[str, Any]] = field(default_factory=list)
     """Each agent's SwarmLink counters as the mission started (`agent/link_stats.py`)."""
     crews: Crews | None = None  # battery swaps on the ground, when the drones fly sorties
-    forecast: Forecast | None = None  # the first agreed auction's sorties and swaps
+    forecast: Forecast | None = None  # the first whole-fleet auction's sorties and swaps
     predicted_s: float | None = None  # mission time promised then (mission seconds)
 
     @property
@@ -320,6 +320,13 @@ def _progress(run: SimRun, op: OperatorLink) -> dict[str, DroneProgress]:
     }
 
 
+def _whole_fleet_agreed(state: MissionState, alive: Iterable[str]) -> bool:
+    """An auction every live drone took part in has agreed: the fleet's first promise. An
+    earlier one that left drones out (peers not yet discovered as the fleet starts) would
+    predict the mission of a smaller fleet."""
+    return any(set(alive) <= set(record.participants) for record in state.auctions())
+
+
 async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
                 on_progress: Callable[[SimProgress], None] | None, *,
                 schedule: FaultSchedule, injector: FaultInjector,
@@ -341,7 +348,8 @@ async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
         ):
             op.resend_mission()
             last_resend = time.monotonic()
-        if not run.planned_routes and op.kb.state.auctions():
+        if not run.planned_routes and _whole_fleet_agreed(
+                op.kb.state, (d for d, drone in fleet.drones.items() if drone.alive)):
             run.planned_routes = {
                 d: op.kb.state.route_of(d, MAX_ATTEMPTS) for d in fleet.drones
             }
