@@ -87,10 +87,13 @@ TILE_QUANTILE_RGB = 0.25
 TILE_QUANTILE_THERMAL = 0.20
 MIN_TILE_ENERGY_RGB = 0.10
 MIN_TILE_ENERGY_THERMAL = 0.05
-FORMER_MIN_TILE_ENERGY = 0.05  # RGB before the soft-ground fix (benchmarks compare both)
 
 _EXTRA = float(np.sqrt(COARSE_SIGMA**2 - FINE_SIGMA**2))
 _EXTRA_KERNEL = cv2.getGaussianKernel(9, _EXTRA).astype(np.float32)  # ±2.3 sigma
+# E1's squared derivatives are spread as far as the extra smoothing spreads E2's (see
+# `_energy`): for a Gaussian edge of width s, the squared fine derivative has variance s²/2,
+# the squared coarse one (s² + extra²)/2, so a Gaussian of variance extra²/2 matches them
+_SPREAD_KERNEL = cv2.getGaussianKernel(9, _EXTRA / float(np.sqrt(2.0))).astype(np.float32)
 SMOOTH_KSIZE = 5  # ±2 sigma
 _ONE = np.ones((1, 1), np.float32)
 _IDEAL_EDGE = 1.0 - float(np.sqrt(0.5))  # 1 - sqrt(E2/E1) of a perfect step edge
@@ -130,24 +133,45 @@ def smooth(grey: Grey) -> Grey:
     return out
 
 
-def _tile_means(image: NDArray[np.float32], rows: int, cols: int) -> NDArray[np.float32]:
+def _tile_means(image: NDArray[np.float32], rows: int, cols: int,
+                spread_axis: int | None = None) -> NDArray[np.float32]:
     """Mean of each tile (the remainder rows/columns beyond whole tiles are left out).
 
     Column sums per band of tile rows (`cv2.reduce`) then a tiny reshape: an area resize
     to the tile grid does the same but takes 10–20× longer at non-integer factors.
+    `spread_axis` 1 (x) or 0 (y): the image as smoothed along that axis by
+    `_SPREAD_KERNEL` (borders reflected, as a 2-D filter would), done on the band sums,
+    where it costs next to nothing.
     """
     h, w = image.shape[0] // rows, image.shape[1] // cols
     out = np.empty((rows, cols), np.float64)
+    if spread_axis == 0:
+        for c in range(cols):
+            # float32 row sums of at most a few hundred values lose < 1e-5 relative
+            band = cv2.reduce(image[:, c * w:(c + 1) * w], 1, cv2.REDUCE_SUM,
+                              dtype=cv2.CV_32F)
+            band = cv2.sepFilter2D(band, cv2.CV_32F, _ONE, _SPREAD_KERNEL)
+            out[:, c] = np.asarray(band[: rows * h, 0], np.float64).reshape(rows, h).sum(axis=1)
+        return np.asarray(out / (h * w), np.float32)
     for r in range(rows):
-        # float32 column sums of at most a few hundred values lose < 1e-5 relative
-        band = cv2.reduce(image[r * h:(r + 1) * h, : cols * w], 0, cv2.REDUCE_SUM,
-                          dtype=cv2.CV_32F)
-        out[r] = np.asarray(band, np.float64).reshape(cols, w).sum(axis=1)
+        band = cv2.reduce(image[r * h:(r + 1) * h], 0, cv2.REDUCE_SUM, dtype=cv2.CV_32F)
+        if spread_axis == 1:
+            band = cv2.sepFilter2D(band, cv2.CV_32F, _SPREAD_KERNEL, _ONE)
+        out[r] = np.asarray(band[0, : cols * w], np.float64).reshape(cols, w).sum(axis=1)
     return np.asarray(out / (h * w), np.float32)
 
 
-def _energy(image: Grey, along_x: bool, rows: int, cols: int) -> NDArray[np.float32]:
-    """Tile means of the squared central difference along x or y."""
+def _energy(image: Grey, along_x: bool, rows: int, cols: int,
+            spread: bool = False) -> NDArray[np.float32]:
+    """Tile means of the squared central difference along x or y.
+
+    `spread` (for the fine image): the squared derivatives are first smoothed along the
+    same axis so that an edge shares its energy between neighbouring tiles as the
+    coarse image's does. Without it, an edge a pixel or two past a tile's border leaves
+    the tile only the tail of its coarse derivative and none of its fine one: a tile of
+    flat ground beside a table's edge then read as blurred (rows parallel to the image's
+    columns, as on every pass along the rows, put such edges along whole tile columns).
+    """
     h, w = image.shape
     if along_x:
         derivative = buffer("dx", (h, w - 2))
@@ -156,7 +180,7 @@ def _energy(image: Grey, along_x: bool, rows: int, cols: int) -> NDArray[np.floa
         derivative = buffer("dy", (h - 2, w))
         np.subtract(image[2:, :], image[:-2, :], out=derivative)
     np.multiply(derivative, derivative, out=derivative)
-    return _tile_means(derivative, rows, cols)
+    return _tile_means(derivative, rows, cols, (1 if along_x else 0) if spread else None)
 
 
 def quantile(values: NDArray[np.float32], q: float) -> float:
@@ -177,14 +201,16 @@ def tile_grid(height: int, width: int) -> tuple[int, int]:
 
 def measure(grey: Grey, smoothed: Grey | None = None,
             min_tile_energy: float = MIN_TILE_ENERGY_RGB,
-            tile_quantile: float = TILE_QUANTILE_RGB) -> Sharpness:
+            tile_quantile: float = TILE_QUANTILE_RGB, spread: bool = True) -> Sharpness:
     """Sharpness of a working-resolution luminance image (see the module docstring);
     `min_tile_energy` is the structure a tile needs, relative to the strongest tile, to
-    vote, and the frame scores the `tile_quantile` of the voting tiles."""
+    vote, and the frame scores the `tile_quantile` of the voting tiles; `spread=False` is
+    the former measure (tile borders not matched between the scales: benchmarks only)."""
     fine = smooth(grey) if smoothed is None else smoothed
     rows, cols = tile_grid(*grey.shape)
     coarse = buffer("coarse", grey.shape)
-    e1 = np.stack([_energy(fine, True, rows, cols), _energy(fine, False, rows, cols)])
+    e1 = np.stack([_energy(fine, True, rows, cols, spread),
+                   _energy(fine, False, rows, cols, spread)])
     cv2.sepFilter2D(fine, cv2.CV_32F, _EXTRA_KERNEL, _ONE, dst=coarse)
     e2x = _energy(coarse, True, rows, cols)
     cv2.sepFilter2D(fine, cv2.CV_32F, _ONE, _EXTRA_KERNEL, dst=coarse)
