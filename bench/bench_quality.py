@@ -8,9 +8,10 @@
 * accuracy: precision and recall (positive = rejected) of the default thresholds on
   generated labelled sets (≥ 500 frames per kind) spanning defect strengths, with
   recall per defect (goal: both ≥ 0.95); then false rejects and recall before -> after
-  the soft-ground fix (`bench.quality_sets`) on those sets, on 640×512 generated RGB
-  frames, and on views rendered from generated plants (goal: false rejects ≤ 1 % and
-  recall ≥ 0.95 on the rendered views);
+  the tile-border fix (`bench.quality_sets`) on those sets, on 640×512 generated RGB
+  frames, on views rendered from generated plants at random survey poses, and on pass
+  views: shot where the example plants' coverage plans put their captures (goal: false
+  rejects ≤ 1 % and recall ≥ 0.95 on the rendered and pass views);
 * real frames from data/pv-images must pass, and the same frames blurred or glared in
   code at realistic strengths must fail (verdicts before and after the fix);
 * evidence for the sharpness measure: AUC and best balanced accuracy of candidate
@@ -42,7 +43,7 @@ from quality.calibrate import evaluate
 from quality.io import read_frame
 from quality.synth import Defects, optics, plants, render, render_view
 from quality.synth.dataset import LabelledFrame, labelled_frames
-from quality.synth.viewset import labelled_views
+from quality.synth.viewset import labelled_pass_views, labelled_views
 from survey.camera import PRESETS
 
 QUICK = bool(os.environ.get("PVSWARM_BENCH_QUICK"))
@@ -180,8 +181,8 @@ def accuracy() -> None:
             strengths = [it.strength for _, it in picked]
             print(f"      {defect:18s} recall {caught / len(picked):.3f} ({caught}/{len(picked)})"
                   f"  strengths {min(strengths):.3g}..{max(strengths):.3g}")
-    print("\nsoft-ground fix: false-reject rate (good frames) and recall (bad frames), "
-          "before -> after (goal on rendered views: <= 0.01 and >= 0.95)")
+    print("\ntile-border fix: false-reject rate (good frames) and recall (bad frames), "
+          "before -> after (goal on rendered and pass views: <= 0.01 and >= 0.95)")
     for kind in ("rgb", "thermal"):
         judged, seconds = quality_sets.timed(generic[kind])
         quality_sets.report(f"generated {kind}, sizes as above", judged, seconds)
@@ -196,6 +197,17 @@ def accuracy() -> None:
         judged, seconds = quality_sets.timed(views)
         quality_sets.report(f"rendered views {kind} 640x512 ({camera.name} optics, "
                             f"{quality_sets.ALTITUDES_M[0]:g}-{quality_sets.ALTITUDES_M[1]:g} m)",
+                            judged, seconds)
+    plans = quality_sets.pass_plans()
+    for kind, yaw in itertools.product(("rgb", "thermal"), quality_sets.PASS_YAW_ERRORS_DEG):
+        camera = quality_sets.CAMERAS[kind]
+        views = labelled_pass_views(kind, VIEW_SET_SIZE, quality_sets.projector(camera),  # type: ignore[arg-type]
+                                    (camera.width_px, camera.height_px), plans, seed=2027,
+                                    yaw_deg=yaw)
+        judged, seconds = quality_sets.timed(views)
+        held = "heading held" if yaw == 0 else f"heading +-{yaw:g} deg"
+        quality_sets.report(f"pass views {kind} 640x512 ({camera.name} optics, example "
+                            f"plants at {quality_sets.PASS_GSD_M * 100:g} cm/px, +-1 m, {held})",
                             judged, seconds)
 
 
