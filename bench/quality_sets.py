@@ -47,11 +47,11 @@ def projector(camera: CameraModel) -> Project:
 
 
 def pass_plans(camera: CameraModel = PRESETS["thermal-640"], gsd_m: float = PASS_GSD_M,
-               ) -> list[PassPlan]:
-    """The example plants planned as `pvswarm plan PLANT --camera thermal-640 --gsd-cm 3`
+               plants: Sequence[str] = PASS_PLANTS) -> list[PassPlan]:
+    """The example `plants` planned as `pvswarm plan PLANT --camera thermal-640 --gsd-cm 3`
     plans them: their tables and every planned capture's pose."""
     out = []
-    for name in PASS_PLANTS:
+    for name in plants:
         plan = plan_coverage(plant_from_geojson(EXAMPLES[name]()), camera,
                              PlanSettings(gsd_m=gsd_m))
         tables = tuple(np.asarray(part.exterior.coords[:-1], np.float64)
