@@ -17,6 +17,16 @@ the tiles that hold structure in colour frames, the 20th in thermal ones (coarse
 energy, in either direction, at least 10 % of the strongest tile's in colour frames, 5 % in
 thermal ones), so a frame blurred over a quarter (a fifth) or more of its area is caught.
 
+Tile borders. E1 is taken from the squared fine derivatives smoothed along their own
+axis (a Gaussian of variance extra²/2), which shares an edge's energy between neighbouring
+tiles exactly as the extra smoothing shares E2's (exact for Gaussian edges). Without it, a
+tile beside an edge lying a pixel or two past its border got the tail of the coarse
+derivative and none of the fine one, and read as blurred: on thermal views shot along
+a plan's passes (nadir, rows parallel to the image's columns, so such an edge runs down
+a whole tile column) that failed clean frames as partial blur, 1.2 % of them with the
+heading held (3.0 % of clean frames with no flight nuisances, 0.7 % at ±0.5°), none now;
+recall on the same views, on the random-pose views and on the real frames is unchanged.
+
 Why the 20th percentile for thermal (with `min_sharpness` 0.44 instead of 0.45 at the 25th):
 on views rendered from generated plants through the 640×512 thermal camera, 19 of the 28
 missed degraded frames (of 1000) were smeared over part of the frame, 9–25 px, and scored
@@ -66,7 +76,10 @@ Known limits: the sharp level depends on content (thin bright lines read above 1
 frame of nothing but soft ground near 0.7), which is why `calibrate` exists; diagonal
 motion is seen through its x/y projections (≈ 0.7 of its length); a box-shaped smear
 longer than the cell pitch of a periodic grid regains a little contrast (scores stop
-falling, but stay far below the thresholds).
+falling, but stay far below the thresholds); motion along the rows on thermal views
+shot along a pass (the flight direction) leaves the module frames' thin lines as pulses
+with sharp ends, so it is seen late: 8 px over the whole frame fails 15 % (tracker) to
+45 % (fixed-tilt) of such views, 12 px 90 % (the same before the tile-border fix).
 """
 
 from __future__ import annotations

@@ -12,7 +12,11 @@ against the real frames in `data/pv-images/`: all pass, and the same frames blur
 frames per kind they give precision/recall 0.97/0.96 (RGB) and 0.98/0.97 (thermal). On
 1000 views of generated plants rendered through 640×512 cameras (`quality.synth.viewset`)
 they reject 0.8 % of the clean RGB frames and 0.2 % of the thermal ones, and catch 96 %
-and 95.6 % of the degraded ones; `python -m bench bench_quality` prints the current figures.
+and 95.6 % of the degraded ones. On views shot where the example plants' coverage plans
+(thermal-640, 3 cm/px) put their captures, ±1 m and the heading held or ±3°, they
+reject none of 260 clean thermal frames (1.2 % before the tile-border fix of
+`quality.sharpness`) and catch 97 %; `python -m bench bench_quality` prints the current
+figures.
 See each field's comment for what a value means.
 """
 
