@@ -320,11 +320,17 @@ def _progress(run: SimRun, op: OperatorLink) -> dict[str, DroneProgress]:
     }
 
 
-def _whole_fleet_agreed(state: MissionState, alive: Iterable[str]) -> bool:
-    """An auction every live drone took part in has agreed: the fleet's first promise. An
-    earlier one that left drones out (peers not yet discovered as the fleet starts) would
-    predict the mission of a smaller fleet."""
-    return any(set(alive) <= set(record.participants) for record in state.auctions())
+def whole_fleet_agreed(state: MissionState, alive: Iterable[str]) -> bool:
+    """Every waypoint still to do is assigned by an auction every live drone took part in:
+    the fleet's first promise. An earlier auction that left drones out (peers not yet
+    discovered as the fleet starts) would predict a smaller fleet's mission, and its record
+    can arrive before its assignments."""
+    fleet = set(alive)
+    whole = {r.auction_id for r in state.auctions() if fleet <= set(r.participants)}
+    if not whole:
+        return False
+    assigned = (state.assignment(w) for w in state.remaining(MAX_ATTEMPTS))
+    return all(a is not None and a.auction_id in whole for a in assigned)
 
 
 async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
@@ -348,7 +354,7 @@ async def _poll(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
         ):
             op.resend_mission()
             last_resend = time.monotonic()
-        if not run.planned_routes and _whole_fleet_agreed(
+        if not run.planned_routes and whole_fleet_agreed(
                 op.kb.state, (d for d, drone in fleet.drones.items() if drone.alive)):
             run.planned_routes = {
                 d: op.kb.state.route_of(d, MAX_ATTEMPTS) for d in fleet.drones
