@@ -61,10 +61,10 @@ that it is a member like the others, and its loss is handled like any member's. 
 holding the StartAuction serves it to others on request, so it survives its initiator.
 
 Termination. A view has at most `plugin.max_rounds()` rounds (M + 1 for `sga`), each closes
-or, after its timeout (`round_timeout_s` and more for larger auctions, nudging every
-`nudge_s`), excludes its silent members; the
-digest wait is bounded the same way; a view can grow at most once per participant; and the
-whole auction fails after `auction_timeout_s`. An empty view fails. Every path ends in
+or, after its timeout (`round_timeout_s` and more for more members and more waypoints,
+nudging every `nudge_s`), excludes its silent members; the digest wait is bounded the same
+way; a view can grow at most once per participant; and the whole auction fails after
+`auction_timeout_s`. An empty view fails. Every path ends in
 AuctionConverged or AuctionEnded. Safety never depends on the failure detector: a wrong
 suspicion excludes a live drone (which then only observes) but cannot split the assignment.
 

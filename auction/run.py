@@ -25,19 +25,30 @@ Phase = Literal["bidding", "agreeing", "agreed", "failed"]
 @dataclass(frozen=True)
 class CoreConfig:
     """Timeouts (seconds) and bounds. A stalled round or digest wait nudges peers every
-    `nudge_s`; after `round_timeout_s`, plus `round_timeout_per_1000_s` per 1000 waypoints
-    (a member computes its bid for that long: plant-scale auctions of 3000 passes take about a
-    second per round on a desktop core, a few on a companion computer), the silent members are
-    excluded; a member unreachable when the auction opened is excluded after `absent_grace_s`
-    unless it shows up; the whole auction fails after `auction_timeout_s`."""
+    `nudge_s`; after `round_timeout_s`, plus `round_timeout_per_member_s` per participant (a
+    round closes on the slowest of its members, and every member handles every other's bid:
+    20 members sharing a starved CPU answer later than 4 do), plus `round_timeout_per_1000_s`
+    per 1000 waypoints (a member computes its bid for that long: plant-scale auctions of 3000
+    passes take about a second per round on a desktop core, a few on a companion computer),
+    the silent members are excluded; a member unreachable when the auction opened is excluded
+    after `absent_grace_s` unless it shows up; the whole auction fails after
+    `auction_timeout_s`."""
 
     nudge_s: float = 1.0
     round_timeout_s: float = 5.0
+    round_timeout_per_member_s: float = 0.25
     round_timeout_per_1000_s: float = 5.0
     absent_grace_s: float = 3.0
     auction_timeout_s: float = 120.0
     max_mismatch_retries: int = 2
     max_pending: int = 10_000
+
+
+def round_timeout(config: CoreConfig, participants: int, waypoints: int) -> float:
+    """How long a round (or the digest wait) of an auction of this size may stall before its
+    silent members are excluded."""
+    return (config.round_timeout_s + config.round_timeout_per_member_s * participants
+            + config.round_timeout_per_1000_s * waypoints / 1000)
 
 
 @dataclass(frozen=True)
@@ -66,8 +77,8 @@ class AuctionRun:
         self._spec_pushed: set[str] = set()
         self.assignment: Assignment | None = None
         self._participant_set = frozenset(spec.participants)
-        self._round_timeout_s = (config.round_timeout_s + config.round_timeout_per_1000_s
-                                 * len(spec.waypoint_ids) / 1000)
+        self._round_timeout_s = round_timeout(config, len(spec.participants),
+                                              len(spec.waypoint_ids))
         self._absent = {p: now for p in spec.participants if p != self_id and p not in reachable}
         self._bids: dict[int, dict[str, Bid]] = {}
         self._digests: dict[str, AuctionDigest] = {}

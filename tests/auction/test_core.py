@@ -158,6 +158,27 @@ def test_a_silent_member_is_excluded_after_the_round_timeout() -> None:
     assert nudges, "a stalled drone asks before it gives up"
 
 
+def test_a_larger_auction_waits_longer_for_a_silent_member() -> None:
+    """12 members: the round timeout is 4 s + 0.5 s per member, so a member mute since its
+    round opened is still waited for after 9 s and excluded by 10.5 s."""
+    config = CoreConfig(round_timeout_s=4.0, round_timeout_per_member_s=0.5,
+                        round_timeout_per_1000_s=0.0, nudge_s=2.0)
+    net, start = fleet(12, 2, config=config, roundtrip=False)
+    net.start("d1", start)
+    net.step_until(bid_queued("d2", "d1", 1))
+    frozen = "d12"
+    net.alive.discard(frozen)  # alive but mute: no loss notice ever comes
+    for key in [k for k in net.links if frozen in k]:
+        net.links[key].clear()
+    stalled_at = net.now
+    net.step_until(lambda n: n.now >= stalled_at + 9.0)
+    run = net.cores["d1"].current
+    assert run is not None and run.active and run.excluded == frozenset()
+    net.run()
+    final = agreed(net)
+    assert final.excluded == ("d12",) and net.now <= stalled_at + 10.5
+
+
 def test_every_wait_ends_an_auction_that_cannot_progress_fails_after_its_timeout() -> None:
     core = AuctionCore("d1", config=CoreConfig(auction_timeout_s=10.0, round_timeout_s=100.0))
     rng = random.Random(2)
