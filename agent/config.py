@@ -12,7 +12,7 @@ import os
 import re
 import stat
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import msgspec
 
@@ -28,6 +28,9 @@ from bounded import (
 )
 from survey.camera import PRESETS, CameraModel, camera_from_mapping, camera_preset
 from swarmlink.config import MIN_SECRET_BYTES, Role, SwarmLinkConfig
+
+if TYPE_CHECKING:
+    from auction.run import CoreConfig
 
 DroneId = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,31}$")]
 Percent = Annotated[float, msgspec.Meta(ge=0.0, le=100.0)]
@@ -138,9 +141,28 @@ class CameraConfig(_Table):
 
 
 class AuctionSettings(_Table):
+    """What is auctioned and by which rule; and how long an auction waits for its members
+    (wall seconds, whatever `time_scale`: a member is slow on a busy CPU, not in simulated
+    time): a round stalls `round_timeout_s` plus `round_timeout_per_member_s` per participant
+    before its silent members are excluded, a participant unreachable at the start gets
+    `absent_grace_s`, and the whole auction fails after `auction_timeout_s`."""
+
     objective: Literal["makespan", "total-distance"] = "makespan"
     scope: Literal["remaining", "orphaned"] = "remaining"
     plugin: str = ""
+    round_timeout_s: Annotated[float, msgspec.Meta(gt=0.0, le=600.0)] = 5.0
+    round_timeout_per_member_s: Annotated[float, msgspec.Meta(ge=0.0, le=60.0)] = 0.25
+    absent_grace_s: Annotated[float, msgspec.Meta(gt=0.0, le=600.0)] = 3.0
+    auction_timeout_s: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 120.0
+
+    def core_config(self) -> CoreConfig:
+        """The auction core's timeouts from this table (the rest at the core's defaults)."""
+        from auction.run import CoreConfig
+
+        return CoreConfig(round_timeout_s=self.round_timeout_s,
+                          round_timeout_per_member_s=self.round_timeout_per_member_s,
+                          absent_grace_s=self.absent_grace_s,
+                          auction_timeout_s=self.auction_timeout_s)
 
 
 class MissionSettings(_Table):
@@ -274,6 +296,10 @@ def _check_semantics(cfg: AgentConfig) -> None:
     if cfg.auction.plugin and cfg.auction.plugin not in PLUGINS:
         raise ConfigError(f"auction.plugin: {cfg.auction.plugin!r} is not one of "
                           f"{', '.join(sorted(PLUGINS))} (or leave it empty: auction.objective)")
+    if cfg.auction.auction_timeout_s <= cfg.auction.round_timeout_s:
+        raise ConfigError(f"auction.auction_timeout_s: {cfg.auction.auction_timeout_s:g} s must "
+                          f"exceed auction.round_timeout_s ({cfg.auction.round_timeout_s:g} s): "
+                          "an auction of more than one round could never finish")
     unknown_kinds = set(cfg.quality) - {"rgb", "thermal"}
     if unknown_kinds:
         raise ConfigError(f"quality: unknown table(s) {clip(sorted(unknown_kinds))}; "

@@ -167,8 +167,8 @@ class Behaviours:
                 config.drone_id, autopilot.telemetry, settings,
                 policy.participant_terms(kb.state, settings))
 
-        self.behaviour = AuctionBehaviour(node.client(), min_epoch=kb.state.max_epoch(),
-                                          my_state=me)
+        self.behaviour = AuctionBehaviour(node.client(), config=config.auction.core_config(),
+                                          min_epoch=kb.state.max_epoch(), my_state=me)
         self.coordinator = Coordinator(
             config=config, kb=kb, sync=self.sync, behaviour=self.behaviour, fleet=self.fleet,
             self_state=me, on_stranded=self._on_stranded,

@@ -46,6 +46,10 @@ def test_minimal_config_loads_with_defaults_and_resolved_paths(tmp_path: Path) -
         ('[mission]\npartition_policy = "yolo"', "mission.partition_policy"),
         ('[auction]\nplugin = "cbba"', "auction.plugin"),
         ('[auction]\nobjective = "fastest"', "auction.objective"),
+        ("[auction]\nround_timeout_s = 0.0", "auction.round_timeout_s"),
+        ("[auction]\nround_timeout_per_member_s = -1.0", "auction.round_timeout_per_member_s"),
+        ("[auction]\nround_timeout_s = 30.0\nauction_timeout_s = 20.0",
+         "auction.auction_timeout_s"),
         ('[camera]\npreset = "thermal-9000"', "camera.preset"),
         ('[camera]\npreset = "thermal-640"\nfocal_mm = 13.0', "camera.focal_mm"),
         ("[camera]\nfocal_mm = 13.0\npixel_pitch_um = 12.0", "camera.width_px"),
@@ -57,6 +61,14 @@ def test_minimal_config_loads_with_defaults_and_resolved_paths(tmp_path: Path) -
 def test_mistakes_are_named_by_key(tmp_path: Path, extra: str, message: str) -> None:
     with pytest.raises(ConfigError, match=message.replace(".", r"\.")):
         load_config(write(tmp_path, MINIMAL + extra))
+
+
+def test_the_auction_timeouts_reach_the_auction_core(tmp_path: Path) -> None:
+    cfg = load_config(write(tmp_path, MINIMAL + "[auction]\nround_timeout_s = 8.0\n"
+                            "round_timeout_per_member_s = 0.5\nabsent_grace_s = 4.0\n"))
+    core = cfg.auction.core_config()
+    assert (core.round_timeout_s, core.round_timeout_per_member_s, core.absent_grace_s,
+            core.auction_timeout_s) == (8.0, 0.5, 4.0, 120.0)
 
 
 def test_missing_required_key_is_named(tmp_path: Path) -> None:
