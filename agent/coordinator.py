@@ -8,7 +8,8 @@ the swarm link's membership (a peer lost or joined, its grace over). They are co
 a short settle time, and judged once every auction already agreed is recorded, so only work
 that still needs an owner is auctioned. Every drone that notices a fleet event starts an
 auction with the same epoch (one more than the highest it knows), so the auction layer
-collapses the starts into one.
+collapses the starts into one. A drone asks for auctions no more often than
+`agent.pacing.AuctionPacer` allows (the first at once, then spaced, twice as far each time).
 
 How an agreed auction reaches the executor (the one path, every step owned):
   AuctionBehaviour emits AuctionConverged -> `_on_auction_event` puts the Assignment on the
@@ -39,6 +40,7 @@ from agent.config import AgentConfig
 from agent.fleet import FleetView
 from agent.kb.facts import Facts, FailureFact, agreed_facts
 from agent.kb.store import KnowledgeBase
+from agent.pacing import AuctionPacer
 from agent.policy import AgreedAuction, Decision, PolicySettings, Stranded, Trigger
 from agent.sorties import auction_terms
 from agent.sync import MissionSync
@@ -91,6 +93,7 @@ class Coordinator:
         self._auction_done = asyncio.Event()
         self._timers: list[asyncio.TimerHandle] = []
         self._born = clock()
+        self.pacer = AuctionPacer()
         self._log = log.bind(drone_id=self.drone_id)
         behaviour.subscribe(self._on_auction_event)
         fleet.on_membership(self._on_membership)
@@ -165,6 +168,13 @@ class Coordinator:
                                      self.auctions_seen)
             self._log.info("triggers_checked", triggers=[t.reason for t in triggers],
                            needed=[t.reason for t in decision.needed])
+            wait = self.pacer.wait_s(self.clock()) if decision.auction is not None else 0.0
+            if wait > 0:  # judged again, with whatever arrives meanwhile, after the spacing
+                self._log.info("auction_paced", wait_s=round(wait, 2), reason=decision.reason)
+                self._triggers[:0] = triggers
+                await asyncio.sleep(wait)
+                self._wake.set()
+                continue
             await self._act(decision)
 
     async def _periodic_check(self) -> None:
@@ -225,6 +235,7 @@ class Coordinator:
         return max(self.kb.state.max_epoch(), self._epoch_floor) + 1
 
     async def _auction(self, reason: str, plan: ReauctionPlan) -> None:
+        self.pacer.started(self.clock())
         self._log.info("auction_requested", reason=reason, waypoints=len(plan.waypoints),
                        participants=[p.id for p in plan.participants], scope=plan.scope)
         try:
