@@ -39,7 +39,7 @@ from mavlink_sim.params import ParamProtocol, ParamStore
 from mavlink_sim.payload import PayloadCommands
 from mavlink_sim.rotation import from_euler, multiply
 from mavlink_sim.snapshot import vehicle_state
-from mavlink_sim.streams import PROFILES, StreamSchedule, Ticker, wall_rate
+from mavlink_sim.streams import PROFILES, StreamSchedule, Ticker, profile_rates, wall_rate
 from mavlink_sim.telemetry import Now, Telemetry
 from mavlink_sim.trigger import CameraTrigger
 from mavlink_sim.vehicle import Home, Vehicle, VehicleConfig
@@ -57,10 +57,11 @@ GIMBAL_STATUS_HZ = 1.0
 def send_rate_hz(profile: str, speedup: float, *, gimbal: bool = True) -> float:
     """Datagrams per second one vehicle sends while hovering: the autopilot's streams, the
     camera's heartbeat and, with a gimbal, its status, heartbeat and attitude."""
-    rates = [*PROFILES[profile].values(), HEARTBEAT_HZ]
+    rates = [HEARTBEAT_HZ]
     if gimbal:
         rates += [GIMBAL_STATUS_HZ, HEARTBEAT_HZ, GIMBAL_ATTITUDE_HZ]
-    return sum(wall_rate(hz, speedup) for hz in rates)
+    return (sum(profile_rates(PROFILES[profile], speedup))
+            + sum(wall_rate(hz, speedup) for hz in rates))
 
 
 class Autopilot:

@@ -28,7 +28,7 @@ from mavlink_sim.control import ControlServer
 from mavlink_sim.endpoint import LOOPBACK, VehicleEndpoint
 from mavlink_sim.faults import FaultSpec, parse_fault
 from mavlink_sim.params import ParamStore
-from mavlink_sim.streams import PROFILES, wall_rate
+from mavlink_sim.streams import PROFILES, profile_rates
 from mavlink_sim.vehicle import Home, VehicleConfig
 from survey.camera import CameraModel, camera_preset
 
@@ -216,9 +216,7 @@ class StubFleet:
 
     async def _tick_forever(self) -> None:
         loop = asyncio.get_running_loop()
-        fastest = max(
-            wall_rate(hz, self.config.speedup) for hz in PROFILES[self.config.profile].values()
-        )
+        fastest = max(profile_rates(PROFILES[self.config.profile], self.config.speedup))
         period = 1.0 / min(MAX_TICK_HZ, max(MIN_TICK_HZ, fastest))
         next_at = loop.time()
         while True:

@@ -7,8 +7,9 @@ CPU budget is wall time too, so time acceleration must not multiply a 100 Hz str
 
 With `--speedup X` the slow streams (<= 20 Hz) are sent X times more often, up to 20 Hz,
 so that per *simulated* second the ground still sees mode changes, landed state, battery
-and mission progress about as often as from a real PX4; the fast ones keep their rate (each
-message then spans X times more simulated motion). SET_MESSAGE_INTERVAL replaces a stream's
+and mission progress about as often as from a real PX4; the fast ones (PX4 sends them above
+20 Hz: `FAST_STREAMS`, also where the light profile sends them at 10 Hz) keep their rate
+(each message then spans X times more simulated motion). SET_MESSAGE_INTERVAL replaces a stream's
 base rate (the same speedup rule then applies); -1 stops it, 0 restores PX4's default.
 """
 
@@ -38,19 +39,32 @@ PX4_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
 }
 
-# A lighter profile for many vehicles on a small machine: the same streams, fast ones at 10 Hz.
+# A lighter profile for many vehicles on a small machine: the same streams, fast ones at 10 Hz
+# (they stay fast: a speed-up does not send them more often).
 LIGHT_RATES_HZ: dict[int, float] = {
     msg_id: min(rate, 10.0) for msg_id, rate in PX4_RATES_HZ.items()
 }
 
 PROFILES = {"px4": PX4_RATES_HZ, "light": LIGHT_RATES_HZ}
 
+FAST_STREAMS = frozenset(m for m, rate in PX4_RATES_HZ.items() if rate > SLOW_STREAM_CAP_HZ)
+"""Streams PX4 sends faster than the slow-stream cap: their rate never follows the speed-up,
+whatever a profile or SET_MESSAGE_INTERVAL makes it."""
 
-def wall_rate(base_hz: float, speedup: float) -> float:
-    """The wall-clock rate a stream of PX4 rate `base_hz` is sent at under `speedup`."""
+
+def wall_rate(base_hz: float, speedup: float, *, fast: bool = False) -> float:
+    """The wall-clock rate a stream of base rate `base_hz` is sent at under `speedup` (a
+    `fast` stream, one of FAST_STREAMS, keeps its base rate)."""
     if base_hz <= 0.0:
         return 0.0
+    if fast:
+        return base_hz
     return min(base_hz * max(speedup, 1.0), max(base_hz, SLOW_STREAM_CAP_HZ))
+
+
+def profile_rates(profile: dict[int, float], speedup: float) -> list[float]:
+    """The wall rates a profile's streams are sent at under `speedup`."""
+    return [wall_rate(hz, speedup, fast=m in FAST_STREAMS) for m, hz in profile.items()]
 
 
 class StreamSchedule:
@@ -67,7 +81,8 @@ class StreamSchedule:
         for msg_id, next_at in self._next.items():
             if now >= next_at:
                 out.append(msg_id)
-                period = 1.0 / wall_rate(self.base[msg_id], self.speedup)
+                period = 1.0 / wall_rate(self.base[msg_id], self.speedup,
+                                         fast=msg_id in FAST_STREAMS)
                 # Keep the phase, but never try to catch up on a backlog after a stall.
                 self._next[msg_id] = max(next_at + period, now)
         return out

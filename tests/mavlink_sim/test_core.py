@@ -7,6 +7,7 @@ import math
 import pytest
 
 from mavlink_sim import geo
+from mavlink_sim.autopilot import send_rate_hz
 from mavlink_sim.battery import Battery, ChargeState, Thresholds, cell_ocv
 from mavlink_sim.dialect import mavlink as M
 from mavlink_sim.faults import FaultSpec, parse_fault
@@ -229,9 +230,18 @@ def test_link_loss_drops_traffic_both_ways_for_wall_seconds_only():
     assert sim.run(0.2)  # back after two link seconds (40 simulated ones)
 
 
-def test_the_nominal_send_rate_is_what_a_hovering_vehicle_sends():
-    from mavlink_sim.autopilot import send_rate_hz
+def test_the_light_profile_keeps_its_fast_streams_at_10_hz_under_a_speed_up():
+    sim = Sim(speedup=2.0, profile="light")
+    sim.run(1.0, step=0.01)
+    sent = sim.run(4.0, step=0.01)
+    per_s = {name: sum(m.get_type() == name for m in sent) / 4.0
+             for name in ("GLOBAL_POSITION_INT", "ATTITUDE_QUATERNION", "SYS_STATUS")}
+    assert per_s == pytest.approx({"GLOBAL_POSITION_INT": 10.0, "ATTITUDE_QUATERNION": 10.0,
+                                   "SYS_STATUS": 10.0}, abs=0.5)  # 5 Hz, twice as often
+    assert len(sent) / 4.0 == pytest.approx(send_rate_hz("light", 2.0), rel=0.05)
 
+
+def test_the_nominal_send_rate_is_what_a_hovering_vehicle_sends():
     for speedup in (1.0, 20.0):
         sim = Sim(speedup=speedup)
         sim.run(1.0, step=0.01)  # ticks at 100 Hz, as the runner does for PX4's rates
