@@ -24,17 +24,19 @@ Phase = Literal["bidding", "agreeing", "agreed", "failed"]
 
 @dataclass(frozen=True)
 class CoreConfig:
-    """Timeouts (seconds) and bounds. A stalled round or digest wait nudges peers every
-    `nudge_s`; after `round_timeout_s`, plus `round_timeout_per_member_s` per participant (a
-    round closes on the slowest of its members, and every member handles every other's bid:
-    20 members sharing a starved CPU answer later than 4 do), plus `round_timeout_per_1000_s`
-    per 1000 waypoints (a member computes its bid for that long: plant-scale auctions of 3000
-    passes take about a second per round on a desktop core, a few on a companion computer),
-    the silent members are excluded; a member unreachable when the auction opened is excluded
+    """Timeouts (seconds) and bounds. A stalled round or digest wait nudges peers after
+    `nudge_s`, then twice as long each time up to `nudge_backoff_max` times it; after
+    `round_timeout_s`, plus `round_timeout_per_member_s` per participant (a round closes on
+    the slowest of its members, and every member handles every other's bid: 20 members
+    sharing a starved CPU answer later than 4 do), plus `round_timeout_per_1000_s` per 1000
+    waypoints (a member computes its bid for that long: plant-scale auctions of 3000 passes
+    take about a second per round on a desktop core, a few on a companion computer), the
+    silent members are excluded; a member unreachable when the auction opened is excluded
     after `absent_grace_s` unless it shows up; the whole auction fails after
     `auction_timeout_s`."""
 
     nudge_s: float = 1.0
+    nudge_backoff_max: float = 4.0
     round_timeout_s: float = 5.0
     round_timeout_per_member_s: float = 0.25
     round_timeout_per_1000_s: float = 5.0
@@ -86,6 +88,7 @@ class AuctionRun:
         self._round_open = False
         self._stage_since = now
         self._last_nudge = now
+        self._nudges = 0
         self._excluded_wire: list[str] = []
         self._plugin: AuctionPlugin | None = None
         self.log = structlog.get_logger("auction").bind(drone_id=self_id, auction_id=str(self.id))
@@ -125,7 +128,7 @@ class AuctionRun:
         c = self.config
         times = [self.started_at + c.auction_timeout_s]
         if self._waiting():
-            times.append(max(self._last_nudge, self._stage_since) + c.nudge_s)
+            times.append(max(self._last_nudge, self._stage_since) + self._nudge_gap())
             if self.is_member:
                 times.append(self._stage_since + self._round_timeout_s)
         if self.is_member:
@@ -147,6 +150,7 @@ class AuctionRun:
         self._bids, self._digests = {}, {}
         self._round, self._round_open = 0, False
         self._stage_since = self._last_nudge = now
+        self._nudges = 0
         self.assignment = None
         if not self.members:
             return self._fail("no members left", now)
@@ -195,6 +199,7 @@ class AuctionRun:
             self._round += 1
             self._round_open = False
             self._stage_since = self._last_nudge = now
+        self._nudges = 0
         return out
 
     def _make_bid(self, choice: BidChoice) -> Bid:
@@ -228,6 +233,7 @@ class AuctionRun:
         )
         self.phase = "agreeing"
         self._stage_since = self._last_nudge = now
+        self._nudges = 0
         out: list[RunOutput] = []
         if self.is_member:
             mine = AuctionDigest(auction=self.id, spec=self.spec.hash, excluded=self._excluded_wire,
@@ -378,10 +384,18 @@ class AuctionRun:
                 self.log.warning("auction_members_silent", suspects=sorted(suspects),
                                  phase=self.phase, round=self._round)
                 return self._enter_view(self.excluded | suspects, now)
-        if waiting and now >= max(self._last_nudge, self._stage_since) + c.nudge_s:
+        if waiting and now >= max(self._last_nudge, self._stage_since) + self._nudge_gap():
             self._last_nudge = now
+            self._nudges += 1
             return self._nudge(waiting)
         return []
+
+    def _nudge_gap(self) -> float:
+        """Seconds from the last nudge (or the stage's start) to the next: `nudge_s`, doubling
+        with each nudge of the stage up to `nudge_backoff_max` times it. Under load the
+        answers are late, not lost, and every nudge is a broadcast plus a StartAuction for
+        each silent member: 20 members nudging each other every second flooded the link."""
+        return self.config.nudge_s * min(2.0 ** self._nudges, self.config.nudge_backoff_max)
 
     def _nudge(self, waiting: set[str]) -> list[RunOutput]:
         """Ask everyone for what is missing (any peer may hold and relay it); give this

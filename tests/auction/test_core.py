@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import random
 
 import pytest
@@ -98,7 +99,7 @@ def test_a_participant_that_missed_the_start_asks_a_peer_for_it() -> None:
 def test_a_member_cut_off_for_a_while_is_pushed_the_start_once_and_still_takes_part() -> None:
     """The StartAuction may carry a plant's passes: stalled peers push it to a silent member
     once, not at every nudge; the member asks for it when their notes reach it."""
-    net, start = fleet(3, 10, config=CoreConfig(nudge_s=0.5))
+    net, start = fleet(3, 10, config=CoreConfig(nudge_s=0.5, nudge_backoff_max=1.0))
     net.start("d1", start)
     blackout_s = 3.0
 
@@ -116,6 +117,23 @@ def test_a_member_cut_off_for_a_while_is_pushed_the_start_once_and_still_takes_p
         nudges = [t for t, o in net.logs[src].outputs if t < blackout_s and isinstance(o, Send)
                   and isinstance(o.message, AuctionQuery) and o.to is None]
         assert len(nudges) >= 3 and len(pushed) <= 1, (src, pushed, nudges)
+
+
+def test_a_stalled_drone_nudges_after_1_2_4_4_s() -> None:
+    config = CoreConfig(nudge_s=1.0, nudge_backoff_max=4.0, round_timeout_s=30.0,
+                        round_timeout_per_member_s=0.0)
+    net, start = fleet(3, 4, config=config)
+    net.start("d1", start)
+    frozen = "d3"
+    net.alive.discard(frozen)  # alive but mute
+    for key in [k for k in net.links if frozen in k]:
+        net.links[key].clear()
+    net.run()
+    assert agreed(net).excluded == ("d3",)
+    nudges = [t for t, o in net.logs["d1"].outputs
+              if isinstance(o, Send) and isinstance(o.message, AuctionQuery) and o.to is None]
+    gaps = [round(b - a, 2) for a, b in itertools.pairwise(nudges)]
+    assert gaps[:4] == [2.0, 4.0, 4.0, 4.0]
 
 
 def test_a_late_joiner_is_sent_the_auction_and_takes_part() -> None:
