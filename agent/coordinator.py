@@ -8,7 +8,9 @@ the swarm link's membership (a peer lost or joined, its grace over). They are co
 a short settle time, and judged once every auction already agreed is recorded, so only work
 that still needs an owner is auctioned. Every drone that notices a fleet event starts an
 auction with the same epoch (one more than the highest it knows), so the auction layer
-collapses the starts into one. A drone asks for auctions no more often than
+collapses the starts into one. Drones judge an event in the order of their ids, a
+little apart, so the first's auction is usually under way when the others look, and they
+join it (`agent.pacing.stagger_s`); a drone asks for auctions no more often than
 `agent.pacing.AuctionPacer` allows (the first at once, then spaced, twice as far each time).
 
 How an agreed auction reaches the executor (the one path, every step owned):
@@ -40,7 +42,7 @@ from agent.config import AgentConfig
 from agent.fleet import FleetView
 from agent.kb.facts import Facts, FailureFact, agreed_facts
 from agent.kb.store import KnowledgeBase
-from agent.pacing import AuctionPacer
+from agent.pacing import AuctionPacer, stagger_s
 from agent.policy import AgreedAuction, Decision, PolicySettings, Stranded, Trigger
 from agent.sorties import auction_terms
 from agent.sync import MissionSync
@@ -160,7 +162,7 @@ class Coordinator:
                 await self._periodic_check()
                 continue
             joining = any(t.joined for t in self._triggers)
-            await asyncio.sleep(JOIN_SETTLE_S if joining else SETTLE_S)
+            await asyncio.sleep((JOIN_SETTLE_S if joining else SETTLE_S) + self._stagger_s())
             await self._startup_settled()
             await self._join_running_auction()
             triggers, self._triggers = self._triggers, []
@@ -186,6 +188,9 @@ class Coordinator:
         periodic = policy.periodic_trigger(state, snapshot, self.settings, self.clock())
         if periodic is not None:
             self._add(periodic)
+
+    def _stagger_s(self) -> float:
+        return stagger_s(self.drone_id, self.fleet.alive())
 
     async def _startup_settled(self) -> None:
         """A freshly started agent waits for liveliness history before judging who is gone."""

@@ -16,7 +16,25 @@ lost, a capture rejected) is not delayed.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+
+from auction.model import sort_drones
+
+STAGGER_S = 0.25  # the n-th drone by id judges an event this much later than the first ...
+STAGGER_MAX_S = 5.0  # ... up to this
+
+
+def stagger_s(drone_id: str, peers: Iterable[str], step_s: float = STAGGER_S,
+              max_s: float = STAGGER_MAX_S) -> float:
+    """How much later than the lowest drone this one judges an event all of them see (a
+    mission arriving, a peer lost): its rank by id among itself and its reachable peers
+    times `step_s`, at most `max_s`. The lowest one usually starts the auction and the others
+    find it under way and join it, instead of all N starting one of their own at once (N
+    StartAuctions, each adopted and bid on by every drone it reaches before the winner: a
+    storm that starved a 20-drone fleet sharing two cores)."""
+    order = sort_drones({drone_id, *peers})
+    return min(order.index(drone_id) * step_s, max_s)
 
 
 @dataclass

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from agent.pacing import AuctionPacer
+from agent.pacing import AuctionPacer, stagger_s
 
 
 def asked(pacer: AuctionPacer, at: list[float], until: float) -> list[float]:
@@ -38,3 +38,11 @@ def test_a_quiet_spell_resets_the_spacing() -> None:
     assert pacer.wait_s(66.0) == 0.0
     pacer.started(66.0)
     assert pacer.wait_s(67.0) == pytest.approx(1.0)
+
+
+def test_drones_judge_a_fleet_event_in_the_order_of_their_ids_a_little_apart() -> None:
+    fleet = [str(i) for i in range(1, 31)]
+    delays = {d: stagger_s(d, set(fleet) - {d}) for d in fleet}
+    assert delays["1"] == 0.0 and delays["2"] == 0.25 and delays["10"] == 2.25
+    assert delays["30"] == 5.0  # capped
+    assert stagger_s("7", {"8", "9"}) == 0.0  # the lowest of those it can reach goes first
