@@ -34,6 +34,7 @@ PIPE_CHUNK = 65536
 LEASE_MS = 1000
 LARGE_FLEET_ABOVE = 8
 LARGE_FLEET_LEASE_MS = 10_000
+LARGE_FLEET_ROUND_TIMEOUT_S = 15.0
 PVSWARM = [sys.executable, "-m", "pvswarm", "--log-format", "json"]
 
 
@@ -145,6 +146,16 @@ class FleetOptions:
         machine's cores with more processes (a drone starved of CPU for its lease is lost)."""
         return LEASE_MS if self.drones <= LARGE_FLEET_ABOVE else LARGE_FLEET_LEASE_MS
 
+    @property
+    def auction_toml(self) -> str:
+        """`[auction]` lines beyond the agents' settings: a large fleet's rounds wait longer
+        than its lease (15 s plus 0.25 s a member), so a member starved that long is lost
+        by its lease first, and one only slow is not excluded: every drone merges the others'
+        exclusions, so on a saturated machine quick suspicions emptied whole auctions."""
+        if self.drones <= LARGE_FLEET_ABOVE:
+            return ""
+        return f"round_timeout_s = {LARGE_FLEET_ROUND_TIMEOUT_S}\n"
+
 
 class SimFleet:
     """Starts, kills and restarts the drones' processes; `async with` stops them all."""
@@ -213,7 +224,7 @@ lease_ms = {o.lease_ms}
 scope = "{a.scope}"
 plugin = "{a.plugin}"
 objective = "{a.objective}"
-
+{o.auction_toml}
 [mission]
 partition_policy = "{a.partition_policy}"
 partition_grace_s = {a.partition_grace_s}
