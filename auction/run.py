@@ -77,6 +77,7 @@ class AuctionRun:
         self.members: tuple[str, ...] = spec.participants
         self.heard_from: set[str] = set()
         self._spec_pushed: set[str] = set()
+        self._relayed: set[tuple[str, str, int, tuple[str, ...]]] = set()
         self.assignment: Assignment | None = None
         self._participant_set = frozenset(spec.participants)
         self._round_timeout_s = round_timeout(config, len(spec.participants),
@@ -343,8 +344,22 @@ class AuctionRun:
             out += [Send(self._digests[m], to) for m in msg.missing if m in self._digests]
         else:
             slot = self._bids.get(msg.round, {})
-            out += [Send(slot[m], to) for m in msg.missing if m in slot]
+            out += [Send(slot[m], to) for m in msg.missing
+                    if m in slot and self._relay_once(sender, slot[m])]
         return out
+
+    def _relay_once(self, asker: str, bid: Bid) -> bool:
+        """Whether to send `bid` to `asker` now: this drone's own bid at every ask, a peer's
+        bid once per asker (the link is reliable: a relayed bid arrives, late at worst). Every
+        member answered every query with every bid it held, again at each nudge: 20 members
+        sent 7 000 bids where an auction needs 20 a round."""
+        if bid.bidder == self.self_id:
+            return True
+        key = (asker, bid.bidder, bid.round, tuple(bid.excluded))
+        if key in self._relayed:
+            return False
+        self._relayed.add(key)
+        return True
 
     def _note(self) -> AuctionQuery:
         """A query carrying this drone's view and position: a peer behind merges into it."""

@@ -136,6 +136,30 @@ def test_a_stalled_drone_nudges_after_1_2_4_4_s() -> None:
     assert gaps[:4] == [2.0, 4.0, 4.0, 4.0]
 
 
+def test_a_peer_s_bid_is_relayed_to_an_asker_once_a_drone_s_own_at_every_ask() -> None:
+    rng = random.Random(1)
+    wps, parts = waypoints(rng, 4), drones(rng, 3, spread=True)
+    cores = {p.id: AuctionCore(p.id) for p in parts}
+    for me, core in cores.items():
+        for other in cores:
+            if other != me:
+                core.handle(PeerJoined(0.0, other))
+    opened = cores["d1"].handle(StartLocal(0.0, wps, parts, reason="t", plugin="sga"))
+    start = next(o.message for o in opened if isinstance(o, Send)
+                 and isinstance(o.message, StartAuction))
+    bid3 = next(o.message for o in cores["d3"].handle(Received(0.0, start, "d1"))
+                if isinstance(o, Send) and isinstance(o.message, Bid))
+    cores["d2"].handle(Received(0.0, start, "d1"))
+    cores["d2"].handle(Received(0.0, bid3, "d3"))  # d2 holds its own and d3's, not d1's
+    ask = AuctionQuery(auction=start.auction, spec=start.spec_hash(), round=0,
+                       missing=["d2", "d3"])
+    first = cores["d2"].handle(Received(1.0, ask, "d1"))
+    again = cores["d2"].handle(Received(2.0, ask, "d1"))
+    bidders = [[o.message.bidder for o in out if isinstance(o, Send)
+                and isinstance(o.message, Bid)] for out in (first, again)]
+    assert bidders == [["d2", "d3"], ["d2"]]
+
+
 def test_a_late_joiner_is_sent_the_auction_and_takes_part() -> None:
     rng = random.Random(4)
     wps, parts = waypoints(rng, 12), drones(rng, 3, spread=True)
