@@ -105,10 +105,7 @@ class Coordinator:
 
     def trigger(self, reason: str, *, joined: str | None = None,
                 rejected: str | None = None) -> None:
-        now = self.clock()
-        away = self.fleet.away_s(joined) if joined is not None else None
-        self._add(Trigger(reason, now, joined, None if away is None else now - away,
-                          rejected=rejected))
+        self._add(Trigger(reason, self.clock(), joined, rejected))
 
     def back_from_swap(self, early: bool) -> None:
         """This drone has a fresh battery: re-auction if its plan no longer holds (`early`:
@@ -269,7 +266,7 @@ class Coordinator:
             aid = event.assignment.auction_id
             self._epoch_floor = max(self._epoch_floor, aid.epoch)
             started = self._started_at.get(aid, self.clock())
-            self.auctions_seen.append(AgreedAuction(started, event.assignment, self.clock()))
+            self.auctions_seen.append(AgreedAuction(started, event.assignment))
             self._agreed.put_nowait(event.assignment)
         elif isinstance(event, AuctionEnded):
             if event.status == "failed":

@@ -23,7 +23,6 @@ class PeerRecord:
     alive: bool
     since: float
     status: DroneStatus | None = None
-    lost_at: float | None = None  # when it was last lost (kept once it is back)
 
 
 class FleetView:
@@ -51,15 +50,6 @@ class FleetView:
 
     def alive(self) -> set[str]:
         return {p for p in self.client.peers}
-
-    def away_s(self, peer: str) -> float | None:
-        """Seconds since this view last saw `peer` lost (None: never; for a peer that just
-        joined, how long it was away and since)."""
-        record = self.peers.get(peer)
-        if record is None or record.lost_at is None:
-            return None
-        return self.clock() - record.lost_at
-
     def snapshot(self, me: Participant | None, uptime_s: float) -> FleetSnapshot:
         """The view now, with this drone as `me` (None while it cannot fly)."""
         now = self.clock()
@@ -79,8 +69,6 @@ class FleetView:
         alive = event.kind == "joined"
         record = self.peers.setdefault(event.peer, PeerRecord(event.peer, alive, self.clock()))
         record.alive, record.since = alive, self.clock()
-        if not alive:
-            record.lost_at = record.since
         self._log.info("peer_joined" if alive else "peer_lost", peer=event.peer)
         for listener in self._listeners:
             listener(event)

@@ -18,10 +18,8 @@ Rules:
 - A trigger still needs an auction if its cause is not settled yet: a join the fleet has not
   auctioned with the joiner since (asked to take part counts, even if the auction went on
   without it for silence), a rejected capture not re-auctioned since, any other event only
-  while orphans exist. A peer back after an absence in which nothing was agreed (a flap of
-  the link, shorter than the grace) is no join: it holds what it held. Rejections only: the
-  rejected work goes to drones other than the ones that failed it (unless nobody else is
-  left), the rest of the routes stay.
+  while orphans exist. Rejections only: the rejected work goes to drones other than the ones
+  that failed it (unless nobody else is left), the rest of the routes stay.
 - Sorties (`swap_time_s` > 0: batteries are swapped on the ground): a drone's range is not one
   battery, so a participant states a range no route reaches (`SORTIE_RANGE_S`) and the
   executor cuts its route into sorties (`agent.sorties`). A drone landing for a swap keeps
@@ -110,9 +108,6 @@ class Trigger:
     reason: str
     raised_at: float
     joined: str | None = None
-    lost_at: float | None = None
-    """For a peer that joined: when this drone had seen it lost (None: never, a first
-    sight), on the same clock."""
     rejected: str | None = None
     swapped: str | None = None
     """A drone back from a battery swap; `rebalance`: its plan no longer holds."""
@@ -121,16 +116,10 @@ class Trigger:
 
 @dataclass(frozen=True)
 class AgreedAuction:
-    """An auction this drone saw agreed, when it (or this drone's part in it) started and
-    when it agreed (None: not known, taken as its start)."""
+    """An auction this drone saw agreed, and when it (or this drone's part in it) started."""
 
     started_at: float
     assignment: Assignment
-    agreed_at: float | None = None
-
-    @property
-    def settled_at(self) -> float:
-        return self.started_at if self.agreed_at is None else self.agreed_at
 
 
 @dataclass(frozen=True)
@@ -324,9 +313,8 @@ def still_needed(trigger: Trigger, state: MissionState, fleet: FleetSnapshot,
     if not remaining:
         return False
     if trigger.joined is not None:
-        return (trigger.joined in active_drones(state, fleet, settings)
-                and not back_unchanged(trigger, agreed)
-                and not _covered_since(agreed, trigger.raised_at, member=trigger.joined))
+        return trigger.joined in active_drones(state, fleet, settings) and not _covered_since(
+            agreed, trigger.raised_at, member=trigger.joined)
     if trigger.rejected is not None:
         return trigger.rejected in remaining and not _covered_since(
             agreed, trigger.raised_at, work=trigger.rejected)
@@ -334,15 +322,6 @@ def still_needed(trigger: Trigger, state: MissionState, fleet: FleetSnapshot,
         return trigger.swapped in active_drones(state, fleet, settings) and not _covered_since(
             agreed, trigger.raised_at, member=trigger.swapped)
     return bool(orphans(state, fleet, settings))
-
-
-def back_unchanged(trigger: Trigger, agreed: Iterable[AgreedAuction]) -> bool:
-    """A peer back after a short absence in which this drone agreed no auction: nothing was
-    planned without it, it still holds what it held (its route, or none), so its return
-    needs no auction. (A 20-drone fleet on a starved CPU lost and found peers many times a
-    minute, and every return re-planned every route.)"""
-    lost_at = trigger.lost_at
-    return lost_at is not None and all(a.settled_at < lost_at for a in agreed)
 
 
 def _covered_since(agreed: Iterable[AgreedAuction], since: float, *, member: str | None = None,

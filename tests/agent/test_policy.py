@@ -156,28 +156,11 @@ def test_work_nobody_can_take_is_stranded_with_why_and_what_would_unblock_it() -
     assert policy.decide(state, snapshot, settings_for("3", on_stranded="fail"), []).give_up == ()
 
 
-def agreed_at(started: float, members: tuple[str, ...], excluded: tuple[str, ...] = (),
-              agreed: float | None = None) -> policy.AgreedAuction:
+def agreed_at(started: float, members: tuple[str, ...], excluded: tuple[str, ...] = ()
+              ) -> policy.AgreedAuction:
     return policy.AgreedAuction(started, Assignment(
         AuctionId(2, members[0], 2), {m: () for m in members}, (), members, excluded, "d", 1,
-        "t"), agreed)
-
-
-def test_a_peer_back_after_an_absence_in_which_nothing_was_agreed_needs_no_auction() -> None:
-    state = first_auction(["1", "2", "3"])
-    fleet = FleetSnapshot(me_at("1"), frozenset({"2", "3"}))
-    back = Trigger("peer 3 joined", 20.0, joined="3", lost_at=15.0)
-    first_seen = Trigger("peer 3 joined", 20.0, joined="3")
-    before = [agreed_at(1.0, ("1", "2", "3"), agreed=2.0)]
-    assert not policy.still_needed(back, state, fleet, settings_for("1"), before)
-    assert policy.decide(state, fleet, settings_for("1"), [back], before).auction is None
-    assert policy.still_needed(first_seen, state, fleet, settings_for("1"), before)
-    # an auction agreed while it was away (started before it was lost) planned without it
-    during = [agreed_at(14.0, ("1", "2"), agreed=16.0)]
-    assert policy.still_needed(back, state, fleet, settings_for("1"), during)
-    decision = policy.decide(state, fleet, settings_for("1"), [back], during)
-    assert decision.auction is not None
-    assert "3" in [p.id for p in decision.auction.participants]
+        "t"))
 
 
 def test_a_join_is_settled_by_an_auction_that_asked_the_joiner_even_if_it_went_on_without_it(
@@ -185,9 +168,9 @@ def test_a_join_is_settled_by_an_auction_that_asked_the_joiner_even_if_it_went_o
     state = first_auction(["1", "2", "3"])
     fleet = FleetSnapshot(me_at("1"), frozenset({"2", "3"}))
     joined_3 = Trigger("peer 3 joined", 20.0, joined="3")
-    silent = [agreed_at(21.0, ("1", "2"), excluded=("3",), agreed=30.0)]
+    silent = [agreed_at(21.0, ("1", "2"), excluded=("3",))]
     assert not policy.still_needed(joined_3, state, fleet, settings_for("1"), silent)
-    older = [agreed_at(19.0, ("1", "2"), excluded=("3",), agreed=30.0)]
+    older = [agreed_at(19.0, ("1", "2"), excluded=("3",))]
     assert policy.still_needed(joined_3, state, fleet, settings_for("1"), older)
 
 
