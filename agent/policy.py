@@ -16,10 +16,9 @@ Rules:
   among the active drones; with no active drone (or none whose position is known) they are
   stranded: reported at once, never re-tried in a loop, and taken up when a drone joins.
 - A trigger still needs an auction if its cause is not settled yet: a join the fleet has not
-  auctioned with the joiner since (asked to take part counts, even if the auction went on
-  without it for silence), a rejected capture not re-auctioned since, any other event only
-  while orphans exist. Rejections only: the rejected work goes to drones other than the ones
-  that failed it (unless nobody else is left), the rest of the routes stay.
+  auctioned with the joiner since, a rejected capture not re-auctioned since, any other event
+  only while orphans exist. Rejections only: the rejected work goes to drones other than the
+  ones that failed it (unless nobody else is left), the rest of the routes stay.
 - Sorties (`swap_time_s` > 0: batteries are swapped on the ground): a drone's range is not one
   battery, so a participant states a range no route reaches (`SORTIE_RANGE_S`) and the
   executor cuts its route into sorties (`agent.sorties`). A drone landing for a swap keeps
@@ -326,17 +325,13 @@ def still_needed(trigger: Trigger, state: MissionState, fleet: FleetSnapshot,
 
 def _covered_since(agreed: Iterable[AgreedAuction], since: float, *, member: str | None = None,
                    work: str | None = None) -> bool:
-    """Has an auction that started at or after `since` agreed, with that member / work? A
-    member counts when it was asked to take part, also if the auction went on without it
-    (silent past the round timeout): it is alive and takes part in the next auction the
-    fleet needs, rather than starting one of its own for it."""
+    """Has an auction that started at or after `since` agreed, with that member / work?"""
     for auction in agreed:
         if auction.started_at < since:
             continue
-        a = auction.assignment
-        if member is not None and (member in a.members or member in a.excluded):
+        if member is not None and member in auction.assignment.members:
             return True
-        if work is not None and work in a.waypoint_ids:
+        if work is not None and work in auction.assignment.waypoint_ids:
             return True
     return False
 

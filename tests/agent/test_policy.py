@@ -156,24 +156,6 @@ def test_work_nobody_can_take_is_stranded_with_why_and_what_would_unblock_it() -
     assert policy.decide(state, snapshot, settings_for("3", on_stranded="fail"), []).give_up == ()
 
 
-def agreed_at(started: float, members: tuple[str, ...], excluded: tuple[str, ...] = ()
-              ) -> policy.AgreedAuction:
-    return policy.AgreedAuction(started, Assignment(
-        AuctionId(2, members[0], 2), {m: () for m in members}, (), members, excluded, "d", 1,
-        "t"))
-
-
-def test_a_join_is_settled_by_an_auction_that_asked_the_joiner_even_if_it_went_on_without_it(
-) -> None:
-    state = first_auction(["1", "2", "3"])
-    fleet = FleetSnapshot(me_at("1"), frozenset({"2", "3"}))
-    joined_3 = Trigger("peer 3 joined", 20.0, joined="3")
-    silent = [agreed_at(21.0, ("1", "2"), excluded=("3",))]
-    assert not policy.still_needed(joined_3, state, fleet, settings_for("1"), silent)
-    older = [agreed_at(19.0, ("1", "2"), excluded=("3",))]
-    assert policy.still_needed(joined_3, state, fleet, settings_for("1"), older)
-
-
 def test_a_retired_drone_back_with_a_new_incarnation_is_a_join() -> None:
     state = first_auction(["1", "2"])
     state.merge(Facts(SPEC.mission_id, drones=(DroneFact("2", 0, "low battery: 20 %"),)))
