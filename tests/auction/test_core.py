@@ -53,6 +53,14 @@ def reference(net: SimNet, final: Assignment) -> dict[str, tuple[str, ...]]:
     return {d: tuple(spec.waypoint_ids[i] for i in r) for d, r in ref.routes.items()}
 
 
+def mute(net: SimNet, drone: str) -> None:
+    """`drone` stays alive but says nothing more and hears nothing queued: no loss notice
+    ever comes."""
+    net.alive.discard(drone)
+    for key in [k for k in net.links if drone in k]:
+        net.links[key].clear()
+
+
 def bid_queued(src: str, dst: str, rnd: int):  # type: ignore[no-untyped-def]
     return lambda net: any(isinstance(m, Bid) and m.round == rnd and m.bidder == src
                            for m in net.queued(src, dst))
@@ -124,10 +132,7 @@ def test_a_stalled_drone_nudges_after_1_2_4_4_s() -> None:
                         round_timeout_per_member_s=0.0)
     net, start = fleet(3, 4, config=config)
     net.start("d1", start)
-    frozen = "d3"
-    net.alive.discard(frozen)  # alive but mute
-    for key in [k for k in net.links if frozen in k]:
-        net.links[key].clear()
+    mute(net, "d3")
     net.run()
     assert agreed(net).excluded == ("d3",)
     nudges = [t for t, o in net.logs["d1"].outputs
@@ -188,10 +193,7 @@ def test_a_silent_member_is_excluded_after_the_round_timeout() -> None:
                                                nudge_s=1.0))
     net.start("d1", start)
     net.step_until(bid_queued("d2", "d1", 3))
-    frozen = "d3"
-    net.alive.discard(frozen)  # alive but mute: no loss notice ever comes
-    for key in [k for k in net.links if frozen in k]:
-        net.links[key].clear()
+    mute(net, "d3")
     net.run()
     final = agreed(net)
     assert final.excluded == ("d3",) and net.now >= 4.0
@@ -208,10 +210,7 @@ def test_a_larger_auction_waits_longer_for_a_silent_member() -> None:
     net, start = fleet(12, 2, config=config, roundtrip=False)
     net.start("d1", start)
     net.step_until(bid_queued("d2", "d1", 1))
-    frozen = "d12"
-    net.alive.discard(frozen)  # alive but mute: no loss notice ever comes
-    for key in [k for k in net.links if frozen in k]:
-        net.links[key].clear()
+    mute(net, "d12")
     stalled_at = net.now
     net.step_until(lambda n: n.now >= stalled_at + 9.0)
     run = net.cores["d1"].current
