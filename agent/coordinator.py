@@ -58,7 +58,7 @@ log = structlog.get_logger(__name__)
 SETTLE_S = 0.3  # triggers are collected this long before they are judged
 JOIN_SETTLE_S = 1.5  # ... and this long when a peer joined (its digest and status arrive)
 CHECK_INTERVAL_S = 2.0  # with no trigger, look for unowned or stranded work this often
-AUCTION_WAIT_S = 10.0  # a peer's auction under way is given this long before judging
+AUCTION_POLL_S = 10.0  # while a peer's auction is under way, look at it again this often
 RETRY_BACKOFF_S = (1.0, 2.0, 5.0, 10.0)  # after the n-th failed auction in a row
 GRACE_MARGIN_S = 0.1  # the grace trigger fires this long after the grace ends
 DEFAULT_LEASE_MS = 1000  # SwarmLink's liveliness lease when the config sets none
@@ -197,11 +197,15 @@ class Coordinator:
             await asyncio.sleep(wait)
 
     async def _join_running_auction(self) -> None:
-        """A peer's auction already under way likely answers the same event: let it finish
-        first, then judge what is still needed (saves N-1 competing starts per event)."""
-        if self.behaviour.running:
+        """A peer's auction already under way likely answers the same event: let it end
+        first (agreed or failed: the core bounds it by `auction_timeout_s`), then judge what
+        is still needed. Starting another meanwhile restarts every member's rounds: with a
+        10 s limit here, a 20-drone fleet on a starved CPU had the lowest drone supersede an
+        auction 13 s in, and each restart starved the fleet further."""
+        deadline = SYSTEM_CLOCK.monotonic() + self.config.auction.auction_timeout_s
+        while self.behaviour.running and (left := deadline - SYSTEM_CLOCK.monotonic()) > 0:
             self._auction_done.clear()
-            await wait_event(SYSTEM_CLOCK, self._auction_done, AUCTION_WAIT_S)
+            await wait_event(SYSTEM_CLOCK, self._auction_done, min(left, AUCTION_POLL_S))
         await self._agreed.join()  # every agreed auction in the knowledge base first
 
     # -- acting on a decision ---------------------------------------------------------------

@@ -77,7 +77,7 @@ class AuctionRun:
         self.members: tuple[str, ...] = spec.participants
         self.heard_from: set[str] = set()
         self._spec_pushed: set[str] = set()
-        self._relayed: set[tuple[str, str, int, tuple[str, ...]]] = set()
+        self._asks: dict[tuple[str, str, int, tuple[str, ...]], int] = {}
         self.assignment: Assignment | None = None
         self._participant_set = frozenset(spec.participants)
         self._round_timeout_s = round_timeout(config, len(spec.participants),
@@ -345,21 +345,26 @@ class AuctionRun:
         else:
             slot = self._bids.get(msg.round, {})
             out += [Send(slot[m], to) for m in msg.missing
-                    if m in slot and self._relay_once(sender, slot[m])]
+                    if m in slot and self._answers(sender, slot[m])]
         return out
 
-    def _relay_once(self, asker: str, bid: Bid) -> bool:
-        """Whether to send `bid` to `asker` now: this drone's own bid at every ask, a peer's
-        bid once per asker (the link is reliable: a relayed bid arrives, late at worst). Every
-        member answered every query with every bid it held, again at each nudge: 20 members
-        sent 7 000 bids where an auction needs 20 a round."""
-        if bid.bidder == self.self_id:
-            return True
+    def _answers(self, asker: str, bid: Bid) -> bool:
+        """Whether to send `bid` to `asker` for this ask (the n-th ask of `asker` for it that
+        reached this drone): this drone's own bid at asks 1, 2, 4, 8 ...; a peer's bid only
+        from the one member designated for this ask, a different one at each ask (so a
+        designated member that lacks the bid costs one ask). Every query is seen by every
+        member and the link is reliable, so a missing bid is late far more often than lost:
+        with each member relaying every bid it held to each asker once, 20 members on a
+        starved machine sent 73 000 bids in four minutes where an auction needs 20 a round."""
         key = (asker, bid.bidder, bid.round, tuple(bid.excluded))
-        if key in self._relayed:
+        n = self._asks[key] = self._asks.get(key, 0) + 1
+        if bid.bidder == self.self_id:
+            return n & (n - 1) == 0
+        relays = [m for m in self.members if m not in (asker, bid.bidder)]
+        if self.self_id not in relays:
             return False
-        self._relayed.add(key)
-        return True
+        start = sum(map(ord, asker + "/" + bid.bidder))
+        return relays[(start + n - 1) % len(relays)] == self.self_id
 
     def _note(self) -> AuctionQuery:
         """A query carrying this drone's view and position: a peer behind merges into it."""

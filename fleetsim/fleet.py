@@ -33,8 +33,9 @@ STOP_GRACE_S = 10.0  # after SIGTERM, a process gets this long before SIGKILL
 PIPE_CHUNK = 65536
 LEASE_MS = 1000
 LARGE_FLEET_ABOVE = 8
-LARGE_FLEET_LEASE_MS = 10_000
-LARGE_FLEET_ROUND_TIMEOUT_S = 15.0
+LARGE_FLEET_LEASE_MS = 30_000
+LARGE_FLEET_ROUND_TIMEOUT_S = 30.0
+LARGE_FLEET_AUCTION_TIMEOUT_S = 300.0
 PVSWARM = [sys.executable, "-m", "pvswarm", "--log-format", "json"]
 
 
@@ -143,18 +144,23 @@ class FleetOptions:
     @property
     def lease_ms(self) -> int:
         """Every agent's SwarmLink lease: longer for a large fleet, whose agents share the
-        machine's cores with more processes (a drone starved of CPU for its lease is lost)."""
+        machine's cores with more processes (a drone starved of CPU for its lease is lost;
+        with 10 s, 20 agents lost each other within 20 s of the mission while their first
+        auction's bids were computed; a killed drone is still lost at once, by its
+        liveliness token)."""
         return LEASE_MS if self.drones <= LARGE_FLEET_ABOVE else LARGE_FLEET_LEASE_MS
 
     @property
     def auction_toml(self) -> str:
         """`[auction]` lines beyond the agents' settings: a large fleet's rounds wait longer
-        than its lease (15 s plus 0.25 s a member), so a member starved that long is lost
+        than its lease (30 s plus 0.25 s a member), so a member starved that long is lost
         by its lease first, and one only slow is not excluded: every drone merges the others'
-        exclusions, so on a saturated machine quick suspicions emptied whole auctions."""
+        exclusions, so on a saturated machine quick suspicions emptied whole auctions. The
+        whole auction is given time for its rounds at that pace."""
         if self.drones <= LARGE_FLEET_ABOVE:
             return ""
-        return f"round_timeout_s = {LARGE_FLEET_ROUND_TIMEOUT_S}\n"
+        return (f"round_timeout_s = {LARGE_FLEET_ROUND_TIMEOUT_S}\n"
+                f"auction_timeout_s = {LARGE_FLEET_AUCTION_TIMEOUT_S}\n")
 
 
 class SimFleet:

@@ -41,11 +41,12 @@ from agent.sorties import Forecast
 from auction.geo import LocalFrame, south_west_corner
 from fleetsim.crews import Crews
 from fleetsim.faults import DroneFault, PartitionFault
-from fleetsim.fleet import AgentSettings, FleetOptions, SimDrone, SimFleet
+from fleetsim.fleet import LARGE_FLEET_ABOVE, AgentSettings, FleetOptions, SimDrone, SimFleet
 from fleetsim.forecast import predict
 from fleetsim.inject import FaultEvent, FaultInjector, FaultSkipped
 from fleetsim.pads import pads
 from fleetsim.partition import PartitionSwitch
+from fleetsim.quiet import QUIET_MAX_WAIT_S, QUIET_WINDOW_S, quiet_windows, read_cpu_times
 from fleetsim.recovery import RecoveryWatch
 from fleetsim.schedule import DroneProgress, FaultSchedule, Skip
 from fleetsim.sides import PartitionLedger
@@ -281,6 +282,23 @@ async def _wait_for_fleet(op: OperatorLink, fleet: SimFleet, options: SimOptions
             raise RuntimeError(f"drones {', '.join(missing)} did not come up (or meet every "
                                f"other drone) within {FLEET_UP_S:g} s")
         await op.wait_until(ready, 1.0)
+    if options.drones > LARGE_FLEET_ABOVE:
+        await _wait_for_quiet()
+
+
+async def _wait_for_quiet() -> None:
+    """A large fleet's start-up keeps the machine's cores busy after every agent is ready:
+    the mission waits for some idle CPU (`fleetsim.quiet`), bounded."""
+    meter = quiet_windows()
+    began = time.monotonic()
+    while time.monotonic() - began < QUIET_MAX_WAIT_S:
+        await asyncio.sleep(QUIET_WINDOW_S)
+        if meter.observe(read_cpu_times()):
+            log.info("fleet_quiet", waited_s=round(time.monotonic() - began, 1),
+                     idle=meter.last_share)
+            return
+    log.warning("fleet_not_quiet", waited_s=round(time.monotonic() - began, 1),
+                idle=meter.last_share)
 
 
 async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,

@@ -141,9 +141,9 @@ def test_a_stalled_drone_nudges_after_1_2_4_4_s() -> None:
     assert gaps[:4] == [2.0, 4.0, 4.0, 4.0]
 
 
-def test_a_peer_s_bid_is_relayed_to_an_asker_once_a_drone_s_own_at_every_ask() -> None:
+def test_a_peer_s_bid_is_relayed_by_one_member_per_ask_a_drone_s_own_at_asks_1_2_4() -> None:
     rng = random.Random(1)
-    wps, parts = waypoints(rng, 4), drones(rng, 3, spread=True)
+    wps, parts = waypoints(rng, 4), drones(rng, 4, spread=True)
     cores = {p.id: AuctionCore(p.id) for p in parts}
     for me, core in cores.items():
         for other in cores:
@@ -152,17 +152,25 @@ def test_a_peer_s_bid_is_relayed_to_an_asker_once_a_drone_s_own_at_every_ask() -
     opened = cores["d1"].handle(StartLocal(0.0, wps, parts, reason="t", plugin="sga"))
     start = next(o.message for o in opened if isinstance(o, Send)
                  and isinstance(o.message, StartAuction))
-    bid3 = next(o.message for o in cores["d3"].handle(Received(0.0, start, "d1"))
+    bid4 = next(o.message for o in cores["d4"].handle(Received(0.0, start, "d1"))
                 if isinstance(o, Send) and isinstance(o.message, Bid))
-    cores["d2"].handle(Received(0.0, start, "d1"))
-    cores["d2"].handle(Received(0.0, bid3, "d3"))  # d2 holds its own and d3's, not d1's
+    for holder in ("d2", "d3"):  # each holds its own bid and d4's, not d1's
+        cores[holder].handle(Received(0.0, start, "d1"))
+        cores[holder].handle(Received(0.0, bid4, "d4"))
     ask = AuctionQuery(auction=start.auction, spec=start.spec_hash(), round=0,
-                       missing=["d2", "d3"])
-    first = cores["d2"].handle(Received(1.0, ask, "d1"))
-    again = cores["d2"].handle(Received(2.0, ask, "d1"))
-    bidders = [[o.message.bidder for o in out if isinstance(o, Send)
-                and isinstance(o.message, Bid)] for out in (first, again)]
-    assert bidders == [["d2", "d3"], ["d2"]]
+                       missing=["d2", "d3", "d4"])
+    sent: dict[str, list[list[str]]] = {"d2": [], "d3": []}
+    for n in range(1, 6):
+        for holder in sent:
+            out = cores[holder].handle(Received(float(n), ask, "d1"))
+            sent[holder].append([o.message.bidder for o in out if isinstance(o, Send)
+                                 and isinstance(o.message, Bid)])
+    for holder, asks in sent.items():
+        own = [i + 1 for i, bidders in enumerate(asks) if holder in bidders]
+        assert own == [1, 2, 4], (holder, asks)
+    relays = [[h for h in sent if "d4" in sent[h][i]] for i in range(5)]
+    assert all(len(r) == 1 for r in relays), relays
+    assert relays[0] != relays[1], "the designated relay changes from one ask to the next"
 
 
 def test_a_late_joiner_is_sent_the_auction_and_takes_part() -> None:

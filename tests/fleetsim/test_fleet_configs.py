@@ -11,10 +11,10 @@ from agent.config import load_config
 from fleetsim.fleet import FleetOptions, SimFleet
 
 
-@pytest.mark.parametrize(("drones", "lease_ms", "round_timeout_s"),
-                         [(4, 1000, 5.0), (12, 10_000, 15.0)])
+@pytest.mark.parametrize(("drones", "lease_ms", "round_timeout_s", "auction_timeout_s"),
+                         [(4, 1000, 5.0, 120.0), (12, 30_000, 30.0, 300.0)])
 def test_a_large_fleet_s_rounds_wait_longer_than_its_lease(
-    tmp_path: Path, drones: int, lease_ms: int, round_timeout_s: float,
+    tmp_path: Path, drones: int, lease_ms: int, round_timeout_s: float, auction_timeout_s: float,
 ) -> None:
     fleet = SimFleet(tmp_path, FleetOptions(drones=drones, speedup=2.0, home=(37.44, -5.99, 50.0)))
     fleet.write_configs()
@@ -23,5 +23,6 @@ def test_a_large_fleet_s_rounds_wait_longer_than_its_lease(
         assert config.swarmlink["lease_ms"] == lease_ms
         core = config.auction.core_config()
         assert core.round_timeout_s == round_timeout_s
+        assert core.auction_timeout_s == auction_timeout_s
         if drones > 8:
             assert core.round_timeout_s > lease_ms / 1000
