@@ -81,7 +81,7 @@ class Autopilot:
         self.system: Any = None
         """MAVSDK's system of the connected autopilot (for the payload's plugins), or None."""
         self._tasks: set[asyncio.Task[None]] = set()
-        self._changed = asyncio.Condition()
+        self._update = asyncio.Event()  # set once for the update after it was made, then replaced
         self._listeners: list[Callable[[Telemetry], None]] = []
 
     # -- lifecycle --------------------------------------------------------------------------
@@ -150,14 +150,22 @@ class Autopilot:
     # -- waiting on telemetry ---------------------------------------------------------------
 
     async def wait_for(self, predicate: Callable[[Telemetry], bool], timeout_s: float) -> bool:
-        """Wait until `predicate(telemetry)` holds; False on timeout."""
-        async with self._changed:
-            try:
-                await asyncio.wait_for(
-                    self._changed.wait_for(lambda: predicate(self.telemetry)), timeout_s
-                )
-            except TimeoutError:
+        """Wait until `predicate(telemetry)` holds; False on timeout.
+
+        Each update sets an event of its own, so no lock is shared between the streams and
+        the waiters: with an asyncio.Condition, waiters cancelled by `first_of` on a starved
+        loop once left its lock held, and every telemetry stream of that drone stopped at
+        `notify_all` while it flew on (a 20-drone fleet at 1x, two drones frozen mid-pass)."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while not predicate(self.telemetry):
+            left = deadline - loop.time()
+            if left <= 0:
                 return False
+            try:
+                await asyncio.wait_for(self._update.wait(), left)
+            except TimeoutError:
+                return predicate(self.telemetry)
         return True
 
     async def wait_healthy(self, timeout_s: float) -> None:
@@ -215,8 +223,15 @@ class Autopilot:
     def _own(self, coro: Awaitable[None]) -> asyncio.Task[None]:
         task = asyncio.ensure_future(coro)
         self._tasks.add(task)
-        task.add_done_callback(self._tasks.discard)
+        task.add_done_callback(self._ended)
         return task
+
+    def _ended(self, task: asyncio.Task[None]) -> None:
+        """A telemetry stream's task is gone: a failure is logged, never silent (the
+        vehicle's state would freeze where the stream stopped)."""
+        self._tasks.discard(task)
+        if not task.cancelled() and task.exception() is not None:
+            self._log.error("telemetry_stream_failed", error=repr(task.exception()))
 
     def follow(self, stream: AsyncIterator[Any],
                apply: Callable[[Any], None]) -> asyncio.Task[None]:
@@ -232,8 +247,8 @@ class Autopilot:
                 self.telemetry.updated_at = time.monotonic()
                 for listener in self._listeners:
                     listener(self.telemetry)
-                async with self._changed:
-                    self._changed.notify_all()
+                update, self._update = self._update, asyncio.Event()
+                update.set()
         finally:
             with contextlib.suppress(Exception):
                 await stream.aclose()  # type: ignore[attr-defined]
