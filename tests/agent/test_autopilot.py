@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import asyncio
 import json
+import random
 import sys
+import time
 from collections.abc import AsyncIterator
 from pathlib import Path
 
 import pytest
 
 from agent.autopilot import Autopilot, AutopilotError
+from agent.clock import first_of
 from mavlink_sim.control import send as control_send
 from tests.support import ProcessGroup, free_port
 
@@ -71,3 +74,30 @@ async def test_no_autopilot_is_a_clear_error() -> None:
     with pytest.raises(AutopilotError, match="no autopilot answered"):
         await autopilot.connect(timeout_s=1)
     await autopilot.close()
+
+
+async def test_telemetry_keeps_flowing_while_waiters_are_cancelled(
+        vehicle: tuple[Autopilot, Path]) -> None:
+    """A pass flight waits on telemetry inside `first_of`, which cancels the wait when a
+    frame is scored first; on a busy loop, thousands of such cancellations must never stop
+    the vehicle's streams (they once froze every stream of a drone in mid-pass)."""
+    autopilot, _ = vehicle
+    rng = random.Random(3)
+
+    async def impatient() -> None:
+        while True:
+            await first_of(autopilot.wait_for(lambda _t: False, rng.uniform(0.0, 0.003)),
+                           asyncio.sleep(rng.uniform(0.0, 0.002)))
+
+    async with asyncio.timeout(15):  # a frozen stream (or a stuck waiter) fails, not hangs
+        waiters = [asyncio.ensure_future(impatient()) for _ in range(8)]
+        try:
+            for _ in range(12):
+                await asyncio.sleep(0.25)
+                time.sleep(0.01)  # noqa: ASYNC251 - the loop is busy elsewhere for a moment
+        finally:
+            for task in waiters:
+                task.cancel()
+            await asyncio.gather(*waiters, return_exceptions=True)
+        mark = autopilot.telemetry.updated_at
+        assert await autopilot.wait_for(lambda t: t.updated_at > mark, 2.0), "telemetry stopped"

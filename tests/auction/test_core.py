@@ -161,10 +161,10 @@ def test_a_peer_s_bid_is_relayed_by_one_member_per_ask_a_drone_s_own_at_asks_1_2
                        missing=["d2", "d3", "d4"])
     sent: dict[str, list[list[str]]] = {"d2": [], "d3": []}
     for n in range(1, 6):
-        for holder in sent:
+        for holder, answers in sent.items():
             out = cores[holder].handle(Received(float(n), ask, "d1"))
-            sent[holder].append([o.message.bidder for o in out if isinstance(o, Send)
-                                 and isinstance(o.message, Bid)])
+            answers.append([o.message.bidder for o in out if isinstance(o, Send)
+                            and isinstance(o.message, Bid)])
     for holder, asks in sent.items():
         own = [i + 1 for i, bidders in enumerate(asks) if holder in bidders]
         assert own == [1, 2, 4], (holder, asks)
