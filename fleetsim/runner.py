@@ -41,15 +41,15 @@ from agent.sorties import Forecast
 from auction.geo import LocalFrame, south_west_corner
 from fleetsim.crews import Crews
 from fleetsim.faults import DroneFault, PartitionFault
-from fleetsim.fleet import LARGE_FLEET_ABOVE, AgentSettings, FleetOptions, SimDrone, SimFleet
+from fleetsim.fleet import AgentSettings, FleetOptions, SimFleet
 from fleetsim.forecast import predict
 from fleetsim.inject import FaultEvent, FaultInjector, FaultSkipped
 from fleetsim.pads import pads
 from fleetsim.partition import PartitionSwitch
-from fleetsim.quiet import QUIET_MAX_WAIT_S, QUIET_WINDOW_S, quiet_windows, read_cpu_times
 from fleetsim.recovery import RecoveryWatch
 from fleetsim.schedule import DroneProgress, FaultSchedule, Skip
 from fleetsim.sides import PartitionLedger
+from fleetsim.startup import wait_for_fleet
 from ground.operator_link import OperatorLink
 from survey.launch_sites import LaunchSite, assign_drones, site_of
 from survey.planner import CoveragePlan
@@ -59,7 +59,6 @@ log = structlog.get_logger(__name__)
 POLL_S = 0.2
 MAX_ATTEMPTS = 3
 SETTLE_WAIT_S = 15.0
-FLEET_UP_S = 90.0  # every agent connected and on the swarm link within this
 RESEND_MISSION_S = 2.0  # a drone still without the mission gets it again this often
 LAUNCH_OFFSET_M = 15.0  # the fleet takes off this far south and west of the plant
 DEFAULT_SITE_NAME = "launch"
@@ -209,7 +208,7 @@ async def run_simulation(
                 op.kb.on_change(lambda _new: run.recovery.observe(op.kb.state, run.dead,
                                                                   time.time()))
                 try:
-                    await _wait_for_fleet(op, fleet, options)
+                    await wait_for_fleet(op, fleet)
                     run.started_at = time.time()
                     run.link_baseline = [record for drone in fleet.drones.values()
                                          for record in read_link_records(drone.folder)]
@@ -252,53 +251,6 @@ def _clear_previous_run(out: Path) -> None:
             shutil.rmtree(folder)
     for name in ("summary.json", "map.png"):
         (out / name).unlink(missing_ok=True)
-
-
-async def _wait_for_fleet(op: OperatorLink, fleet: SimFleet, options: SimOptions) -> None:
-    """Every agent connected to its autopilot and on the swarm link, or a clear error."""
-    ids = set(fleet.drones)
-
-    def meshed(drone: SimDrone) -> bool:
-        records = list(read_link_records(drone.folder))
-        latest = max(records, key=lambda r: float(r.get("written_at", 0.0)), default=None)
-        return latest is not None and int(latest.get("peers", 0)) >= len(ids) - 1
-
-    def ready() -> bool:
-        # Every drone sees every other before the mission, so the first auction has them all
-        # (a 20-drone fleet still meeting re-auctioned at each join while it took off).
-        return (ids <= set(op.statuses) and ids <= op.drones
-                and all(meshed(d) for d in fleet.drones.values()))
-
-    deadline = time.monotonic() + FLEET_UP_S
-    while not ready():
-        exited = fleet.exited()
-        if exited:
-            drone, code = next(iter(exited.items()))
-            raise RuntimeError(f"agent of drone {drone} exited with {code} before the mission; "
-                               f"see {fleet.drones[drone].agent_log}")
-        if time.monotonic() > deadline:
-            missing = sorted(ids - set(op.statuses)) or sorted(
-                d.drone_id for d in fleet.drones.values() if not meshed(d))
-            raise RuntimeError(f"drones {', '.join(missing)} did not come up (or meet every "
-                               f"other drone) within {FLEET_UP_S:g} s")
-        await op.wait_until(ready, 1.0)
-    if options.drones > LARGE_FLEET_ABOVE:
-        await _wait_for_quiet()
-
-
-async def _wait_for_quiet() -> None:
-    """A large fleet's start-up keeps the machine's cores busy after every agent is ready:
-    the mission waits for some idle CPU (`fleetsim.quiet`), bounded."""
-    meter = quiet_windows()
-    began = time.monotonic()
-    while time.monotonic() - began < QUIET_MAX_WAIT_S:
-        await asyncio.sleep(QUIET_WINDOW_S)
-        if meter.observe(read_cpu_times()):
-            log.info("fleet_quiet", waited_s=round(time.monotonic() - began, 1),
-                     idle=meter.last_share)
-            return
-    log.warning("fleet_not_quiet", waited_s=round(time.monotonic() - began, 1),
-                idle=meter.last_share)
 
 
 async def _fly(run: SimRun, op: OperatorLink, switch: PartitionSwitch | None,
