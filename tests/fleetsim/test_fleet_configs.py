@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from agent.config import load_config
+from auction.run import round_timeout
 from fleetsim.fleet import FleetOptions, SimFleet
 
 
@@ -25,4 +26,4 @@ def test_a_large_fleet_s_rounds_wait_longer_than_its_lease(
         assert core.round_timeout_s == round_timeout_s
         assert core.auction_timeout_s == auction_timeout_s
         if drones > 8:
-            assert core.round_timeout_s > lease_ms / 1000
+            assert round_timeout(core, drones, 0) > lease_ms / 1000
