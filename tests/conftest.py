@@ -9,6 +9,8 @@ import structlog
 
 from tests.support import ProcessGroup, process_group
 
+pytest_plugins = ["tests.scheduling"]  # longest files first under xdist
+
 
 @pytest.fixture
 def procs() -> Iterator[ProcessGroup]:
