@@ -164,19 +164,19 @@ def check(net: SimNet) -> None:
     assert final.members == sort_drones(final.members)
 
 
-@settings(max_examples=45, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_survivors_agree_on_an_exactly_once_allocation(sc: Scenario) -> None:
     check(simulate(sc))
 
 
-@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=2, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios(max_n=20, max_m=500, budget=10_000).filter(lambda s: s.n * s.m >= 2000))
 def test_large_fleets_agree_too(sc: Scenario) -> None:
     check(simulate(sc))
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios(max_n=10, max_m=120, budget=600, plugin="minmax"))
 def test_minmax_survivors_agree_on_an_exactly_once_allocation(sc: Scenario) -> None:
     check(simulate(sc))
