@@ -83,6 +83,27 @@ def staged(tmp_path: Path, staged_once: Path) -> Path:
     return root
 
 
+@pytest.fixture(scope="module")
+def image_once(tmp_path_factory: pytest.TempPathFactory, dependency_path: Path,
+               pvswarm_wheel: Path) -> Path:
+    """One install into the root of a freshly built image (its account files present); each
+    test gets its own copy (`image`)."""
+    scratch = tmp_path_factory.mktemp("image")
+    root = scratch / "image"
+    minimal_etc(root)
+    run_install_sh("--root", root, "--wheel", pvswarm_wheel, dependency_path=dependency_path,
+                   scratch=scratch)
+    return root
+
+
+@pytest.fixture
+def image(tmp_path: Path, image_once: Path) -> Path:
+    """A fresh copy of that installed image: owners, modes, times and links kept."""
+    root = tmp_path / "image"
+    subprocess.run(["cp", "-a", str(image_once), str(root)], check=True)
+    return root
+
+
 def test_root_install_lays_out_every_file_with_its_mode(staged: Path) -> None:
     current = staged / "opt/pvswarm/current"
     target = os.readlink(current)
@@ -184,12 +205,8 @@ def test_too_short_secret_is_refused(
 
 
 @requires_root()
-def test_image_root_gets_the_user_in_dialout_and_owned_files(
-    tmp_path: Path, run_install: InstallRunner, pvswarm_wheel: Path
-) -> None:
-    root = tmp_path / "image"
-    minimal_etc(root)
-    run_install("--root", root, "--wheel", pvswarm_wheel)
+def test_image_root_gets_the_user_in_dialout_and_owned_files(image: Path) -> None:
+    root = image
     user = account(root, "passwd", "pvswarm")
     assert user is not None
     uid, gid = int(user[2]), int(user[3])
@@ -280,12 +297,8 @@ def test_uninstall_removes_the_software_and_keeps_config_data_and_secret(
 
 
 @requires_root()
-def test_purge_removes_the_user_from_an_image(
-    tmp_path: Path, run_install: InstallRunner, pvswarm_wheel: Path
-) -> None:
-    root = tmp_path / "image"
-    minimal_etc(root)
-    run_install("--root", root, "--wheel", pvswarm_wheel)
+def test_purge_removes_the_user_from_an_image(image: Path, run_install: InstallRunner) -> None:
+    root = image
     run_install("--root", root, "--uninstall")
     assert account(root, "passwd", "pvswarm") is not None
     run_install("--root", root, "--uninstall", "--purge")
