@@ -8,11 +8,14 @@ so pip finds them satisfied and the release's `pvswarm --help` smoke check can r
 
 from __future__ import annotations
 
+import base64
+import hashlib
 import os
 import shutil
 import subprocess
 import sysconfig
 import tomllib
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -32,7 +35,7 @@ NOT_DEPENDENCIES = ("pip", "setuptools", "pkg_resources", "_distutils_hack", "wh
 InstallRunner = Callable[..., subprocess.CompletedProcess[str]]
 
 
-def build_wheel(out_dir: Path, tweak: str = "") -> Path:
+def build_wheel(out_dir: Path) -> Path:
     """A pvswarm wheel of this checkout, built offline by the system interpreter."""
     src = out_dir / "src"
     src.mkdir(parents=True)
@@ -43,9 +46,6 @@ def build_wheel(out_dir: Path, tweak: str = "") -> Path:
             REPO_ROOT / package, src / package,
             ignore=shutil.ignore_patterns("__pycache__", "*.pyc"),
         )
-    if tweak:
-        with (src / "deploy" / "__init__.py").open("a") as f:
-            f.write(f"# {tweak}\n")
     subprocess.run(
         [str(SYSTEM_PYTHON), "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-index",
          "--no-build-isolation", "--wheel-dir", str(out_dir / "dist"), str(src)],
@@ -53,6 +53,31 @@ def build_wheel(out_dir: Path, tweak: str = "") -> Path:
     )
     (wheel,) = (out_dir / "dist").glob("pvswarm-*.whl")
     return wheel
+
+
+def rebuilt_wheel(wheel: Path, out_dir: Path, tweak: str) -> Path:
+    """The same version's wheel with `# tweak` added to deploy/__init__.py: what a build of a
+    slightly changed checkout gives (other bytes, same name), its RECORD entry rewritten to
+    match. Cheaper than building it: no copy of the tree, no build backend."""
+    changed = "deploy/__init__.py"
+    out_dir.mkdir(parents=True)
+    out = out_dir / wheel.name
+    with zipfile.ZipFile(wheel) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        record_name = next(n for n in src.namelist() if n.endswith(".dist-info/RECORD"))
+        content = src.read(changed) + f"# {tweak}\n".encode()
+        digest = base64.urlsafe_b64encode(hashlib.sha256(content).digest()).rstrip(b"=")
+        entry = f"{changed},sha256={digest.decode()},{len(content)}"
+        record = [entry if line.startswith(f"{changed},") else line
+                  for line in src.read(record_name).decode().splitlines()]
+        assert entry in record, f"{changed} is not in {record_name}"
+        for info in src.infolist():
+            if info.filename == changed:
+                dst.writestr(info, content)
+            elif info.filename == record_name:
+                dst.writestr(info, "\n".join(record) + "\n")
+            else:
+                dst.writestr(info, src.read(info))
+    return out
 
 
 @pytest.fixture(scope="session")
@@ -71,7 +96,9 @@ def wheel_builder(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], P
 
     def build(tweak: str = "") -> Path:
         if tweak not in built:
-            built[tweak] = build_wheel(tmp_path_factory.mktemp("wheel"), tweak)
+            out = tmp_path_factory.mktemp("wheel")
+            built[tweak] = (rebuilt_wheel(build(), out / "dist", tweak) if tweak
+                            else build_wheel(out))
         return built[tweak]
 
     return build
