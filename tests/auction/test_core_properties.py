@@ -9,6 +9,7 @@ from __future__ import annotations
 import random
 from dataclasses import dataclass
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,6 +24,8 @@ from auction.sga import greedy_reference
 from auction.spec import prepare
 from tests.auction.instances import drones, passes, waypoints
 from tests.auction.simnet import SimNet
+
+pytestmark = pytest.mark.slow  # no processes, but thousands of simulated auctions: a minute or more
 
 AFTER_AGREEMENT = 10**9  # a kill "round" meaning: once the victim has agreed
 
