@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import AsyncIterator, Awaitable, Callable
+from typing import Any
 
 import pytest
-from mavsdk.asyncio import Mavsdk
 
-from tests.mavlink_sim.support import Drone, StubFactory, connect, stub_factory
+from tests.mavlink_sim.support import Drone, StubFactory, connect, destroy_all, stub_factory
 
 
 @pytest.fixture
@@ -20,11 +20,10 @@ async def start_stub() -> AsyncIterator[StubFactory]:
 @pytest.fixture
 async def mavsdk_to() -> AsyncIterator[Callable[..., Awaitable[Drone]]]:
     """`await mavsdk_to(port)` -> Drone connected over UDP; every MAVSDK is destroyed."""
-    instances: list[Mavsdk] = []
+    instances: list[Any] = []
 
     async def open_(port: int, **kwargs: int) -> Drone:
         return await connect(port, cleanup=instances, **kwargs)
 
     yield open_
-    for mavsdk in instances:
-        mavsdk.destroy()
+    destroy_all(instances)

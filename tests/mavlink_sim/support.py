@@ -90,15 +90,27 @@ class Drone:
 
 
 async def connect(
-    port: int, *, sysid: int = 245, compid: int = 190, cleanup: list[Mavsdk]
+    port: int, *, sysid: int = 245, compid: int = 190, cleanup: list[Any]
 ) -> Drone:
-    """MAVSDK listening on udpin://127.0.0.1:port, returned once the autopilot is there."""
+    """MAVSDK listening on udpin://127.0.0.1:port, returned once the autopilot is there. The
+    instance and then its plugins go into `cleanup`, for `destroy_all`."""
     mavsdk = Mavsdk(Configuration.create_manual(sysid, compid, True))
     cleanup.append(mavsdk)
     await mavsdk.add_any_connection(f"udpin://127.0.0.1:{port}")
     system = await mavsdk.first_autopilot(timeout_s=WAIT_S)
     assert system is not None, f"no autopilot on udp port {port}"
-    return Drone(mavsdk, system, TelemetryAsync(system), ActionAsync(system), MissionAsync(system))
+    drone = Drone(mavsdk, system, TelemetryAsync(system), ActionAsync(system),
+                  MissionAsync(system))
+    cleanup.extend((drone.telemetry, drone.action, drone.mission))
+    return drone
+
+
+def destroy_all(cleanup: list[Any]) -> None:
+    """Plugins before their instance, one after the other on this thread. Left to the garbage
+    collector, a plugin can be destroyed on an executor's thread (the last reference to it an
+    unfinished call's) while its instance is: MAVSDK aborts the process."""
+    for obj in reversed(cleanup):
+        obj.destroy()
 
 
 async def healthy(drone: Drone) -> None:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk, Vehicle
+from typing import Any
+
+from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Vehicle
 from mavsdk.plugins.telemetry import FixType, FlightMode
 
 from mavlink_sim import DEFAULT_HOME
 from mavlink_sim.dialect import mavlink as M
-from tests.mavlink_sim.support import Sim, connect, first, healthy
+from tests.mavlink_sim.support import Sim, connect, destroy_all, first, healthy
 
 
 async def test_mavsdk_finds_a_px4_multicopter_with_system_id_instance_plus_one(
@@ -64,7 +66,7 @@ async def test_vehicle_starts_spaced_east_of_home_by_instance(start_stub, mavsdk
 
 async def test_a_companion_computer_sharing_the_vehicles_system_id_flies_it(start_stub):
     stub = await start_stub()
-    instances: list[Mavsdk] = []
+    instances: list[Any] = []
     config = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
     assert (config.system_id, config.component_id) == (1, 195)  # the vehicle's own sysid
     try:
@@ -73,8 +75,7 @@ async def test_a_companion_computer_sharing_the_vehicles_system_id_flies_it(star
         await drone.action.arm()
         assert await first(drone.telemetry.subscribe_armed(), bool)
     finally:
-        for mavsdk in instances:
-            mavsdk.destroy()
+        destroy_all(instances)
 
 
 def test_commands_for_another_system_are_left_alone():
