@@ -50,6 +50,7 @@ class FleetView:
 
     def alive(self) -> set[str]:
         return {p for p in self.client.peers}
+
     def snapshot(self, me: Participant | None, uptime_s: float) -> FleetSnapshot:
         """The view now, with this drone as `me` (None while it cannot fly)."""
         now = self.clock()

@@ -136,10 +136,15 @@ class FleetOptions:
     10x), PX4's otherwise."""
 
     @property
+    def large(self) -> bool:
+        """More drones than the machine runs at the small-fleet settings."""
+        return self.drones > LARGE_FLEET_ABOVE
+
+    @property
     def stream_rates(self) -> str:
         if self.telemetry is not None:
             return self.telemetry
-        return "px4" if self.drones <= LARGE_FLEET_ABOVE else "light"
+        return "light" if self.large else "px4"
 
     @property
     def lease_ms(self) -> int:
@@ -148,7 +153,7 @@ class FleetOptions:
         with 10 s, 20 agents lost each other within 20 s of the mission while their first
         auction's bids were computed; a killed drone is still lost at once, by its
         liveliness token)."""
-        return LEASE_MS if self.drones <= LARGE_FLEET_ABOVE else LARGE_FLEET_LEASE_MS
+        return LARGE_FLEET_LEASE_MS if self.large else LEASE_MS
 
     @property
     def auction_toml(self) -> str:
@@ -157,7 +162,7 @@ class FleetOptions:
         by its lease first, and one only slow is not excluded: every drone merges the others'
         exclusions, so on a saturated machine quick suspicions emptied whole auctions. The
         whole auction is given time for its rounds at that pace."""
-        if self.drones <= LARGE_FLEET_ABOVE:
+        if not self.large:
             return ""
         return (f"round_timeout_s = {LARGE_FLEET_ROUND_TIMEOUT_S}\n"
                 f"auction_timeout_s = {LARGE_FLEET_AUCTION_TIMEOUT_S}\n")

@@ -9,7 +9,7 @@ import time
 import structlog
 
 from agent.link_stats import read_link_records
-from fleetsim.fleet import LARGE_FLEET_ABOVE, SimDrone, SimFleet
+from fleetsim.fleet import SimDrone, SimFleet
 from fleetsim.quiet import QUIET_MAX_WAIT_S, QUIET_WINDOW_S, quiet_windows, read_cpu_times
 from ground.operator_link import OperatorLink
 
@@ -46,7 +46,7 @@ async def wait_for_fleet(op: OperatorLink, fleet: SimFleet) -> None:
             raise RuntimeError(f"drones {', '.join(missing)} did not come up (or meet every "
                                f"other drone) within {FLEET_UP_S:g} s")
         await op.wait_until(ready, 1.0)
-    if len(fleet.drones) > LARGE_FLEET_ABOVE:
+    if fleet.options.large:
         await _wait_for_quiet()
 
 
