@@ -78,9 +78,7 @@ def staged_once(tmp_path_factory: pytest.TempPathFactory, dependency_path: Path,
 @pytest.fixture
 def staged(tmp_path: Path, staged_once: Path) -> Path:
     """A fresh staging root holding that install: owners, modes, times and links kept."""
-    root = tmp_path / "root"
-    subprocess.run(["cp", "-a", str(staged_once), str(root)], check=True)
-    return root
+    return copied_tree(staged_once, tmp_path / "root")
 
 
 @pytest.fixture(scope="module")
@@ -99,9 +97,13 @@ def image_once(tmp_path_factory: pytest.TempPathFactory, dependency_path: Path,
 @pytest.fixture
 def image(tmp_path: Path, image_once: Path) -> Path:
     """A fresh copy of that installed image: owners, modes, times and links kept."""
-    root = tmp_path / "image"
-    subprocess.run(["cp", "-a", str(image_once), str(root)], check=True)
-    return root
+    return copied_tree(image_once, tmp_path / "image")
+
+
+def copied_tree(source: Path, target: Path) -> Path:
+    """`source` copied to `target` as `cp -a` copies it (owners, modes, times, links)."""
+    subprocess.run(["cp", "-a", str(source), str(target)], check=True)
+    return target
 
 
 def test_root_install_lays_out_every_file_with_its_mode(staged: Path) -> None:
