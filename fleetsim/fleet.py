@@ -259,8 +259,9 @@ on_stranded = "{a.on_stranded}"
     async def start_stub(self, drone: SimDrone) -> None:
         lat, lon, alt = self.options.home
         pad = self.options.pads.get(drone.drone_id)
-        where = (["--home", f"{pad[0]},{pad[1]},{alt}", "--spacing", "0"] if pad
-                 else ["--home", f"{lat},{lon},{alt}"])
+        # "--home=..." : a southern or western home starts with "-", which alone is an option
+        where = ([f"--home={pad[0]},{pad[1]},{alt}", "--spacing", "0"] if pad
+                 else [f"--home={lat},{lon},{alt}"])
         endurance = self.options.agents.endurance_s
         drone.stub = await self._spawn([
             *PVSWARM, "stub-autopilot", "--instance", str(drone.instance),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import re
 import sys
 from collections.abc import Sequence
 
@@ -52,9 +53,25 @@ def log_level(args: argparse.Namespace) -> str:
     return str(getattr(args, "quiet_log_level", "INFO"))
 
 
+COORDINATE_OPTIONS = frozenset({"--launch", "--home", "--origin"})
+_COORDINATES = re.compile(r"^-\d+(\.\d*)?(,-?\d+(\.\d*)?)+$")
+
+
+def glue_coordinates(argv: Sequence[str]) -> list[str]:
+    """`--launch -27.37,-70.33` as `--launch=-27.37,-70.33`: argparse takes a value that
+    starts with "-" (any site south of the equator) for an option and refuses the command."""
+    out: list[str] = []
+    for token in argv:
+        if out and out[-1] in COORDINATE_OPTIONS and _COORDINATES.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(glue_coordinates(sys.argv[1:] if argv is None else argv))
     handler = getattr(args, "handler", None)
     if handler is None:
         parser.print_help()
